@@ -101,7 +101,7 @@ def express(spec: GenomeSpec, task: Task, pop: Population, eval_params) -> Any:
     ``vmap(evaluate.decode)`` (one decode per individual per generation)."""
     if task.express is not None:
         return task.express(spec, pop, eval_params)
-    from gepjax.evaluate import decode  # engine core; imported late so tasks with their own express need no decoder
+    from gepjax.program import decode  # engine core; imported late so tasks with their own express need no decoder
 
     return jax.vmap(decode, in_axes=(None, 0, None))(spec, pop, eval_params)
 
@@ -132,35 +132,7 @@ def _update_best(state_best, pop, fitness):
     )
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "task", "pop_size"))
-def init(key, spec: GenomeSpec, task: Task, params: EvolveParams, pop_size: int) -> State:
-    """A random population (``genome.random_population``), evaluated."""
-    k_pop, k_fit, k_next = jax.random.split(key, 3)
-    pop = random_population(k_pop, spec, pop_size)
-    fitness = evaluate_fitness(spec, task, pop, params, k_fit)
-    i = jnp.argmax(sel.sanitize(fitness))
-    return State(
-        population=pop,
-        fitness=fitness,
-        key=k_next,
-        generation=jnp.asarray(0, jnp.int32),
-        best_genes=pop.genes[i],
-        best_weights=pop.weights[i],
-        best_fitness=sel.sanitize(fitness)[i],
-    )
-
-
-@functools.partial(jax.jit, static_argnames=("spec", "pop_size"))
-def init_population(key, spec: GenomeSpec, pop_size: int) -> State:
-    """A random population NOT yet evaluated (``generation == -1``): the
-    first :func:`step` evaluates it as generation 0 instead of breeding.
-
-    The state keeps ``key`` itself; the first step splits it as :func:`init`
-    does (``k_pop, k_fit, k_next``), so ``step(init_population(key))`` equals
-    ``init(key)`` exactly and a run has one random stream whichever path
-    starts it.  This keeps the task's rollout out of the init program, so a
-    sweep compiles the fitness once (in its chunk of steps), not twice, and
-    ``n`` steps give exactly generations ``0 .. n-1``."""
+def _init(key, spec: GenomeSpec, pop_size: int) -> State:
     k_pop, _, _ = jax.random.split(key, 3)
     pop = random_population(k_pop, spec, pop_size)
     worst = jnp.asarray(-jnp.inf, jnp.float32)
@@ -201,7 +173,53 @@ def _step(state: State, spec, task, params, elitism, lengths) -> tuple[State, Me
     return new_state, Metrics(best, mean, best_fitness, best_genes, best_weights, n_bad.astype(jnp.int32))
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "task", "elitism", "lengths"))
+def _run(state: State, spec, task, params, n_generations: int, elitism: int = 1, lengths=DEFAULT_LENGTHS):
+    def body(s, _):
+        return _step(s, spec, task, params, elitism, lengths)
+
+    return jax.lax.scan(body, state, None, length=n_generations)
+
+
+# --- the public, jitted API over the pure functions above ---------------
+# Composition (a sweep's sharded chunk, a user's vmap over runs) calls the
+# pure ``_init``/``_step``/``_run`` or vmaps these jitted ones; nothing needs
+# to unwrap a jitted function.
+
+_init_jit = jax.jit(_init, static_argnames=("spec", "pop_size"))
+_step_jit = jax.jit(_step, static_argnames=("spec", "task", "elitism", "lengths"))
+_run_jit = jax.jit(_run, static_argnames=("spec", "task", "n_generations", "elitism", "lengths"))
+
+
+def init(key, spec: GenomeSpec, pop_size: int) -> State:
+    """A random population of one run, not yet evaluated (jitted).
+
+    The first :func:`step` evaluates it as generation 0 instead of breeding,
+    so ``n`` steps give exactly generations ``0 .. n-1`` and the task's
+    fitness is compiled once.  ``State.generation`` is -1 until then.
+
+    Args:
+        key: the run's PRNG key (:func:`run_key`).
+        spec: the genome layout (static).
+        pop_size: individuals (static).
+
+    Returns:
+        A :class:`State`; its leaves have no batch axis (``jax.vmap`` this
+        function over keys for many runs).
+
+    Examples:
+        >>> import jax
+        >>> from gepjax import GenomeSpec, function_set
+        >>> spec = GenomeSpec(head=2, n_genes=1, functions=function_set("arithmetic"), terminals=("x",),
+        ...                   combine="single")
+        >>> state = init(run_key(0, 0), spec, 8)
+        >>> state.population.genes.shape, int(state.generation)
+        ((8, 1, 5), -1)
+        >>> jax.vmap(lambda k: init(k, spec, 8))(run_keys(0, 3)).population.genes.shape
+        (3, 8, 1, 5)
+    """
+    return _init_jit(key, spec, pop_size)
+
+
 def step(
     state: State,
     spec: GenomeSpec,
@@ -210,11 +228,20 @@ def step(
     elitism: int = 1,
     lengths: TransposonLengths = DEFAULT_LENGTHS,
 ) -> tuple[State, Metrics]:
-    """One generation as one pure function (module docstring, steps 1-5)."""
-    return _step(state, spec, task, params, elitism, lengths)
+    """One generation as one pure, jitted function (module docstring, steps 1-5).
+
+    Args:
+        state: the run's :class:`State` (from :func:`init` or a previous step).
+        spec, task, elitism, lengths: static (they fix shapes or code).
+        params: traced :class:`EvolveParams` (a sweep vmaps over these).
+
+    Returns:
+        ``(new_state, metrics)``: the next :class:`State` and this
+        generation's :class:`Metrics`.
+    """
+    return _step_jit(state, spec, task, params, elitism, lengths)
 
 
-@functools.partial(jax.jit, static_argnames=("spec", "task", "n_generations", "elitism", "lengths"))
 def run(
     state: State,
     spec: GenomeSpec,
@@ -224,35 +251,27 @@ def run(
     elitism: int = 1,
     lengths: TransposonLengths = DEFAULT_LENGTHS,
 ) -> tuple[State, Metrics]:
-    """``n_generations`` generations in ``lax.scan``; Metrics stacked with a
-    leading generation axis.  Resumable: ``run(run(s, ..., n)[0], ..., m)``
-    equals ``run(s, ..., n + m)``."""
+    """``n_generations`` generations in one ``lax.scan`` (jitted).
 
-    def body(s, _):
-        return _step(s, spec, task, params, elitism, lengths)
+    Resumable: ``run(run(s, ..., n)[0], ..., m)`` equals ``run(s, ..., n + m)``.
 
-    return jax.lax.scan(body, state, None, length=n_generations)
+    Args:
+        state: the run's :class:`State`.
+        spec, task, n_generations, elitism, lengths: static.
+        params: traced :class:`EvolveParams`.
 
+    Returns:
+        ``(final_state, metrics)`` with Metrics stacked along a leading
+        generation axis.
 
-# --- independent runs: a vmapped axis -----------------------------------
-
-
-@functools.partial(jax.jit, static_argnames=("spec", "task", "pop_size"))
-def init_runs(keys, spec: GenomeSpec, task: Task, params: EvolveParams, pop_size: int) -> State:
-    """:func:`init` vmapped over run keys ``(R,)`` (e.g. ``run_keys(seed,
-    20)``); ``params`` shared by every run.  Every leaf gets a leading
-    ``R`` axis."""
-    return jax.vmap(lambda k: init.__wrapped__(k, spec, task, params, pop_size))(keys)
-
-
-@functools.partial(jax.jit, static_argnames=("spec", "task", "elitism", "lengths"))
-def step_runs(states: State, spec, task, params, elitism: int = 1, lengths=DEFAULT_LENGTHS):
-    """One generation of every run in one compiled call."""
-    return jax.vmap(lambda s: _step(s, spec, task, params, elitism, lengths))(states)
-
-
-@functools.partial(jax.jit, static_argnames=("spec", "task", "n_generations", "elitism", "lengths"))
-def run_runs(states: State, spec, task, params, n_generations: int, elitism: int = 1, lengths=DEFAULT_LENGTHS):
-    """:func:`run` vmapped over runs; Metrics leaves are ``(R, n_generations,
-    ...)``."""
-    return jax.vmap(lambda s: run.__wrapped__(s, spec, task, params, n_generations, elitism, lengths))(states)
+    Examples:
+        >>> import jax
+        >>> import gepjax
+        >>> xor = gepjax.make_task("xor")           # a registered problem
+        >>> spec, task, params = xor.example()     # Ferreira's XOR setting
+        >>> states = jax.vmap(lambda k: init(k, spec, 30))(run_keys(0, 4))
+        >>> final, m = jax.vmap(lambda s: run(s, spec, task, params, 5))(states)
+        >>> m.best.shape                           # (runs, generations)
+        (4, 5)
+    """
+    return _run_jit(state, spec, task, params, n_generations, elitism, lengths)

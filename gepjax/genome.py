@@ -31,16 +31,14 @@ OPS = ("add", "sub", "mul", "div", "sqrt", "iflte", "neuron")
 
 # Activation ids; traced parameters carry these integers so that a sweep over
 # activations is a vmapped axis (equations 4-7, plus Ferreira's step).
-ACTIVATIONS = ("linear", "ramp", "logistic", "hyperbolic", "step")
-ACTIVATION_ID = {name: i for i, name in enumerate(ACTIVATIONS)}
+from gepjax.activations import ACTIVATION_ID, ACTIVATIONS  # noqa: E402,F401  (the one activation table)
 
 COMBINES = ("multi", "link", "single")
 WEIGHT_ORDERS = ("deepest_first", "breadth_first")
 LINKERS = ("+", "-", "*", "/")
 
 
-class SpecError(ValueError):
-    """A genome spec or config field holds a value outside its allowed set."""
+from gepjax.errors import SpecError  # noqa: E402  (re-exported here)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,12 +57,12 @@ class Function:
 
     def __post_init__(self):
         if self.op not in OPS:
-            raise SpecError(f"function {self.name!r}: op must be one of {OPS}, got {self.op!r}")
+            raise SpecError("functions", f"function {self.name!r}: op must be one of {OPS}, got {self.op!r}")
         if self.arity < 1:
-            raise SpecError(f"function {self.name!r}: arity must be >= 1, got {self.arity}")
+            raise SpecError("functions", f"function {self.name!r}: arity must be >= 1, got {self.arity}")
         if self.activation is not None and self.activation not in ACTIVATIONS:
             raise SpecError(
-                f"function {self.name!r}: activation must be one of {ACTIVATIONS}, got {self.activation!r}"
+                "functions", f"function {self.name!r}: activation must be one of {ACTIVATIONS}, got {self.activation!r}"
             )
 
 
@@ -104,7 +102,7 @@ def function_set(name: str) -> tuple[Function, ...]:
         return tuple(_ARITH[s] for s in "+-*/Q")
     if name == "xor":
         return (Function("D", 2, "neuron"),)
-    raise SpecError(f"function_set must be one of {FUNCTION_SETS}, got {name!r}")
+    raise SpecError("function_set", f"must be one of {FUNCTION_SETS}, got {name!r}")
 
 
 FUNCTION_SETS = ("neural", "mixed", "iflte", "arithmetic", "arithmetic_sqrt", "xor")
@@ -130,37 +128,37 @@ class GenomeSpec:
 
     def __post_init__(self):
         if not isinstance(self.head, int) or self.head < 1:
-            raise SpecError(f"head must be an integer >= 1, got {self.head!r}")
+            raise SpecError("head", f"must be an integer >= 1, got {self.head!r}")
         if not isinstance(self.n_genes, int) or self.n_genes < 1:
-            raise SpecError(f"n_genes must be an integer >= 1, got {self.n_genes!r}")
+            raise SpecError("n_genes", f"must be an integer >= 1, got {self.n_genes!r}")
         if not self.functions:
-            raise SpecError("functions must name at least one function")
+            raise SpecError("functions", "must name at least one function")
         if not self.terminals:
-            raise SpecError("terminals must name at least one terminal")
+            raise SpecError("terminals", "must name at least one terminal")
         names = [f.name for f in self.functions] + list(self.terminals)
         if len(set(names)) != len(names):
-            raise SpecError(f"function and terminal names must be distinct, got {names}")
+            raise SpecError("terminals", f"function and terminal names must be distinct, got {names}")
         if self.combine not in COMBINES:
-            raise SpecError(f"combine must be one of {COMBINES}, got {self.combine!r}")
+            raise SpecError("combine", f"must be one of {COMBINES}, got {self.combine!r}")
         if self.combine == "link":
             if self.linker not in LINKERS:
-                raise SpecError(f"linker must be one of {LINKERS} when combine='link', got {self.linker!r}")
+                raise SpecError("linker", f"must be one of {LINKERS} when combine='link', got {self.linker!r}")
         if self.combine == "single" and self.n_genes != 1:
-            raise SpecError(f"combine='single' needs n_genes=1, got {self.n_genes}")
+            raise SpecError("combine", f"'single' needs n_genes=1, got {self.n_genes}")
         if self.weight_order not in WEIGHT_ORDERS:
-            raise SpecError(f"weight_order must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
+            raise SpecError("weight_order", f"must be one of {WEIGHT_ORDERS}, got {self.weight_order!r}")
         lo, hi = self.weight_range
         if not lo < hi:
-            raise SpecError(f"weight_range must be (low, high) with low < high, got {self.weight_range}")
+            raise SpecError("weight_range", f"must be (low, high) with low < high, got {self.weight_range}")
         has_neuron = any(f.op == "neuron" for f in self.functions)
         if has_neuron and not self.neural:
-            raise SpecError("functions contain neurons: set neural=True (GEP-NN needs Dw)")
+            raise SpecError("functions", "contain neurons: set neural=True (GEP-NN needs Dw)")
         if self.neural and not has_neuron:
-            raise SpecError("neural=True needs neuron functions (D/T/Q)")
+            raise SpecError("neural", "True needs neuron functions (D/T/Q)")
         if self.has_dt and not self.neural:
-            raise SpecError("has_dt=True needs neural=True")
+            raise SpecError("has_dt", "True needs neural=True")
         if self.neural and (not isinstance(self.weight_array_size, int) or self.weight_array_size < 1):
-            raise SpecError(f"weight_array_size must be an integer >= 1, got {self.weight_array_size!r}")
+            raise SpecError("weight_array_size", f"must be an integer >= 1, got {self.weight_array_size!r}")
 
     # --- derived sizes -------------------------------------------------
     @property

@@ -5,10 +5,10 @@ Paper section II (genes, translation, open reading frames) and section III
 (GEP-NN genes ``head | tail | Dw | Dt``, the example ``DDDbaba012387456``).
 
 - :func:`evaluate` evaluates a gene string (or a multigenic list of them)
-  through the batched engine (``gepjax.evaluate.decode``/``apply``), so the
+  through the batched engine (``gepjax.program.decode``/``apply``), so the
   literature's worked examples test the real code.
-- :func:`reference_evaluate` is an independent plain-Python recursive
-  evaluator of the same strings, in float64, used as truth by the tests.
+- The independent plain-Python float64 evaluator of the same strings, the
+  tests' truth, is :func:`gepjax.testing.reference_evaluate`.
 - :func:`parse_gene`, :func:`to_karva` and :func:`to_expression` convert
   between integer genes, Karva strings and readable expressions / networks.
 
@@ -28,8 +28,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gepjax import evaluate as ev
-from gepjax import functions as fn
+from gepjax import program as ev
+from gepjax import activations as fn
 from gepjax.genome import ACTIVATIONS, LINKERS, Function, GenomeSpec, Population, SpecError
 
 # Meaning of function symbols when a gene carries no weights (Ferreira's GEP).
@@ -183,13 +183,12 @@ def _split_genes(gene, linker):
         if not genes:
             raise GeneError("gene: an empty list has no genes")
         if len(genes) > 1 and linker is None:
-            raise SpecError(
-                f"linker: a list of {len(genes)} genes is a multigenic chromosome and needs linker, one of {LINKERS}"
+            raise SpecError("linker", f"a list of {len(genes)} genes is a multigenic chromosome and needs linker, one of {LINKERS}"
             )
     else:
         genes = [gene]
     if linker is not None and linker not in LINKERS:
-        raise SpecError(f"linker must be one of {LINKERS}, got {linker!r}")
+        raise SpecError("linker", f"must be one of {LINKERS}, got {linker!r}")
     return [_tokens(g) for g in genes]
 
 
@@ -201,10 +200,10 @@ def _split_weights(weights, n_genes: int, multigenic: bool):
             weights = list(weights)
         if not (isinstance(weights, (list, tuple)) and len(weights) == n_genes
                 and all(np.ndim(w) == 1 for w in weights)):
-            raise SpecError(f"weights: a list of {n_genes} genes needs a list of {n_genes} weight arrays, one per gene")
+            raise SpecError("weights", f"a list of {n_genes} genes needs a list of {n_genes} weight arrays, one per gene")
         return [np.asarray(w, np.float64) for w in weights]
     if np.ndim(weights) != 1:
-        raise SpecError("weights: one gene takes one weight array (a sequence of floats)")
+        raise SpecError("weights", "one gene takes one weight array (a sequence of floats)")
     return [np.asarray(weights, np.float64)]
 
 
@@ -232,19 +231,18 @@ def _has_dt(toks_list, head: int, n: int, neural: bool) -> bool:
 
 def _functions(arity: Mapping[str, int], neural: bool) -> tuple[Function, ...]:
     if not arity:
-        raise SpecError("arity must map at least one function symbol to its arity")
+        raise SpecError("arity", "must map at least one function symbol to its arity")
     out = []
     for sym, a in arity.items():
         if neural:
             out.append(Function(sym, int(a), "neuron"))
             continue
         if sym not in ARITHMETIC_SYMBOLS:
-            raise SpecError(
-                f"arity: without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {sym!r}"
+            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {sym!r}"
             )
         op = ARITHMETIC_SYMBOLS[sym]
         if int(a) != fn.OP_ARITY[op]:
-            raise SpecError(f"arity: {sym!r} ({op}) has arity {fn.OP_ARITY[op]}, got {a}")
+            raise SpecError("arity", f"{sym!r} ({op}) has arity {fn.OP_ARITY[op]}, got {a}")
         out.append(Function(sym, int(a), op))
     return tuple(out)
 
@@ -292,10 +290,10 @@ def evaluate(
     n = max(f.arity for f in functions)
     has_dt = _has_dt(toks_list, head, n, neural)
     if not inputs:
-        raise SpecError("inputs must give a value for at least one terminal")
+        raise SpecError("inputs", "must give a value for at least one terminal")
     A = max(len(w) for w in warrs) if neural else 1
     if A < 1:
-        raise SpecError("weights: a weight array must hold at least one value")
+        raise SpecError("weights", "a weight array must hold at least one value")
     spec = GenomeSpec(
         head=head,
         n_genes=G,
@@ -325,212 +323,3 @@ def evaluate(
     params = fn.eval_params(activation=activation, spec=spec)
     x = np.asarray([inputs[t] for t in spec.terminals], np.float32)
     return float(_engine_eval(spec, jnp.asarray(genes), jnp.asarray(W), params, jnp.asarray(x))[0])
-
-
-# --- the independent reference --------------------------------------------
-
-_U = 2.0**-24  # float32 unit roundoff
-_S = fn.SATURATION
-_DIV_EPS = float(np.float32(fn.PROTECTED_DIV_EPS))  # the engine compares in float32
-
-
-def _clamp(v: float) -> float:
-    return v if math.isnan(v) else max(-_S, min(_S, v))
-
-
-def _cap(e: float) -> float:
-    # Two saturated values never differ by more than 2*S: a larger (or NaN,
-    # from inf*0) error estimate means "anything".
-    return 2 * _S if (math.isnan(e) or e > 2 * _S) else e
-
-
-def _sigmoid(s: float) -> float:
-    if s >= 0:
-        return 1.0 / (1.0 + math.exp(-s))
-    z = math.exp(s)
-    return z / (1.0 + z)
-
-
-def _ref_op(op, args):
-    """(value, error, ambiguous) of a non-neuron op on (value, error,
-    ambiguous) children: plain float64 plus a first-order bound on the error
-    a float32 evaluation may have, and a flag when a branch (IFLTE,
-    protection) is within that error of flipping."""
-    vs = [a[0] for a in args]
-    es = [a[1] for a in args]
-    amb = any(a[2] for a in args)
-    if op == "add":
-        v = vs[0] + vs[1]
-        e = es[0] + es[1] + _U * abs(v)
-    elif op == "sub":
-        v = vs[0] - vs[1]
-        e = es[0] + es[1] + _U * abs(v)
-    elif op == "mul":
-        v = vs[0] * vs[1]
-        e = es[0] * abs(vs[1]) + abs(vs[0]) * es[1] + es[0] * es[1] + _U * abs(v)
-    elif op == "div":
-        b = vs[1]
-        amb |= abs(abs(b) - _DIV_EPS) < es[1]
-        if abs(b) < _DIV_EPS:
-            v, e = 1.0, 0.0
-        else:
-            v = vs[0] / b
-            e = (es[0] + abs(v) * es[1]) / (abs(b) - es[1]) if abs(b) > es[1] else math.inf
-            e += _U * abs(v)
-    elif op == "sqrt":
-        v = math.sqrt(abs(vs[0]))
-        e = math.sqrt(es[0])
-        if v > 0:
-            e = min(e, es[0] / (2 * v))
-        e += _U * v
-    elif op == "iflte":
-        amb |= abs(vs[0] - vs[1]) < es[0] + es[1]
-        k = 2 if vs[0] <= vs[1] else 3
-        v, e = vs[k], es[k]
-    else:
-        raise SpecError(f"op must be one of {tuple(fn.OP_ARITY)}, got {op!r}")
-    return _clamp(v), _cap(e), amb
-
-
-def _ref_activation(act, s, err, cfg):
-    lam, eps = cfg["ramp_lambda"], cfg["ramp_eps"]
-    amb = False
-    if act == "linear":
-        return s, err, amb
-    if act == "ramp":
-        amb = abs(s - eps) < err or abs(s + eps) < err
-        if s >= eps:
-            return lam, 0.0, amb
-        if s <= -eps:
-            return -lam, 0.0, amb
-        return s, err, amb
-    if act == "logistic":
-        return _sigmoid(s), err / 4 + 4 * _U, amb
-    if act == "hyperbolic":
-        return 2.0 * _sigmoid(s) - 1.0, err / 2 + 8 * _U, amb
-    if act == "step":
-        return (1.0 if s >= 0 else 0.0), 0.0, abs(s) < err
-    raise SpecError(f"activation must be one of {ACTIVATIONS}, got {act!r}")
-
-
-def _ref_gene(toks, *, head, arity, op_of, act_of, inputs, warr, has_dt, threshold, weight_order, cfg):
-    n = max(arity.values())
-    E = head + head * (n - 1) + 1
-    expr = toks[:E]
-    dw = [int(t) for t in toks[E : E + head * n]] if warr is not None else []
-    dt = [int(t) for t in toks[E + head * n :]] if has_dt else []
-
-    # Karva: read the gene breadth first; node i's children are the next
-    # arity(i) unread positions; reading stops when no position is owed.
-    children, depth = {}, {0: 0}
-    nxt, i = 1, 0
-    while i < nxt:
-        s = expr[i]
-        a = arity.get(s, 0)
-        if a and i >= head:
-            raise GeneError(f"function {s!r} at position {i} is in the tail")
-        if not a and s not in inputs:
-            raise GeneError(f"unknown symbol {s!r} at position {i}")
-        children[i] = list(range(nxt, nxt + a))
-        for c in children[i]:
-            depth[c] = depth[i] + 1
-        nxt += a
-        i += 1
-
-    wmap, tmap = {}, {}
-    neurons = [i for i in children if children[i] and op_of[expr[i]] == "neuron"]
-    if weight_order == "deepest_first":
-        neurons.sort(key=lambda i: (-depth[i], i))
-    else:
-        neurons.sort()
-    used = 0
-    for r, i in enumerate(neurons):
-        wmap[i] = [float(warr[dw[used + k]]) for k in range(len(children[i]))]
-        used += len(children[i])
-        tmap[i] = float(warr[dt[r]]) if has_dt else float(threshold)
-
-    def node(i):
-        s = expr[i]
-        if not children[i]:
-            # inputs are taken as exact float32 values (the tests pass such)
-            return _clamp(float(inputs[s])), 0.0, False
-        kids = [node(c) for c in children[i]]
-        op = op_of[s]
-        if op != "neuron":
-            return _ref_op(op, kids)
-        ws, th = wmap[i], tmap[i]
-        total = sum(w * v for w, (v, _, _) in zip(ws, kids)) - th
-        mag = sum(abs(w * v) for w, (v, _, _) in zip(ws, kids)) + abs(th)
-        err = sum(abs(w) * e for w, (_, e, _) in zip(ws, kids)) + (2 * len(ws) + 3) * _U * mag
-        amb = any(k[2] for k in kids)
-        act = act_of.get(s) or cfg["activation"]
-        y, ey, amb2 = _ref_activation(act, total, err, cfg)
-        if cfg["scaled"] and act != "linear":
-            lo, hi = cfg["scale_range"]
-            vmin, vmax = {"ramp": (-cfg["ramp_lambda"], cfg["ramp_lambda"]), "logistic": (0.0, 1.0),
-                          "hyperbolic": (-1.0, 1.0), "step": (0.0, 1.0)}[act]
-            y = (y - vmin) / (vmax - vmin) * (hi - lo) + lo  # equation (9), corrected
-            ey = ey * (hi - lo) / (vmax - vmin) + 4 * _U * (abs(y) + abs(lo) + abs(vmin) * (hi - lo) / (vmax - vmin))
-        return _clamp(y), _cap(ey), amb or amb2
-
-    return node(0)
-
-
-def reference_evaluate(
-    gene,
-    *,
-    head: int,
-    arity: Mapping[str, int],
-    inputs: Mapping[str, float],
-    weights=None,
-    activation: str = "step",
-    threshold: float | None = None,
-    linker: str | None = None,
-    weight_order: str = "deepest_first",
-    ops: Mapping[str, str] | None = None,
-    activations: Mapping[str, str] | None = None,
-    scaled: bool = False,
-    ramp_lambda: float = 2.0,
-    ramp_eps: float = 1.5,
-    scale_range: tuple[float, float] = (-2.0, 2.0),
-    with_error: bool = False,
-):
-    """Plain-Python recursive evaluator of Karva genes (float64), written
-    from the literature independently of the vectorised engine; the tests'
-    truth.  Same gene, ``arity``, ``inputs``, ``weights``, ``activation``,
-    ``threshold`` and ``linker`` conventions as :func:`evaluate`, plus:
-    ``weight_order`` (``deepest_first``/``breadth_first``), ``ops`` (symbol
-    -> op name, to give symbols other meanings, e.g. the mixed set's
-    ``D-ramp`` -> ``neuron``), ``activations`` (symbol -> fixed activation),
-    ``scaled`` and the ramp/scaling parameters of equations (5) and (9).
-
-    Same saturation convention as the engine (``functions.SATURATION``).
-    With ``with_error`` returns ``(value, error, ambiguous)``: a first-order
-    bound on the error a float32 evaluation may make, and whether some
-    discontinuity (step, ramp, IFLTE, protected division) is within that
-    error of its switching point, where float32 may legitimately differ.
-    """
-    toks_list = _split_genes(gene, linker)
-    neural = weights is not None
-    warrs = _split_weights(weights, len(toks_list), isinstance(gene, list)) or [None] * len(toks_list)
-    n = max(arity.values())
-    has_dt = _has_dt(toks_list, head, n, neural)
-    if ops is None:
-        unknown = [s for s in arity if not neural and s not in ARITHMETIC_SYMBOLS]
-        if unknown:
-            raise SpecError(
-                f"arity: without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {unknown[0]!r}"
-            )
-        ops = {s: ("neuron" if neural else ARITHMETIC_SYMBOLS[s]) for s in arity}
-    cfg = dict(activation=activation, scaled=scaled, ramp_lambda=ramp_lambda, ramp_eps=ramp_eps,
-               scale_range=scale_range)
-    vals = [
-        _ref_gene(t, head=head, arity=dict(arity), op_of=ops, act_of=dict(activations or {}), inputs=inputs,
-                  warr=w, has_dt=has_dt, threshold=1.0 if threshold is None else threshold,
-                  weight_order=weight_order, cfg=cfg)
-        for t, w in zip(toks_list, warrs)
-    ]
-    out = vals[0]
-    for v in vals[1:]:
-        out = _ref_op(fn.LINKER_OP[linker], [out, v])
-    return out if with_error else out[0]

@@ -76,14 +76,16 @@ class TransposonLengths:
         for name in ("is_lengths", "ris_lengths", "domain_lengths"):
             v = getattr(self, name)
             if not v or any((not isinstance(x, int)) or x < 1 for x in v):
-                raise SpecError(f"{name} must be a non-empty tuple of integers >= 1, got {v!r}")
+                raise SpecError(name, f"must be a non-empty tuple of integers >= 1, got {v!r}")
 
 
 DEFAULT_LENGTHS = TransposonLengths()
 
 # Table III of the paper (identical for GEP-NN and moGEP, except that moGEP
-# has no Dw/Dt domain, where the operator is a no-op anyway).
-_TABLE_III = dict(
+# has no Dw/Dt domain, where the operator is a no-op anyway); point mutation
+# is 2/L (MUTATION_DEFAULT).  The config takes its defaults from here.
+MUTATION_DEFAULT = "2/L"
+TABLE_III_RATES = dict(
     weight_mutation=0.01,
     inversion=0.0,
     is_transposition=0.1,
@@ -104,7 +106,7 @@ def validate_rates(rates: OperatorRates) -> OperatorRates:
             continue
         arr = jnp.asarray(value)
         if not bool(jnp.all((arr >= 0.0) & (arr <= 1.0))):
-            raise SpecError(f"rates.{name} must lie in [0, 1], got {value!r}")
+            raise SpecError(name, f"must lie in [0, 1], got {value!r}")
     return rates
 
 
@@ -113,10 +115,10 @@ def make_rates(**values: float) -> OperatorRates:
     validated and cast to f32."""
     unknown = set(values) - set(OperatorRates._fields)
     if unknown:
-        raise SpecError(f"unknown operator rate field(s) {sorted(unknown)}; fields are {OperatorRates._fields}")
+        raise SpecError("rates", f"unknown operator rate field(s) {sorted(unknown)}; fields are {OperatorRates._fields}")
     missing = set(OperatorRates._fields) - set(values)
     if missing:
-        raise SpecError(f"missing operator rate field(s) {sorted(missing)}")
+        raise SpecError("rates", f"missing operator rate field(s) {sorted(missing)}")
     rates = OperatorRates(**{k: values[k] for k in OperatorRates._fields})
     validate_rates(rates)
     return OperatorRates(*(jnp.asarray(v, jnp.float32) for v in rates))
@@ -127,10 +129,10 @@ def default_rates(spec: GenomeSpec, **overrides: float) -> OperatorRates:
     (Dw and Dt included: 2/74 for the paper's GEP-NN, 2/34 for its moGEP),
     weight-value mutation 0.01 per value, inversion 0, and Table III of the
     paper for everything else.  ``overrides`` replace single fields."""
-    values = dict(_TABLE_III, mutation=2.0 / spec.chromosome_len)
+    values = dict(TABLE_III_RATES, mutation=2.0 / spec.chromosome_len)
     for k in overrides:
         if k not in OperatorRates._fields:
-            raise SpecError(f"unknown operator rate field {k!r}; fields are {OperatorRates._fields}")
+            raise SpecError(k, f"unknown operator rate field {k!r}; fields are {OperatorRates._fields}")
     values.update(overrides)
     return make_rates(**values)
 

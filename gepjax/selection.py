@@ -33,7 +33,7 @@ def transform_id(name: str) -> jax.Array:
     """The traced id of a transform name (raises :class:`SpecError` naming
     the field for an unknown name)."""
     if name not in TRANSFORM_ID:
-        raise SpecError(f"selection must be one of {TRANSFORMS}, got {name!r}")
+        raise SpecError("selection", f"must be one of {TRANSFORMS}, got {name!r}")
     return jnp.asarray(TRANSFORM_ID[name], jnp.int32)
 
 

@@ -3,17 +3,22 @@ simulated in pure JAX after simbad (DESIGN.md section 4).
 
 Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
 
-- rooms: ``room_from_map``, ``load_room``, ``Room``, ``RoomArrays``,
-  ``stack_rooms``, ``MapError``
+- rooms: ``room_from_map``, ``load_room``, ``load_rooms``, ``Room``,
+  ``RoomArrays``, ``stack_rooms``, ``MapError``; generated rooms:
+  ``generate_room``, ``generate_room_info``, ``generate_rooms``,
+  ``GeneratedRoom`` (``load_room("generated:3")``)
 - robot: ``SimParams``, ``sim_params``, ``drive``, ``step_robot``, ``sense``
-- runs: ``rollout``, ``rollout_batch``, ``RolloutResult``
+- runs: ``rollout``, ``rollout_batch``, ``RolloutResult``,
+  ``COLLISION_MODES``, ``noise_normals``; sensor refresh masks:
+  ``sensor_schedule``
 - submodules: ``reference`` (NumPy float64 truth), ``follower`` (a
-  hand-written wall follower), ``render`` (matplotlib, imported on demand),
-  ``bench`` (``python -m sims.wallfollow.bench``).
+  hand-written wall follower), ``schedule``, ``generate``, ``render``
+  (matplotlib, imported on demand).
 """
 
 from .geometry import SENSOR_NAMES
 from .robot import SimParams, SimParamsError, drive, sim_params
+from .generate import GeneratedRoom, generate_room, generate_room_info, generate_rooms
 from .rooms import (
     BUILTIN_ROOMS,
     CELL_FREE,
@@ -23,16 +28,20 @@ from .rooms import (
     Room,
     RoomArrays,
     load_room,
+    load_rooms,
     room_from_map,
     stack_rooms,
 )
-from .simulate import RolloutResult, rollout, rollout_batch, sense, step_robot
+from .schedule import sensor_schedule
+from .simulate import COLLISION_MODES, RolloutResult, noise_normals, rollout, rollout_batch, sense, step_robot
 
 __all__ = [
     "BUILTIN_ROOMS",
     "CELL_FREE",
     "CELL_WALL",
     "CELL_WALL_ADJACENT",
+    "COLLISION_MODES",
+    "GeneratedRoom",
     "MapError",
     "Room",
     "RoomArrays",
@@ -41,11 +50,17 @@ __all__ = [
     "SimParams",
     "SimParamsError",
     "drive",
+    "generate_room",
+    "generate_room_info",
+    "generate_rooms",
     "load_room",
+    "load_rooms",
+    "noise_normals",
     "rollout",
     "rollout_batch",
     "room_from_map",
     "sense",
+    "sensor_schedule",
     "sim_params",
     "stack_rooms",
     "step_robot",

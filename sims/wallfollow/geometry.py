@@ -229,6 +229,43 @@ def _swept_disc_hits_vmap(axis_size, in_batched, *args):
     return swept_disc_hits_kernel(*_batch_args(axis_size, in_batched, args, per_robot)), True
 
 
+def _disc_vs_walls(a1, b1, walls, r2):
+    """``(S,)+B`` bool: the point ``(a1, b1)`` (walls' frame) closer than
+    ``r`` to a wall ``a = c, |b - mid| <= half`` (``_chord_vs_walls``'s
+    ``near_end``)."""
+    c, mid, half = walls[:, 0], walls[:, 1], walls[:, 2]
+    s1 = a1 - c
+    gap = jnp.maximum(jnp.abs(b1 - mid) - half, 0.0)
+    return gap * gap + s1 * s1 < r2
+
+
+def disc_hits_kernel(x1, y1, walls, radius):
+    """Bool, shape B: is the disc of ``radius`` at ``(x1, y1)`` closer than
+    ``radius`` to a wall?  simbad's test of the predicted pose alone (the
+    wall endpoints are covered: a segment's distance includes its ends)."""
+    nb = jnp.ndim(x1)
+    walls = _trailing(walls, nb - (walls.ndim - 3))
+    r2 = radius * radius
+    h = _disc_vs_walls(y1, x1, walls[0], r2)
+    v = _disc_vs_walls(x1, y1, walls[1], r2)
+    return jnp.any(h, axis=0) | jnp.any(v, axis=0)
+
+
+@custom_batching.custom_vmap
+def disc_hits(x1, y1, walls, radius):
+    """() bool, ``disc_hits_kernel`` for one robot; vmap-able (robots minor)."""
+    return disc_hits_kernel(x1, y1, walls, radius)
+
+
+@disc_hits.def_vmap
+def _disc_hits_vmap(axis_size, in_batched, *args):
+    per_robot = (1, 1, 0, 1)
+    if any(jnp.ndim(a) > int(b) for a, b, r in zip(args, in_batched, per_robot) if r):
+        axes = [0 if b else None for b in in_batched]
+        return jax.vmap(disc_hits_kernel, in_axes=axes)(*args), True
+    return disc_hits_kernel(*_batch_args(axis_size, in_batched, args, per_robot)), True
+
+
 def readings_from_distances(t, radius, sensor_range):
     """Centre distances -> IR readings: from the perimeter, clamped to
     ``[0, sensor_range]`` (DESIGN.md section 4)."""

@@ -4,7 +4,13 @@ The independent truth for the tests and the baseline of the benchmark:
 written for clarity, not speed, sharing no code with the JAX simulator.
 Implements paper section IV-A / Table II (sensors), equation (8) (fitness)
 and DESIGN.md section 4 (simbad's drive in stable form, swept-disc
-collision, visited cells) exactly as ``rollout.py`` documents them.
+collision, visited cells) exactly as ``simulate.py`` documents them,
+including its order within a step (refresh, control, move), the sensor
+refresh mask, the three collision tests and the noise model (the standard
+normals are passed in as arrays, e.g. ``simulate.noise_normals``).
+
+``ReferenceParams`` is deliberately an independent copy of
+``robot.DEFAULTS`` (a test asserts they agree).
 """
 
 from __future__ import annotations
@@ -32,7 +38,11 @@ class ReferenceParams:
     wander_penalty: float = 1000.0
     stationary_penalty: float = 1000.0
     max_wheel_speed: float = math.inf
-    sensor_period: float = 1.0
+    sensor_noise: float = 0.0
+    motor_noise: float = 0.0
+
+
+COLLISION_MODES = ("swept", "predicted", "cell")
 
 
 @dataclasses.dataclass
@@ -135,13 +145,41 @@ def predict(pose, v_left, v_right, params: ReferenceParams):
     return nx, ny, nt
 
 
-def step(room: Room, pose, v_left, v_right, params: ReferenceParams):
-    """One step with the collision rule: ``(new_pose, blocked)``."""
+def in_free_cell(room: Room, x, y) -> bool:
+    """True when (x, y) lies inside the map in a free cell."""
+    n_rows, n_cols = room.shape
+    if not (0.0 <= x < n_cols and 0.0 <= y < n_rows):
+        return False
+    return bool(room.free[room.cell_of(x, y)])
+
+
+def step(room: Room, pose, v_left, v_right, params: ReferenceParams, collision: str = "swept", motor_normals=None):
+    """One step with the collision rule: ``(new_pose, blocked)``.
+
+    ``collision``: ``"swept"`` (the disc swept along the chord),
+    ``"predicted"`` (simbad's: the disc at the predicted pose only, wall
+    cells solid) or ``"cell"`` (the predicted centre in a wall cell).  A
+    predicted centre outside the map blocks the step in every mode.
+    ``motor_normals``: two standard normals for the motor noise (after the
+    clip), or None."""
+    if collision not in COLLISION_MODES:
+        raise ValueError(f"collision must be one of {COLLISION_MODES}, got {collision!r}")
     v_left = min(max(v_left, -params.max_wheel_speed), params.max_wheel_speed)
     v_right = min(max(v_right, -params.max_wheel_speed), params.max_wheel_speed)
+    if motor_normals is not None and params.motor_noise > 0.0:
+        v_left *= 1.0 + params.motor_noise * float(motor_normals[0])
+        v_right *= 1.0 + params.motor_noise * float(motor_normals[1])
     if not (math.isfinite(v_left) and math.isfinite(v_right)):
         return tuple(pose), True
     nx, ny, nt = predict(pose, v_left, v_right, params)
+    n_rows, n_cols = room.shape
+    if not (math.isfinite(nx) and math.isfinite(ny) and 0.0 <= nx < n_cols and 0.0 <= ny < n_rows):
+        return tuple(pose), True
+    if collision == "cell":
+        return ((nx, ny, nt), False) if in_free_cell(room, nx, ny) else (tuple(pose), True)
+    if collision == "predicted":
+        clear = in_free_cell(room, nx, ny) and disc_clear(room, nx, ny, params.radius)
+        return ((nx, ny, nt), False) if clear else (tuple(pose), True)
     p0, p1 = (pose[0], pose[1]), (nx, ny)
     for x1, y1, x2, y2 in room.segments:
         if segment_segment_distance(p0, p1, (x1, y1), (x2, y2)) < params.radius:
@@ -154,12 +192,25 @@ def run(
     controller: Callable[[np.ndarray], tuple[float, float]],
     n_steps: int = 1000,
     params: ReferenceParams | None = None,
+    *,
+    sensor_mask=None,
+    collision: str = "swept",
+    sensor_normals=None,
+    motor_normals=None,
 ) -> ReferenceResult:
     """One robot for ``n_steps`` steps; ``controller(readings) -> (vl, vr)``.
 
-    Fitness per equation (8) from the set of visited cells (DESIGN.md
-    section 4)."""
+    Per step ``k``: refresh the readings if ``sensor_mask[k]`` (every step
+    without a mask; zeros before the first refresh), adding
+    ``sensor_noise * sensor_normals[k]`` before the clip to ``[0, range]``;
+    ask the controller; clip the speeds, scale them by ``1 + motor_noise *
+    motor_normals[k]``; move unless blocked (``collision``, see ``step``).
+    The normals are ``(n_steps, 8)`` and ``(n_steps, 2)`` arrays, or None
+    for no noise.  Fitness per equation (8) from the set of visited cells
+    (DESIGN.md section 4)."""
     p = params or ReferenceParams()
+    if sensor_mask is not None and len(sensor_mask) < n_steps:
+        raise ValueError(f"sensor_mask has {len(sensor_mask)} entries, fewer than n_steps={n_steps}")
     pose = tuple(float(v) for v in room.start)
     visited = {room.cell_of(pose[0], pose[1])}
     collisions = 0
@@ -177,10 +228,18 @@ def run(
     fits.append(score()[0])
     colls.append(0)
     for k in range(n_steps):
-        if k == 0 or math.floor(k / p.sensor_period) > math.floor((k - 1) / p.sensor_period):
+        if sensor_mask is None or sensor_mask[k]:
             readings = sense(room, pose, p)
+            if sensor_normals is not None and p.sensor_noise > 0.0:
+                x, y, theta = pose
+                for i, a in enumerate(SENSOR_ANGLES):
+                    d = ray_distance(x, y, theta + a, room.segments) - p.radius
+                    d += p.sensor_noise * float(sensor_normals[k][i])
+                    readings[i] = min(max(d, 0.0), p.sensor_range)
         v_left, v_right = controller(readings.copy())
-        pose, blocked = step(room, pose, float(v_left), float(v_right), p)
+        pose, blocked = step(
+            room, pose, float(v_left), float(v_right), p, collision, None if motor_normals is None else motor_normals[k]
+        )
         collisions += int(blocked)
         visited.add(room.cell_of(pose[0], pose[1]))
         poses.append(pose)

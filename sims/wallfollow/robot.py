@@ -17,7 +17,12 @@ from .geometry import sincos
 
 
 class SimParamsError(ValueError):
-    """A simulator parameter has an unknown name or an invalid value."""
+    """A simulator parameter has an unknown name or an invalid value;
+    ``field`` names it (``None`` for an unknown name)."""
+
+    def __init__(self, message: str, field: str | None = None):
+        self.field = field
+        super().__init__(message)
 
 
 class SimParams(NamedTuple):
@@ -36,10 +41,18 @@ class SimParams(NamedTuple):
         cell (equation (8)'s "remaining stationary"; DESIGN.md: ``Wp``).
       max_wheel_speed: wheel speeds are clipped to ``[-max, max]`` m/s;
         ``inf`` (default) clips nothing, as in the paper.
-      sensor_period: readings refresh every ``sensor_period`` steps (a real
-        number >= 1; refresh at step k when ``floor(k / period)`` advances).
-        1 senses every step (default); simbad's sonar belt refreshed 3 times
-        per virtual second, i.e. ``20 / 3``.
+      sensor_noise: standard deviation (metres) of the Gaussian noise added
+        to each distance reading, drawn once per refresh and held with the
+        reading, the sum clipped to ``[0, sensor_range]``; 0 (default) draws
+        nothing.  Needs a PRNG ``key`` for ``rollout``.
+      motor_noise: relative standard deviation of the wheel speeds: each
+        wheel's speed is multiplied by ``1 + N(0, motor_noise)`` every step,
+        after the ``max_wheel_speed`` clip; 0 (default) draws nothing.
+
+    When the readings refresh is not a parameter here but a per-step mask
+    (``schedule.sensor_schedule``, passed to ``rollout`` as
+    ``sensor_mask``), so that these fields stay scalars and vmapping over
+    them stays cheap.
     """
 
     dt: jnp.ndarray
@@ -50,7 +63,8 @@ class SimParams(NamedTuple):
     wander_penalty: jnp.ndarray
     stationary_penalty: jnp.ndarray
     max_wheel_speed: jnp.ndarray
-    sensor_period: jnp.ndarray
+    sensor_noise: jnp.ndarray
+    motor_noise: jnp.ndarray
 
 
 DEFAULTS = dict(
@@ -62,7 +76,8 @@ DEFAULTS = dict(
     wander_penalty=1000.0,
     stationary_penalty=1000.0,
     max_wheel_speed=math.inf,
-    sensor_period=1.0,
+    sensor_noise=0.0,
+    motor_noise=0.0,
 )
 
 # (lower bound, lower bound inclusive?) per field; every field must be a real
@@ -76,7 +91,8 @@ _BOUNDS = dict(
     wander_penalty=(0.0, True),
     stationary_penalty=(0.0, True),
     max_wheel_speed=(0.0, False),
-    sensor_period=(1.0, True),
+    sensor_noise=(0.0, True),
+    motor_noise=(0.0, True),
 )
 
 
@@ -86,7 +102,18 @@ def sim_params(**overrides) -> SimParams:
     ``stationary_penalty`` follows ``wander_penalty`` unless given itself.
     Raises ``SimParamsError`` naming the field for unknown names, non-numbers,
     NaN, infinities (except ``max_wheel_speed``) and out-of-range values.
+    The former ``sensor_period`` raises too, naming its replacement
+    (``sensor_schedule`` with a ``sensor_hz``).
     """
+    if "sensor_period" in overrides:
+        period = overrides.pop("sensor_period")
+        if True:  # every period, the old default 1 included, moved to the mask
+            raise SimParamsError(
+                f"sensor_period={period!r} is no longer a simulator parameter: build the refresh mask with "
+                "sims.wallfollow.sensor_schedule(n_steps, dt, sensor_hz, mode) (sensor_hz refreshes per virtual "
+                "second, mode 'simbad' or 'even'; 'even' at sensor_hz = 1 / (sensor_period * dt) is the old rule) "
+                "and pass it as rollout(..., sensor_mask=...)"
+            )
     unknown = sorted(set(overrides) - set(DEFAULTS))
     if unknown:
         raise SimParamsError(f"unknown simulator parameter(s) {unknown}; known: {list(DEFAULTS)}")
@@ -98,13 +125,13 @@ def sim_params(**overrides) -> SimParams:
         try:
             v = float(value)
         except (TypeError, ValueError):
-            raise SimParamsError(f"{name} must be a real number, got {value!r}") from None
+            raise SimParamsError(f"{name} must be a real number, got {value!r}", field=name) from None
         low, inclusive = _BOUNDS[name]
         if math.isnan(v) or (math.isinf(v) and name != "max_wheel_speed"):
-            raise SimParamsError(f"{name} must be finite, got {value!r}")
+            raise SimParamsError(f"{name} must be finite, got {value!r}", field=name)
         if v < low or (v == low and not inclusive):
             rel = ">=" if inclusive else ">"
-            raise SimParamsError(f"{name} must be {rel} {low}, got {value!r}")
+            raise SimParamsError(f"{name} must be {rel} {low}, got {value!r}", field=name)
         if name == "radius" and v >= 0.5:
             # The start pose is a cell centre, and the collision test assumes
             # the robot stands clear: the disc must fit in a 1 m cell.

@@ -246,17 +246,53 @@ def room_from_map(text: str, name: str = "map") -> Room:
     )
 
 
+GENERATED_PREFIX = "generated:"
+
+
 def load_room(name_or_path: str | os.PathLike) -> Room:
-    """A built-in room (``"env1"``, ``"env2"``) or a map file's room."""
+    """A built-in room (``"env1"``, ``"env2"``), a generated one
+    (``"generated:3"``, see ``generate.py``) or a map file's room."""
     name = str(name_or_path)
     if name in BUILTIN_ROOMS:
         text = resources.files(__package__).joinpath("maps", f"{name}.txt").read_text()
         return room_from_map(text, name=name)
-    if os.path.exists(name):
+    if name.startswith(GENERATED_PREFIX):
+        from .generate import generated_rooms, parse_generated
+
+        seeds = parse_generated(name)
+        if len(seeds) != 1:
+            raise MapError(f"{name!r} names {len(seeds)} rooms; load_room takes one (use load_rooms for a set)")
+        return generated_rooms(seeds)[0]
+    if os.path.isfile(name):
         with open(name) as f:
             text = f.read()
         return room_from_map(text, name=os.path.splitext(os.path.basename(name))[0])
-    raise MapError(f"unknown room {name!r}: not one of {BUILTIN_ROOMS} and no such file")
+    raise MapError(f"unknown room {name!r}: not one of {BUILTIN_ROOMS}, not 'generated:N' and no such file")
+
+
+def load_rooms(spec: str | os.PathLike | Sequence[str | os.PathLike]) -> list[Room]:
+    """Rooms selected by name, in order: ``spec`` is one selector or a
+    sequence of them, each a built-in name, a set of generated rooms
+    (``"generated:0-7"``, ``"generated:3"``, ``"generated:0,4,9-11"``:
+    seeds, inclusive ranges; rooms named ``generated:<seed>``), a map file,
+    or a folder (its ``*.txt`` map files, sorted by name)."""
+    if isinstance(spec, (str, os.PathLike)):
+        spec = [spec]
+    rooms: list[Room] = []
+    for item in spec:
+        name = str(item)
+        if name.startswith(GENERATED_PREFIX):
+            from .generate import generated_rooms, parse_generated
+
+            rooms.extend(generated_rooms(parse_generated(name)))
+        elif name not in BUILTIN_ROOMS and os.path.isdir(name):
+            files = sorted(f for f in os.listdir(name) if f.endswith(".txt") and os.path.isfile(os.path.join(name, f)))
+            if not files:
+                raise MapError(f"folder {name!r} holds no map files (*.txt)")
+            rooms.extend(load_room(os.path.join(name, f)) for f in files)
+        else:
+            rooms.append(load_room(name))
+    return rooms
 
 
 def _flood(free: np.ndarray, r0: int, c0: int) -> np.ndarray:

@@ -7,10 +7,38 @@ DESIGN.md section 4 (sense, drive, swept-disc collision, visited cells).
 A controller is a static callable ``controller(ctrl_state, readings) ->
 (2,)``: ``readings`` (8,) f32 in the order F, FL, L, BL, B, BR, R, FR
 (metres), output ``(v_left, v_right)`` in m/s; ``ctrl_state`` is any pytree
-(network weights, gains).  Each step: refresh the readings (every
-``sensor_period`` steps), ask the controller, clip the speeds to
-``max_wheel_speed``, predict the pose, and take the step unless the swept
-disc touches a wall (then count a collision and stay put, heading included).
+(network weights, gains).
+
+The order within a step (frame) ``k``:
+
+1. refresh: if ``sensor_mask[k]`` (always, without a mask) the eight
+   readings are measured at the current pose (plus sensor noise, drawn
+   now and held with the reading); else the previous readings are held
+   (zeros before the first refresh);
+2. control: the controller maps the readings to wheel speeds, which are
+   clipped to ``max_wheel_speed`` and then scaled by the motor noise;
+3. move: the drive predicts the pose, and the step is taken unless the
+   collision test (``collision``) blocks it; a blocked step counts one
+   collision and keeps the pose, heading included.
+
+Collision tests (static ``collision``):
+
+- ``"swept"`` (default): the disc swept along the straight chord from the
+  current to the predicted centre must keep clear of every wall, so no
+  step can pass through a wall however fast;
+- ``"predicted"``: simbad's: only the bounding disc at the predicted pose is
+  tested against the walls (wall cells are solid, like simbad's boxes); a
+  hit drops the whole step (translation and rotation), so a fast robot can
+  jump through a thin wall;
+- ``"cell"``: the wording of "Evolving Robotic Neuro-Controllers Using Gene
+  Expression Programming": a collision is an intended move whose centre
+  enters a wall cell (the move is dropped); the disc may overlap walls.
+
+Noise (``SimParams.sensor_noise``, ``motor_noise``) needs a PRNG ``key``;
+the draws of step ``k`` come from ``fold_in(key, k)`` (see
+``noise_normals``), so they do not depend on the number of steps or on
+any other stream, and with zero noise levels the run is bit-identical to
+one without a key.
 
 The scan is software-pipelined (see ``rollout``).  ``rollout_batch`` is the
 jitted, vmapped entry point.
@@ -31,11 +59,47 @@ import jax
 import jax.numpy as jnp
 
 from . import fitness as fit
-from .geometry import chord_terms, ray_distances, readings_from_distances, sense_pose, sincos, swept_disc_hits
+from .geometry import (
+    chord_terms,
+    disc_hits,
+    ray_distances,
+    readings_from_distances,
+    sense_pose,
+    sincos,
+    swept_disc_hits,
+)
 from .robot import SimParams, drive
 from .rooms import Room, RoomArrays
 
 Controller = Callable[[Any, jnp.ndarray], jnp.ndarray]
+
+COLLISION_MODES = ("swept", "predicted", "cell")
+
+
+def _check_collision(collision: str) -> None:
+    if collision not in COLLISION_MODES:
+        raise ValueError(f"collision must be one of {COLLISION_MODES}, got {collision!r}")
+
+
+def _step_keys(key, k):
+    """The sensor and motor keys of step ``k``: ``fold_in(fold_in(key, k), 0)``
+    and ``..., 1)``."""
+    step = jax.random.fold_in(key, k)
+    return jax.random.fold_in(step, 0), jax.random.fold_in(step, 1)
+
+
+def _step_normals(key, k):
+    """Step ``k``'s standard normals: ``(8,)`` for the sensors (used only if
+    the readings refresh at ``k``) and ``(2,)`` for the wheels."""
+    sk, mk = _step_keys(key, k)
+    return jax.random.normal(sk, (8,), jnp.float32), jax.random.normal(mk, (2,), jnp.float32)
+
+
+def noise_normals(key, n_steps: int):
+    """The standard normals a rollout with ``key`` draws: ``(sensor (n_steps,
+    8), motor (n_steps, 2))`` f32, row ``k`` for step ``k`` (for the NumPy
+    reference, which takes them as arrays)."""
+    return jax.vmap(lambda k: _step_normals(key, k))(jnp.arange(n_steps, dtype=jnp.int32))
 
 
 class RolloutResult(NamedTuple):
@@ -109,11 +173,19 @@ def _pose(x, y, theta) -> _Pose:
     return _Pose(x, y, theta, cos_t, sin_t)
 
 
-def predict_move(room: RoomArrays, params: SimParams, pose: _Pose, v_left, v_right) -> _Move:
-    """Clip the wheel speeds, drive, and prepare the collision test."""
+def predict_move(
+    room: RoomArrays, params: SimParams, pose: _Pose, v_left, v_right, motor_normals=None, collision: str = "swept"
+) -> _Move:
+    """Clip the wheel speeds, apply the motor noise (``motor_normals`` (2,)
+    standard normals, or None for none), drive, and prepare the collision
+    test."""
     vmax = params.max_wheel_speed
     v_left = jnp.clip(v_left, -vmax, vmax)
     v_right = jnp.clip(v_right, -vmax, vmax)
+    if motor_normals is not None:
+        noisy = params.motor_noise > 0.0
+        v_left = jnp.where(noisy, v_left * (1.0 + params.motor_noise * motor_normals[0]), v_left)
+        v_right = jnp.where(noisy, v_right * (1.0 + params.motor_noise * motor_normals[1]), v_right)
     nx, ny, nt = drive(
         pose.x, pose.y, pose.theta, v_left, v_right, params.dt, params.wheel_distance, (pose.sin_t, pose.cos_t)
     )
@@ -124,25 +196,50 @@ def predict_move(room: RoomArrays, params: SimParams, pose: _Pose, v_left, v_rig
     # to be blocked is tested as a harmless zero chord.
     nx, ny, nt = jnp.where(ok, nx, pose.x), jnp.where(ok, ny, pose.y), jnp.where(ok, nt, pose.theta)
     to = _pose(nx, ny, nt)
-    return _Move(to, ok, *chord_terms(pose.x, pose.y, nx, ny))
+    if collision == "swept":
+        return _Move(to, ok, *chord_terms(pose.x, pose.y, nx, ny))
+    zero = jnp.zeros_like(nx)
+    return _Move(to, ok, zero, zero, zero)
 
 
-def settle_move(room: RoomArrays, params: SimParams, pose: _Pose, move: _Move):
-    """``(new_pose, blocked)``: take the move unless it is blocked."""
-    hit = swept_disc_hits(
-        pose.x, pose.y, move.to.x, move.to.y, move.slope_h, move.slope_v, move.inv_len2,
-        room.walls, room.corners, params.radius,
-    )
+def _in_free_cell(room: RoomArrays, x, y):
+    """Does ``(x, y)`` (inside the padded grid) lie in a free cell?  A bit-set
+    lookup, as for the visited cells: no gather."""
+    bit = fit.cell_bit(x, y, room.grid_cols, room.adjacent_bits.shape[-1])
+    return jnp.any((bit & (room.adjacent_bits | room.free_bits)) != 0)
+
+
+def settle_move(room: RoomArrays, params: SimParams, pose: _Pose, move: _Move, collision: str = "swept"):
+    """``(new_pose, blocked)``: take the move unless it is blocked (the
+    ``collision`` test, see the module docstring)."""
+    if collision == "swept":
+        hit = swept_disc_hits(
+            pose.x, pose.y, move.to.x, move.to.y, move.slope_h, move.slope_v, move.inv_len2,
+            room.walls, room.corners, params.radius,
+        )
+    elif collision == "predicted":
+        # Wall cells are solid (simbad's boxes): a centre inside a thick wall
+        # is far from every boundary segment but still a collision.
+        hit = disc_hits(move.to.x, move.to.y, room.walls, params.radius) | ~_in_free_cell(room, move.to.x, move.to.y)
+    elif collision == "cell":
+        hit = ~_in_free_cell(room, move.to.x, move.to.y)
+    else:
+        _check_collision(collision)
     blocked = hit | ~move.ok
     new = _Pose(*(jnp.where(blocked, a, b) for a, b in zip(pose, move.to)))
     return new, blocked
 
 
-def step_robot(room: RoomArrays, params: SimParams, x, y, theta, v_left, v_right):
-    """One drive step with the collision rule: ``(x1, y1, theta1, blocked)``."""
+def step_robot(room: RoomArrays, params: SimParams, x, y, theta, v_left, v_right, collision: str = "swept"):
+    """One drive step with the collision rule: ``(x1, y1, theta1, blocked)``.
+
+    ``collision`` (static): ``"swept"``, ``"predicted"`` or ``"cell"`` (see
+    the module docstring).  No motor noise."""
+    _check_collision(collision)
     room = _as_arrays(room)
     pose = _pose(x, y, theta)
-    new, blocked = settle_move(room, params, pose, predict_move(room, params, pose, v_left, v_right))
+    move = predict_move(room, params, pose, v_left, v_right, collision=collision)
+    new, blocked = settle_move(room, params, pose, move, collision)
     return new.x, new.y, new.theta, blocked
 
 
@@ -154,12 +251,27 @@ def rollout(
     n_steps: int = 1000,
     trajectory: bool = False,
     unroll: int = 1,
+    *,
+    sensor_mask=None,
+    key=None,
+    collision: str = "swept",
 ) -> RolloutResult:
     """Run ONE robot for ``n_steps`` steps from the room's start pose.
 
     Traceable (jit it, or use ``rollout_batch``); ``controller``,
-    ``n_steps``, ``trajectory`` and ``unroll`` (``lax.scan``'s) are static.
-    See the module docstring for the step and ``RolloutResult`` for output.
+    ``n_steps``, ``trajectory``, ``unroll`` (``lax.scan``'s) and
+    ``collision`` are static.  See the module docstring for the step and
+    ``RolloutResult`` for output.
+
+    ``sensor_mask``: None (refresh every step) or a traced bool array of
+    shape ``(n_steps,)`` or ``(n_steps + 1,)`` (the last entry unused),
+    ``True`` where the readings refresh (``schedule.sensor_schedule``); its
+    values are traced, so one compile serves every schedule.  ``key``: None
+    (no noise drawn, whatever the noise levels) or a PRNG key for
+    ``SimParams.sensor_noise`` and ``motor_noise`` (the draws are made
+    whenever a key is given: 2000 robots in env2 ran at 3.6M against 11.3M
+    robot-steps/s without one).  ``collision``:
+    ``"swept"``, ``"predicted"`` or ``"cell"``.
 
     The scan is software-pipelined: iteration ``k`` settles move ``k-1``
     (collision test, commit, visited cell), then senses, asks the controller
@@ -171,25 +283,43 @@ def rollout(
     interleaved: 13.1M against 10.1M robot-steps/s in env2, 14.9M against
     11.0M in env1).
     """
+    _check_collision(collision)
     room = _as_arrays(room)
     cols = room.grid_cols
     n_words = room.adjacent_bits.shape[-1]
     start = _pose(room.start[0], room.start[1], room.start[2])
-    period = params.sensor_period
+    steps = jnp.arange(n_steps + 1, dtype=jnp.int32)
+    if sensor_mask is None:
+        xs = (steps, None)
+    else:
+        sensor_mask = jnp.asarray(sensor_mask)
+        if sensor_mask.shape not in ((n_steps,), (n_steps + 1,)):
+            raise ValueError(
+                f"sensor_mask must have shape ({n_steps},) or ({n_steps + 1},) for n_steps={n_steps}, "
+                f"got {sensor_mask.shape}"
+            )
+        sensor_mask = sensor_mask.astype(bool)
+        if sensor_mask.shape[0] == n_steps:
+            sensor_mask = jnp.concatenate([sensor_mask, jnp.zeros(1, bool)])
+        xs = (steps, sensor_mask)
 
-    def body(carry: _Carry, k):
-        pose, blocked = settle_move(room, params, carry.pose, carry.move)
+    def body(carry: _Carry, x):
+        k, refresh = x
+        pose, blocked = settle_move(room, params, carry.pose, carry.move, collision)
         blocked &= k > 0  # iteration 0 settles no move
         visited = carry.visited | fit.cell_bit(pose.x, pose.y, cols, n_words)
         collisions = carry.collisions + blocked.astype(jnp.int32)
 
         dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
         fresh = readings_from_distances(dist, params.radius, params.sensor_range)
-        kf = k.astype(jnp.float32)
-        refresh = (k == 0) | (jnp.floor(kf / period) > jnp.floor((kf - 1.0) / period))
-        readings = jnp.where(refresh, fresh, carry.readings)
+        motor_normals = None
+        if key is not None:
+            sensor_normals, motor_normals = _step_normals(key, k)
+            noisy = jnp.clip(dist - params.radius + params.sensor_noise * sensor_normals, 0.0, params.sensor_range)
+            fresh = jnp.where(params.sensor_noise > 0.0, noisy, fresh)
+        readings = fresh if refresh is None else jnp.where(refresh, fresh, carry.readings)
         wheels = controller(ctrl_state, readings)
-        move = predict_move(room, params, pose, wheels[0], wheels[1])
+        move = predict_move(room, params, pose, wheels[0], wheels[1], motor_normals, collision)
 
         new = _Carry(pose, move, readings, visited, collisions)
         if not trajectory:
@@ -206,7 +336,7 @@ def rollout(
         jnp.zeros(n_words, jnp.uint32),
         jnp.zeros((), jnp.int32),
     )
-    final, trace = jax.lax.scan(body, init, jnp.arange(n_steps + 1, dtype=jnp.int32), unroll=unroll)
+    final, trace = jax.lax.scan(body, init, xs, unroll=unroll)
     covered, wandering, stationary = fit.cell_counts(final.visited, room)
     f = fit.fitness(covered, final.collisions, wandering, stationary, params)
     out = RolloutResult(
@@ -224,7 +354,8 @@ def rollout(
 
 
 @functools.partial(
-    jax.jit, static_argnames=("controller", "n_steps", "trajectory", "room_axis", "params_axis", "unroll")
+    jax.jit,
+    static_argnames=("controller", "n_steps", "trajectory", "room_axis", "params_axis", "unroll", "collision"),
 )
 def rollout_batch(
     controller: Controller,
@@ -236,13 +367,29 @@ def rollout_batch(
     room_axis: int | None = None,
     params_axis: int | None = None,
     unroll: int = 1,
+    *,
+    sensor_mask=None,
+    key=None,
+    collision: str = "swept",
 ) -> RolloutResult:
     """``rollout`` vmapped over the leading axis of ``ctrl_states`` (and of
     ``room``/``params`` when ``room_axis``/``params_axis`` is 0), jitted.
 
     ``controller`` is static: pass the same function object each time (a
-    fresh ``functools.partial`` or lambda recompiles).  Nest further vmaps
-    (rooms x controllers) by vmapping ``rollout`` yourself.
+    fresh ``functools.partial`` or lambda recompiles).  ``sensor_mask`` is
+    shared by the batch; ``key`` is one PRNG key, robot ``i`` running with
+    ``fold_in(key, i)``.  Nest further vmaps (rooms x controllers) by
+    vmapping ``rollout`` yourself.
     """
-    run = functools.partial(rollout, controller, n_steps=n_steps, trajectory=trajectory, unroll=unroll)
-    return jax.vmap(run, in_axes=(0, room_axis, params_axis))(ctrl_states, room, params)
+    run = functools.partial(
+        rollout, controller, n_steps=n_steps, trajectory=trajectory, unroll=unroll, collision=collision
+    )
+    if key is None:
+        return jax.vmap(lambda c, r, p: run(c, r, p, sensor_mask=sensor_mask), in_axes=(0, room_axis, params_axis))(
+            ctrl_states, room, params
+        )
+    n = jax.tree.leaves(ctrl_states)[0].shape[0]
+    keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n, dtype=jnp.int32))
+    return jax.vmap(
+        lambda c, r, p, k: run(c, r, p, sensor_mask=sensor_mask, key=k), in_axes=(0, room_axis, params_axis, 0)
+    )(ctrl_states, room, params, keys)

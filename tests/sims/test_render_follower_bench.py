@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 from PIL import Image
 
-from sims.wallfollow import bench, reference
+from benchmarks import sim_bench as bench
+from sims.wallfollow import reference
 from sims.wallfollow.follower import DEFAULT_GAINS, default_gains, steps_to_max, wall_follower, wall_follower_numpy
 from sims.wallfollow.render import animate_rollout, draw_room, save_room_figure
 

@@ -184,7 +184,7 @@ def test_sim_params_validation():
         (dict(wheel_distance=math.nan), "wheel_distance"),
         (dict(sensor_range=math.inf), "sensor_range"),
         (dict(collision_penalty=-5), "collision_penalty"),
-        (dict(sensor_period=0.5), "sensor_period"),
+        (dict(sensor_period=0.5), "sensor_hz"),
         (dict(max_wheel_speed=0.0), "max_wheel_speed"),
         (dict(dt="fast"), "dt"),
     ]:

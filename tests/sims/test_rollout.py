@@ -136,7 +136,7 @@ def test_non_finite_controller_output_stays_finite(constant_run):
     np.testing.assert_array_equal(np.asarray(got.fitness[:2]), [1 - 5 * 1000 - 1000] * 2)
 
 
-@pytest.mark.parametrize("overrides", [dict(sensor_period=20 / 3), dict(max_wheel_speed=1.5), dict(wheel_distance=0.4)])
+@pytest.mark.parametrize("overrides", [dict(max_wheel_speed=1.5), dict(wheel_distance=0.4)])
 def test_options_match_reference(overrides):
     room = builtin("env2")
     run = batched_rollout(follower, 1000)

@@ -1,0 +1,728 @@
+"""Experiment configuration: flat TOML files loaded into a frozen, validated
+:class:`Config` (issue 4 item 1; the defaults are the paper's GEP-NN setting
+of Table III, section IV-B, with the ramp activation of equation 5).
+
+A config file is flat: every field is a top-level key with a globally unique
+name, so that one ``--set generations=50`` reaches it.  Two extensions make a
+file describe a whole experiment of section V:
+
+- **Sweep axes.**  A *sweepable* field (one that changes no array shape, see
+  :func:`sweepable_fields`) may hold a list; every list is an axis and several
+  axes form a cartesian product.  ``activation = ["linear", "ramp"]`` is the
+  activation comparison of Table IV in one line.
+- **Variants.**  An array of tables ``[[variants]]``, each with a ``label`` and
+  any fields to override (shape-changing ones included, e.g. moGEP beside
+  GEP-NN).  When variants are present the top level is their common base and
+  is not itself run.
+
+:func:`expand_variants` turns a config into labelled all-scalar
+:class:`Variant` s; :func:`static_key` says which of them can share one
+compiled program.
+
+Abbreviations: GEP-NN Gene Expression Programming neural network, moGEP
+multiple-output GEP (the IFLTE controllers of section IV-B-6), Dt the
+threshold domain, L the chromosome length (Dw and Dt included).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import itertools
+import json
+import math
+import os
+import re
+import types
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10 (pyproject: tomli there)
+    import tomli as tomllib
+
+from gepjax import genome, operators, selection
+from gepjax.activations import ACTIVATIONS
+from gepjax.errors import SpecError, UserError
+from gepjax.experiments.fields import (  # noqa: F401  (validators re-exported for problems' fields)
+    ConfigError, Field, _bool, _enum, _float, _int, _lengths, _mutation, _MUTATION_RE, _name, _names, _optional,
+    _range, _rate, _str, _thresholds,
+)
+from gepjax.genome import COMBINES, FUNCTION_SETS, LINKERS, WEIGHT_ORDERS, GenomeSpec
+from gepjax.task import make_task, problems_with_fields, task_names
+
+TASKS = task_names()
+SELECTIONS = selection.TRANSFORMS
+_RATES = operators.TABLE_III_RATES
+_LENGTHS = operators.DEFAULT_LENGTHS
+
+_MISSING = object()
+
+
+# --------------------------------------------------------------------------
+# The fields.  Declaration order is the order of to_toml and of labels.
+
+
+def _f(default, check, doc: str, sweep: bool = False, task: str | None = None):
+    """A Config field: its default, validator, one-line doc, whether it may
+    be a sweep axis, and the task that declares it (``None``: every task)."""
+    return dataclasses.field(default=default, metadata={"check": check, "doc": doc, "sweepable": sweep, "task": task})
+
+
+def _or_default(inner):
+    """A validator that also accepts ``[]``: "the task's default", filled in
+    when the config is built."""
+
+    def check(key, v):
+        if isinstance(v, (list, tuple)) and len(v) == 0:
+            return ()
+        return inner(key, v)
+
+    check.kind = getattr(inner, "kind", "")
+    return check
+
+
+def _with_problem_fields(cls):
+    """Insert every registered problem's config fields (``Problem.fields``,
+    :class:`~gepjax.experiments.fields.Field`) after ``rooms`` and make the
+    class a frozen dataclass: the robot's sensing and motion fields are
+    declared by the robot problem, not typed again here."""
+    ann = dict(cls.__dict__.get("__annotations__", {}))
+    extra = {}
+    for problem in problems_with_fields():
+        for fd in problem.fields:
+            if fd.name in ann or fd.name in extra:
+                raise RuntimeError(f"config field {fd.name!r} of task {problem.name!r} is declared twice")
+            extra[fd.name] = (problem.name, fd)
+    out = {}
+    for name, typ in ann.items():
+        out[name] = typ
+        if name == "rooms":
+            for fname, (task, fd) in extra.items():
+                out[fname] = Any
+                setattr(cls, fname, _f(fd.default, fd.check, fd.doc, fd.sweep, task))
+                if fd.list_valued or fd.pair:
+                    _EXTRA_LIST.add(fname)
+                if fd.pair:
+                    _EXTRA_PAIR.add(fname)
+    cls.__annotations__ = out
+    return dataclasses.dataclass(frozen=True)(cls)
+
+
+_EXTRA_LIST: set = set()
+_EXTRA_PAIR: set = set()
+
+
+Num = float | int
+
+
+@_with_problem_fields
+class Config:
+    """A validated experiment configuration (frozen, hashable).
+
+    Defaults are the paper's GEP-NN ramp setting (Table III, section IV-B):
+    head 4, 2 genes of D/T/Q neurons over the 8 sensors, weight arrays of 100
+    values in (-2, 2), evolved thresholds (Dt), mutation 2/L, Table III's
+    operator rates, population 100, 500 generations, 20 runs, 50 virtual
+    seconds in both rooms.  A sweepable field may hold a tuple of values (a
+    sweep axis); ``variants`` holds the ``[[variants]]`` tables as
+    :class:`VariantSpec`.  Every construction (``Config(...)``,
+    :func:`load_config`, :meth:`replace`) validates and normalises (lists to
+    tuples, ``'none'`` to ``None``), raising :class:`ConfigError` naming the
+    key.  See :func:`field_docs` for every field."""
+
+    name: str = _f("gepnn-ramp", _name, "name of the experiment (results go to results/<name>)")
+    description: str = _f("", _str, "free text")
+    task: str = _f("wallfollow", _enum(TASKS), "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
+    # --- genome (Table III; section IV-B-1/2) ---------------------------
+    function_set: str = _f("neural", _enum(FUNCTION_SETS), "neural = D/T/Q neurons, mixed = 12 functions (V-A), iflte = moGEP")
+    head: int = _f(4, _int(1), "head length h")
+    genes: int = _f(2, _int(1), "genes per chromosome (wallfollow: one per wheel, gene 1 left)")
+    terminals: tuple[str, ...] = _f((), _or_default(_names()), "terminal names, in order ([] = the task's inputs; wallfollow: its sensors)")
+    weight_array_size: int = _f(100, _int(1), "values in each gene's weight array (GEP-NN)")
+    weight_range: tuple[float, float] = _f((-2.0, 2.0), _range, "range of weight and threshold values (Table III)")
+    thresholds: str | float = _f("evolved", _thresholds, "'evolved' = a Dt domain (the paper), or a fixed threshold (Ferreira: 1.0)")
+    combine: str = _f("multi", _enum(COMBINES), "how genes combine: multi = one output per gene (the paper), link, single")
+    linker: str | None = _f(None, _optional(_enum(LINKERS)), "linking function when combine = 'link'")
+    weight_order: str = _f("deepest_first", _enum(WEIGHT_ORDERS), "order Dw is read in (docs/design.md)")
+    # --- neuron outputs (equations 4-7 and 9) ---------------------------
+    activation: str | tuple[str, ...] = _f("ramp", _enum(ACTIVATIONS), "activation of the D/T/Q neurons (equations 4-7)", True)
+    scaled: bool | tuple[bool, ...] = _f(False, _bool, "min-max scale neuron outputs onto scale_range (equation 9, section V-A)", True)
+    ramp_lambda: Num | tuple = _f(2.0, _float(), "ramp output level lambda (equation 5)", True)
+    ramp_eps: Num | tuple = _f(1.5, _float(0.0, strict=True), "ramp threshold epsilon (equation 5)", True)
+    scale_range: tuple = _f((-2.0, 2.0), _range, "target range of min-max scaling (equation 9)", True)
+    # --- operators (Table III; section IV-B-7) --------------------------
+    mutation: str | Num | tuple = _f(operators.MUTATION_DEFAULT, _mutation, "point-mutation rate per position; '2/L' = 2 / chromosome length", True)
+    weight_mutation: Num | tuple = _f(_RATES["weight_mutation"], _rate, "direct mutation rate per weight-array value", True)
+    inversion: Num | tuple = _f(_RATES["inversion"], _rate, "inversion rate", True)
+    is_transposition: Num | tuple = _f(_RATES["is_transposition"], _rate, "IS transposition rate", True)
+    ris_transposition: Num | tuple = _f(_RATES["ris_transposition"], _rate, "RIS transposition rate", True)
+    gene_transposition: Num | tuple = _f(_RATES["gene_transposition"], _rate, "gene transposition rate", True)
+    dw_transposition: Num | tuple = _f(_RATES["dw_transposition"], _rate, "Dw/Dt IS transposition rate (Table III: weights/threshold IS)", True)
+    one_point: Num | tuple = _f(_RATES["one_point"], _rate, "one-point recombination rate", True)
+    two_point: Num | tuple = _f(_RATES["two_point"], _rate, "two-point recombination rate", True)
+    gene_recombination: Num | tuple = _f(_RATES["gene_recombination"], _rate, "gene recombination rate", True)
+    is_lengths: tuple[int, ...] = _f(_LENGTHS.is_lengths, _lengths, "IS transposon lengths, drawn uniformly (Ferreira: 1, 2, 3)")
+    ris_lengths: tuple[int, ...] = _f(_LENGTHS.ris_lengths, _lengths, "RIS transposon lengths, drawn uniformly (Ferreira: 1, 2, 3)")
+    domain_lengths: tuple[int, ...] = _f(_LENGTHS.domain_lengths, _lengths, "Dw/Dt transposon lengths, clipped to the domain (Ferreira: 2, 3, 5)")
+    # --- evolution ------------------------------------------------------
+    selection: str | tuple[str, ...] = _f(SELECTIONS[0], _enum(SELECTIONS), "roulette weights from fitness (clamp_zero = Ferreira's)", True)
+    elitism: int = _f(1, _int(0), "best individuals copied unchanged (the paper: 1)")
+    population: int = _f(100, _int(2), "population size")
+    generations: int = _f(500, _int(1), "generations per run")
+    runs: int = _f(20, _int(1), "independent seeded runs (run r uses the stream of (seed, r))")
+    seed: int | tuple[int, ...] = _f(0, _int(0, 2**32 - 1), "base seed", True)
+    chunk: int = _f(25, _int(1), "generations per host wake-up (progress bar, checkpoints)")
+    # --- instances (rooms of the robot task); the task's own fields follow
+    rooms: tuple[str, ...] = _f((), _or_default(_names()), "instances: rooms (Table I) or a toy task's cases ([] = the task's default)")
+    # (each registered problem's fields are inserted here, see _with_problem_fields)
+    # --- host side ------------------------------------------------------
+    checkpoint_every: int = _f(0, _int(0), "generations between checkpoints (0 = off)")
+    # --- [[variants]] tables (not a field of its own in the flat file) --
+    variants: tuple = dataclasses.field(default=(), metadata={"check": None, "doc": "", "sweepable": False})
+
+    def __post_init__(self):
+        for name in _FIELD_NAMES:
+            object.__setattr__(self, name, _normalise(name, getattr(self, name)))
+        problem = make_task(self.task)
+        if not self.terminals:
+            object.__setattr__(self, "terminals", tuple(problem.terminals))
+        if not self.rooms:
+            # e.g. a toy task has one instance: the results' room axis is named after it
+            object.__setattr__(self, "rooms", tuple(problem.default_instances()))
+        variants = self.variants
+        if isinstance(variants, (Mapping, str, bytes)):
+            raise ConfigError("variants", f"must be an array of tables ([[variants]]), got {variants!r}")
+        specs = tuple(_variant_spec(i, v) for i, v in enumerate(variants or ()))
+        labels = [s.label for s in specs]
+        dup = sorted({x for x in labels if labels.count(x) > 1})
+        if dup:
+            raise ConfigError("variants", f"labels must be unique, repeated: {dup}")
+        object.__setattr__(self, "variants", specs)
+        if specs or self.is_sweep:
+            _expand(self)  # validates every point of the sweep, naming the key
+        else:
+            _check_scalar(self)
+
+    # --- derived ---------------------------------------------------------
+    @property
+    def is_sweep(self) -> bool:
+        """True when some sweepable field holds a list (a sweep axis)."""
+        return any(_is_axis(n, getattr(self, n)) for n in _SWEEPABLE)
+
+    def spec(self) -> GenomeSpec:
+        """The :class:`~gepjax.genome.GenomeSpec`: neural iff the function
+        set has neurons (D/T/Q), a Dt domain iff ``thresholds == 'evolved'``;
+        a fixed number is every neuron's threshold."""
+        return GenomeSpec(
+            head=self.head,
+            n_genes=self.genes,
+            functions=genome.function_set(self.function_set),
+            terminals=tuple(self.terminals),
+            neural=self.neural,
+            has_dt=self.neural and self.thresholds == "evolved",
+            weight_array_size=self.weight_array_size,
+            weight_range=tuple(self.weight_range),
+            combine=self.combine,
+            linker=self.linker,
+            weight_order=self.weight_order,
+            fixed_threshold=1.0 if self.thresholds == "evolved" else float(self.thresholds),
+        )
+
+    @property
+    def neural(self) -> bool:
+        """Whether the function set has neurons (GEP-NN: Dw and weights)."""
+        return self.function_set in _NEURAL_SETS
+
+    @property
+    def mutation_rate(self) -> float:
+        """The point-mutation rate as a number: ``'k/L'`` resolves with ``L``
+        the chromosome length, Dw and Dt included (2/74 for the paper's
+        GEP-NN, 2/34 for its moGEP)."""
+        m = self.mutation
+        if isinstance(m, tuple):
+            raise ConfigError("mutation", "is a sweep axis; ask an expanded variant")
+        if isinstance(m, str):
+            return float(_MUTATION_RE.match(m).group(1)) / self.spec().chromosome_len
+        return float(m)
+
+    def lengths(self):
+        """The static :class:`~gepjax.operators.TransposonLengths`."""
+        from gepjax.operators import TransposonLengths
+
+        return TransposonLengths(self.is_lengths, self.ris_lengths, self.domain_lengths)
+
+    def rates(self) -> dict[str, float]:
+        """Operator rates keyed like ``operators.OperatorRates``, in its
+        order, with ``mutation`` resolved to a number."""
+        out = {k: getattr(self, k) for k in RATE_FIELDS}
+        out["mutation"] = self.mutation_rate
+        return out
+
+    def eval_kwargs(self) -> dict[str, Any]:
+        """The neuron-output fields, keyed like ``functions.eval_params``
+        (activation, scaled, ramp_lambda, ramp_eps, scale_range)."""
+        return {k: getattr(self, k) for k in ("activation", "scaled", "ramp_lambda", "ramp_eps", "scale_range")}
+
+    @property
+    def problem(self):
+        """The registered problem of ``task`` (:class:`gepjax.task.Problem`)."""
+        return make_task(self.task)
+
+    # --- copies and text -------------------------------------------------
+    def replace(self, **kw) -> "Config":
+        """A copy with fields replaced, validated (raises :class:`ConfigError`)."""
+        for k in kw:
+            if k not in _BY_NAME and k != "variants":
+                raise _unknown(k)
+        return dataclasses.replace(self, **kw)
+
+    def expand(self) -> list["Variant"]:
+        """:func:`expand_variants` of this config."""
+        return _expand(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain TOML-able values (tuples as lists, ``None`` as ``'none'``);
+        variants as a list of tables."""
+        out = {n: _plain(getattr(self, n)) for n in _FIELD_NAMES}
+        if self.variants:
+            out["variants"] = [_plain(s) for s in self.variants]
+        return out
+
+    def to_toml(self, comments: bool = True) -> str:
+        """The config as flat TOML that :func:`load_config` reads back to an
+        equal Config; with ``comments`` every key carries its one-line doc."""
+        docs = field_docs()
+        d = self.to_dict()
+        lines = []
+        for n in _FIELD_NAMES:
+            if comments:
+                lines.append(f"# {docs[n]}")
+            lines.append(f"{n} = {_toml_value(d[n])}")
+        for table in d.get("variants", []):
+            lines += ["", "[[variants]]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        return "\n".join(lines) + "\n"
+
+
+_CONFIG_FIELDS = tuple(f for f in dataclasses.fields(Config) if f.name != "variants")
+_FIELD_NAMES = tuple(f.name for f in _CONFIG_FIELDS)
+_BY_NAME = {f.name: f for f in _CONFIG_FIELDS}
+_DEFAULTS = {f.name: f.default for f in _CONFIG_FIELDS}
+_NEURAL_SETS = tuple(s for s in FUNCTION_SETS if any(f.op == "neuron" for f in genome.function_set(s)))
+RATE_FIELDS = (
+    "mutation", "weight_mutation", "inversion", "is_transposition", "ris_transposition",
+    "gene_transposition", "dw_transposition", "one_point", "two_point", "gene_recombination",
+)
+
+# Fields that never have to agree inside one compiled program: labels only.
+_LABEL_FIELDS = ("name", "description")
+_SWEEPABLE = tuple(f.name for f in _CONFIG_FIELDS if f.metadata["sweepable"])
+# Everything else must agree inside one compiled program: it fixes array
+# shapes (head, genes, function set, terminals, population, runs, rooms,
+# seconds / dt = steps), is baked into the GenomeSpec (weight range, fixed
+# threshold, weight order, linker), or drives the host loop (generations,
+# chunk, checkpoint_every).  dt, wheel_distance and sensor_period could be
+# traced, but they are physical constants of a study, never swept in the
+# paper, and sensor_period shapes the rollout's scan, so they stay static.
+_STATIC = tuple(n for n in _FIELD_NAMES if n not in _SWEEPABLE and n not in _LABEL_FIELDS)
+# Variants of one sweep must agree on these: results are arrays indexed
+# (variant, room, run, generation).
+_SHARED = ("task", "rooms", "runs", "generations")
+_PAIR_FIELDS = ("weight_range", "scale_range", *sorted(_EXTRA_PAIR))
+_LIST_FIELDS = ("terminals", "rooms", "weight_range", "scale_range", "is_lengths", "ris_lengths", "domain_lengths",
+                *sorted(_EXTRA_LIST))
+
+
+def sweepable_fields() -> tuple[str, ...]:
+    """Fields that may hold a list (a sweep axis): those that change no array
+    shape and become traced parameters of one compiled program (issue 4
+    item 2): activation, scaling, ramp and scaling parameters, every operator
+    rate, selection, penalties, max_wheel_speed, seed."""
+    return _SWEEPABLE
+
+
+def static_fields() -> tuple[str, ...]:
+    """Fields that must be equal inside one compiled program (see
+    :func:`static_key`)."""
+    return _STATIC
+
+
+def field_docs() -> dict[str, str]:
+    """One line of documentation per field, with its allowed values."""
+    return {f.name: f"{f.metadata['doc']} [{getattr(f.metadata['check'], 'kind', '')}]" for f in _CONFIG_FIELDS}
+
+
+def _is_axis(name: str, value) -> bool:
+    """Whether a normalised value is a sweep axis (a tuple of values)."""
+    if name not in _SWEEPABLE or not isinstance(value, tuple):
+        return False
+    if name in _PAIR_FIELDS:  # a pair is one value; a list of pairs is an axis
+        return len(value) > 0 and isinstance(value[0], tuple)
+    return True
+
+
+def _normalise(name: str, value):
+    f = _BY_NAME[name]
+    check = f.metadata["check"]
+    if f.metadata["sweepable"] and isinstance(value, (list, tuple)):
+        is_axis = name not in _PAIR_FIELDS or (len(value) > 0 and isinstance(value[0], (list, tuple)))
+        if is_axis:
+            if len(value) == 0:
+                raise ConfigError(name, "an empty list is not a sweep axis; give at least one value")
+            items = tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
+            if len(set(items)) != len(items):
+                raise ConfigError(name, f"a sweep axis must not repeat a value, got {list(value)}")
+            return items[0] if len(items) == 1 else items
+    if not f.metadata["sweepable"] and isinstance(value, (list, tuple)) and name not in _LIST_FIELDS:
+        raise ConfigError(
+            name,
+            f"a list makes a sweep axis, but {name!r} changes array shapes or the compiled program "
+            f"(sweepable: {', '.join(_SWEEPABLE)}); use [[variants]] tables for it",
+        )
+    return check(name, value)
+
+
+def _unknown(key: str, where: str = "") -> ConfigError:
+    for problem in problems_with_fields():
+        renamed = getattr(problem, "renamed_fields", {})
+        if key in renamed:
+            return ConfigError(where + key, f"no longer a config key: {renamed[key]}")
+    hint = difflib.get_close_matches(key, _FIELD_NAMES, n=3)
+    extra = f"; did you mean {' or '.join(repr(h) for h in hint)}?" if hint else ""
+    return ConfigError(where + key, f"unknown config key{extra} (every key: gepjax.experiments.config.field_docs())")
+
+
+# --------------------------------------------------------------------------
+# Variants
+
+
+@dataclasses.dataclass(frozen=True)
+class VariantSpec:
+    """One ``[[variants]]`` table: a ``label`` and field overrides
+    (normalised, in field order)."""
+
+    label: str
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.overrides)
+
+
+def _variant_spec(i: int, table) -> VariantSpec:
+    if isinstance(table, VariantSpec):
+        table = {"label": table.label, **table.as_dict()}
+    where = f"variants[{i}]."
+    if not isinstance(table, Mapping):
+        raise ConfigError(f"variants[{i}]", f"must be a table with a label, got {table!r}")
+    label = table.get("label", _MISSING)
+    if not isinstance(label, str) or not label.strip():
+        raise ConfigError(where + "label", f"every [[variants]] table needs a non-empty string label, got {label!r}")
+    overrides = {}
+    for key, value in table.items():
+        if key == "label":
+            continue
+        if key == "variants":
+            raise ConfigError(where + key, "variants cannot be nested")
+        if key not in _BY_NAME:
+            raise _unknown(key, where)
+        try:
+            overrides[key] = _normalise(key, value)
+        except ConfigError as e:
+            raise ConfigError(where + e.key, _message(e)) from None
+    return VariantSpec(label.strip(), tuple((k, overrides[k]) for k in _FIELD_NAMES if k in overrides))
+
+
+def _message(e: ConfigError) -> str:
+    return str(e)[len(e.key) + 2:]
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    """One labelled, all-scalar configuration of a sweep."""
+
+    label: str
+    config: Config
+
+
+def _check_scalar(c: Config) -> None:
+    """Cross-field checks of one all-scalar config."""
+    if c.scaled and not c.neural:
+        raise ConfigError("scaled", f"scaling applies to neuron outputs; function_set {c.function_set!r} has no neurons")
+    if c.scaled and c.activation == "linear" and c.function_set != "mixed":
+        raise ConfigError(
+            "scaled",
+            "the linear activation has no range to min-max scale (section V-A, equation 9); "
+            "set scaled = false or another activation (inside function_set 'mixed' linear stays unscaled)",
+        )
+    if c.linker is not None and c.combine != "link":
+        raise ConfigError("linker", f"a linker is used only with combine = 'link', got combine = {c.combine!r}")
+    if c.elitism >= c.population:
+        raise ConfigError("elitism", f"must be smaller than population ({c.population}), got {c.elitism}")
+    try:
+        c.problem.check(c)
+    except ConfigError:
+        raise
+    except UserError as e:  # the problem names its own field: our key
+        raise ConfigError(e.field or "task", e.message) from None
+    try:
+        spec = c.spec()
+    except SpecError as e:  # GenomeSpec names its own fields: map them to ours
+        raise ConfigError(_SPEC_TO_KEY.get(e.field, e.field or "function_set"), e.message) from None
+    if isinstance(c.mutation, str) and c.mutation_rate > 1.0:
+        raise ConfigError("mutation", f"{c.mutation} = {c.mutation_rate:g} exceeds 1 (L = {spec.chromosome_len})")
+    want = c.problem.n_outputs
+    if spec.n_outputs != want:
+        raise ConfigError(
+            "genes" if c.combine == "multi" or c.genes == 1 else "combine",
+            f"task {c.task!r} needs {want} output(s) ({c.problem.outputs_doc}), "
+            f"got genes = {c.genes}, combine = {c.combine!r}: {spec.n_outputs} output(s)",
+        )
+
+
+# GenomeSpec's field names -> config keys (SpecError.field is data, not text).
+_SPEC_TO_KEY = {"n_genes": "genes", "functions": "function_set", "neural": "function_set", "has_dt": "thresholds",
+                "fixed_threshold": "thresholds"}
+
+
+def _relevant(name: str, c: Config) -> bool:
+    """Whether field ``name`` can change anything in the all-scalar config
+    ``c``.  A sweep axis over an irrelevant field (the activation of a moGEP
+    variant, the ramp's lambda of a logistic network) is not expanded there:
+    the field keeps its default and the duplicates collapse into one."""
+    if name == "activation":
+        return c.neural and c.function_set != "mixed"  # mixed fixes it per function
+    if name in ("scaled", "weight_mutation", "dw_transposition"):
+        return c.neural
+    if name in ("ramp_lambda", "ramp_eps"):
+        return c.neural and (c.function_set == "mixed" or c.activation == "ramp")
+    if name == "scale_range":
+        return c.neural and c.scaled
+    if name in ("gene_transposition", "gene_recombination"):
+        return c.genes > 1
+    task = _BY_NAME[name].metadata.get("task") if name in _BY_NAME else None
+    if task is not None:  # a field another problem declares
+        return task == c.task
+    return True
+
+
+def _fmt(v) -> str:
+    """A short, readable rendering of a value for labels."""
+    if v is None:
+        return "none"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return f"{v:g}" if float(f"{v:g}") == v else repr(v)
+    if isinstance(v, tuple):
+        return "[" + ",".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def _expand(c: Config) -> list[Variant]:
+    bases = []
+    for s in c.variants:
+        try:
+            bases.append((s.label, dataclasses.replace(c, variants=(), **s.as_dict())))
+        except ConfigError as e:
+            raise ConfigError(e.key, f"{_message(e)} (in variant {s.label!r})") from None
+    bases = bases or [(None, c)]
+    out: list[Variant] = []
+    for label, base in bases:
+        axes = [(n, getattr(base, n)) for n in _SWEEPABLE if _is_axis(n, getattr(base, n))]
+        seen = set()
+        for combo in itertools.product(*(values for _, values in axes)):
+            point = dict(zip((n for n, _ in axes), combo))
+            # Irrelevant axes fall back to their default (always valid there);
+            # relevance is judged on the unvalidated point.
+            view = types.SimpleNamespace(**{n: getattr(base, n) for n in _FIELD_NAMES})
+            vars(view).update(point)
+            view.neural = view.function_set in _NEURAL_SETS
+            shown = {k: v for k, v in point.items() if _relevant(k, view)}
+            hidden = {k: _DEFAULTS[k] for k in point if k not in shown}
+            try:
+                cfg = dataclasses.replace(base, **shown, **hidden) if point else base
+            except ConfigError as e:
+                where = f" in variant {label!r}" if label else ""
+                at = ",".join(f"{k}={_fmt(v)}" for k, v in point.items())
+                raise ConfigError(e.key, f"{_message(e)} (at sweep point {at}{where})") from None
+            if cfg in seen:
+                continue
+            seen.add(cfg)
+            parts = ",".join(f"{k}={_fmt(v)}" for k, v in shown.items())
+            if label is None:
+                name = parts or c.name
+            else:
+                name = f"{label}[{parts}]" if parts else label
+            out.append(Variant(name, cfg))
+    labels = [v.label for v in out]
+    dup = sorted({x for x in labels if labels.count(x) > 1})
+    if dup:
+        raise ConfigError("variants", f"expanded labels are not unique: {dup}")
+    for key in _SHARED:
+        values = {getattr(v.config, key) for v in out}
+        if len(values) > 1:
+            raise ConfigError(
+                key,
+                f"all variants of one sweep must share {key} (results are indexed variant, room, run, generation), "
+                f"got {sorted(map(str, values))}",
+            )
+    return out
+
+
+def _plain(v):
+    if v is None:
+        return "none"
+    if isinstance(v, VariantSpec):
+        return {"label": v.label, **{k: _plain(x) for k, x in v.overrides}}
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def _toml_value(v) -> str:
+    """A TOML literal for the value types configs hold (no TOML-writer
+    dependency; strings use JSON escapes, which TOML basic strings accept)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"no TOML literal for {v!r}")
+
+
+# --------------------------------------------------------------------------
+# Public functions
+
+
+def load_config(source: str | os.PathLike | Mapping[str, Any]) -> Config:
+    """Load and validate a config from a TOML file path or a mapping (e.g.
+    ``tomllib.loads(text)``).  A file without ``name`` is named after its
+    stem.  Unknown keys raise :class:`ConfigError` naming the key, with close
+    matches suggested."""
+    if isinstance(source, Mapping):
+        data = dict(source)
+    else:
+        path = os.fspath(source)
+        with open(path, "rb") as fh:
+            try:
+                data = tomllib.load(fh)
+            except tomllib.TOMLDecodeError as e:
+                raise ConfigError(os.path.basename(path), f"not valid TOML: {e}") from None
+        data.setdefault("name", os.path.splitext(os.path.basename(path))[0])
+    for key, value in data.items():
+        if key == "variants":
+            if not isinstance(value, list):
+                raise ConfigError("variants", "must be an array of tables: write [[variants]], not [variants]")
+            continue
+        if isinstance(value, dict):
+            raise ConfigError(key, "configs are flat: tables other than [[variants]] are not allowed")
+        if key not in _BY_NAME:
+            raise _unknown(key)
+    return Config(**data)
+
+
+def loads_config(text: str) -> Config:
+    """:func:`load_config` of TOML text."""
+    return load_config(tomllib.loads(text))
+
+
+def parse_value(text: str):
+    """An override value: a TOML literal (``50``, ``true``, ``['ramp',
+    'linear']``, ``[-1, 1]``), or else the bare string (``ramp``)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+def apply_overrides(cfg: Config, overrides: Iterable[str]) -> Config:
+    """Apply ``key=value`` strings (``--set`` on the command line) in order.
+
+    ``key`` is a field name (it sets the top level, which every variant
+    inherits unless the variant sets the key itself), ``variants`` (e.g.
+    ``variants=[]`` runs the base alone), or ``<label>.<key>`` to set a field
+    of one ``[[variants]]`` table.  Values are TOML literals; bare words are
+    strings."""
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(item, "an override must read key=value")
+        key, text = (s.strip() for s in item.split("=", 1))
+        value = parse_value(text)
+        labels = {s.label: i for i, s in enumerate(cfg.variants)}
+        if key in _BY_NAME or key == "variants":
+            shadowing = [s.label for s in cfg.variants if key in s.as_dict()]
+            if shadowing:
+                warnings.warn(
+                    f"override {key}={text} sets the base, but variants {shadowing} set {key} themselves "
+                    f"and keep their value; use <label>.{key}=... to change one of them",
+                    stacklevel=2,
+                )
+            cfg = cfg.replace(**{key: value})
+            continue
+        label, _, sub = key.rpartition(".")
+        if label in labels:
+            if sub not in _BY_NAME:
+                raise _unknown(sub, f"{label}.")
+            i = labels[label]
+            table = {"label": label, **cfg.variants[i].as_dict(), sub: value}
+            variants = list(cfg.variants)
+            variants[i] = table
+            cfg = cfg.replace(variants=tuple(variants))
+            continue
+        if label:
+            raise ConfigError(key, f"no variant labelled {label!r}; labels: {list(labels)}")
+        raise _unknown(key)
+    return cfg
+
+
+def expand_variants(cfg: Config) -> list[Variant]:
+    """Labelled all-scalar configs of a sweep, in order: the ``[[variants]]``
+    tables in file order (or the top level alone), each expanded over the
+    cartesian product of its list-valued fields (in field order, the last
+    axis fastest).
+
+    Labels: the variant's label (``gepnn-ramp``); with axes,
+    ``label[activation=ramp,scaled=true]``, or ``activation=ramp,scaled=true``
+    without variants; the config name when there is nothing to tell apart.
+    An axis that cannot matter to a point (the activation of moGEP, the ramp
+    parameters of a logistic network, scale_range when unscaled, penalties of
+    a toy task) is not expanded there: the field keeps its default and does
+    not appear in the label."""
+    return _expand(cfg)
+
+
+def static_key(cfg: Config) -> tuple:
+    """A hashable of the fields that must agree inside one compiled program
+    (:func:`static_fields`: everything but the sweepable fields and the
+    labels ``name``/``description``).  Variants with equal keys can run as
+    one vmapped program; moGEP (function_set iflte) and GEP-NN cannot."""
+    return tuple((n, getattr(cfg, n)) for n in _STATIC)
+
+
+def group_variants(variants: Sequence[Variant]) -> list[list[int]]:
+    """Indices of ``variants`` grouped by :func:`static_key`, groups in order
+    of first appearance (one group per compiled program)."""
+    groups: dict[tuple, list[int]] = {}
+    for i, v in enumerate(variants):
+        groups.setdefault(static_key(v.config), []).append(i)
+    return list(groups.values())
+
+
+__all__ = [
+    "Config", "ConfigError", "Variant", "VariantSpec", "SELECTIONS", "TASKS",
+    "load_config", "loads_config", "apply_overrides", "expand_variants", "static_key",
+    "static_fields", "sweepable_fields", "group_variants", "field_docs", "parse_value",
+]

@@ -1,0 +1,29 @@
+"""File names made from labels (variants, rooms): one rule for every writer."""
+
+from __future__ import annotations
+
+import hashlib
+import pathlib
+
+
+def safe_name(label: str) -> str:
+    """A file-name-safe form of a variant or room label.
+
+    Anything but letters, digits and ``-_.=,`` becomes ``_``.  A room given
+    as a map file path is named by its file name plus a short hash of the
+    whole path, so two maps of the same name in different folders never
+    share a file.
+
+    Examples:
+        >>> safe_name("gepnn-ramp")
+        'gepnn-ramp'
+        >>> safe_name("maps/small.txt")[:6]
+        'small_'
+    """
+    text = str(label)
+    is_path = "/" in text or "\\" in text
+    base = pathlib.PurePath(text.replace("\\", "/")).name if is_path else text
+    out = "".join(ch if ch.isalnum() or ch in "-_.=," else "_" for ch in base)
+    if is_path:
+        out = f"{out}_{hashlib.sha1(text.encode()).hexdigest()[:6]}"
+    return out or "_"

@@ -1,0 +1,421 @@
+"""The results of a sweep: labelled fitness histories, success (Table IV) and
+the best chromosomes, saved to and loaded from a results folder.
+
+A :class:`SweepResult` is plain numpy arrays indexed ``(variant, room, run,
+generation)``; it knows nothing of JAX, so reports and statistics read a
+results folder without compiling anything.  Generic over tasks: a toy task
+has one "room" (e.g. ``["xor"]``), its name kept for the axis.
+
+Results folder (every file written by :meth:`SweepResult.save`):
+
+- ``config.toml``: the resolved config (``Config.to_toml()``), verbatim.
+- ``history.csv``: columns ``variant, room, run, generation, best_fitness,
+  mean_fitness``, one row per (variant, room, run, generation), in that
+  nesting order; ``generation`` counts from 0 (the initial population).
+- ``summary.json``: ``variants``, ``rooms``, ``max_fitness`` (room ->
+  Table I maximum), ``runs``, ``generations`` and ``results``:
+  variant -> room -> ``success_rate`` (fraction), ``success_percent``,
+  ``successes``, ``final_best_mean``, ``final_best_std`` (sample std,
+  ``ddof=1``; ``null`` for one run), ``final_mean_mean``, ``first_success``
+  (list over runs, -1 = never).
+- ``success.md`` / ``success.csv``: Table IV's layout, rows rooms, columns
+  variants, % of runs that reached the room's maximum (one decimal).
+- ``best_chromosomes.json``: ``{"variants", "rooms", "runs": [{"variant",
+  "room", "run", "best_fitness", "karva", "expression"}, ...]}``;
+  ``best_chromosomes.md``: the same for reading.
+- ``run.json``: ``meta``, the facts of this particular run (wall and
+  compile times, date, machine, devices, processes, ``resumed_from``).
+
+Every file but ``run.json`` depends on the config alone, so two runs of the
+same command write byte-identical files (``run.json`` tells them apart).
+Each file is written atomically (a temporary name in the folder, then
+renamed), so a crash leaves the old file or the new one, never a torn one.
+A folder written before ``run.json`` existed keeps ``meta`` in
+``summary.json``; :meth:`SweepResult.load` reads both.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gepjax.experiments.safeio import atomic_write_text
+
+HISTORY_COLUMNS = ("variant", "room", "run", "generation", "best_fitness", "mean_fitness")
+# Table I: the maximum fitness of each room = its number of wall-adjacent cells.
+TABLE_I_MAX = {"env1": 72.0, "env2": 76.0}
+
+
+def success_from_history(best_fitness: np.ndarray, max_fitness: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """The success predicate of Table I on a history.
+
+    ``best_fitness``: ``(V, R, runs, G)`` best fitness of each generation;
+    ``max_fitness``: ``(R,)`` the rooms' maxima.  Returns ``success (V, R,
+    runs)`` bool (the run reached its room's maximum at some generation) and
+    ``first_success (V, R, runs)`` int (the first such generation, -1 if
+    never).  ``tol`` absorbs float32 sums."""
+    best = np.asarray(best_fitness, np.float64)
+    target = np.asarray(max_fitness, np.float64)[None, :, None, None] - tol
+    hit = best >= target  # NaN compares False: never a success
+    success = hit.any(axis=-1)
+    first = np.where(success, hit.argmax(axis=-1), -1)
+    return success, first.astype(np.int64)
+
+
+def _nested(value, shape, name) -> list:
+    """A [V][R][run] nested list of str (empty strings when ``None``)."""
+    V, R, N = shape
+    if value is None:
+        return [[["" for _ in range(N)] for _ in range(R)] for _ in range(V)]
+    arr = np.asarray(value, dtype=object)
+    if arr.shape != (V, R, N):
+        raise ValueError(f"{name} must be nested [variant][room][run] of shape {(V, R, N)}, got {arr.shape}")
+    return [[[str(arr[v, r, n]) for n in range(N)] for r in range(R)] for v in range(V)]
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """Labelled results of a sweep (section V: Table IV, Figures 5-8).
+
+    Arrays: ``best_fitness`` and ``mean_fitness`` float64 ``(V, R, runs,
+    G)``: the best and the mean population fitness of each generation (with
+    elitism the best is monotone); ``max_fitness`` ``(R,)`` the rooms'
+    maxima (Table I: 72 and 76); ``success`` bool and ``first_success`` int
+    ``(V, R, runs)`` (see :func:`success_from_history`).  ``best_karva`` and
+    ``best_expression``: nested lists ``[V][R][run]`` of str, the best
+    chromosome of each run in Karva notation (genes joined by ``" | "``) and
+    as a readable network.  ``config_toml``: the resolved config; ``meta``:
+    JSON-able facts of the run (wall time, machine, ...), saved to
+    ``run.json``.
+
+    Build it with :meth:`from_history` (success computed) or directly."""
+
+    variants: list[str]
+    rooms: list[str]
+    best_fitness: np.ndarray
+    mean_fitness: np.ndarray
+    max_fitness: np.ndarray
+    success: np.ndarray
+    first_success: np.ndarray
+    best_karva: list
+    best_expression: list
+    config_toml: str = ""
+    meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        self.variants = [str(v) for v in self.variants]
+        self.rooms = [str(r) for r in self.rooms]
+        if len(set(self.variants)) != len(self.variants):
+            raise ValueError(f"variant labels must be unique, got {self.variants}")
+        if len(set(self.rooms)) != len(self.rooms):
+            raise ValueError(f"room names must be unique, got {self.rooms}")
+        self.best_fitness = np.asarray(self.best_fitness, np.float64)
+        self.mean_fitness = np.asarray(self.mean_fitness, np.float64)
+        self.max_fitness = np.asarray(self.max_fitness, np.float64).reshape(-1)
+        V, R = len(self.variants), len(self.rooms)
+        if self.best_fitness.ndim != 4 or self.best_fitness.shape[:2] != (V, R):
+            raise ValueError(f"best_fitness must be (V={V}, R={R}, runs, G), got {self.best_fitness.shape}")
+        if self.mean_fitness.shape != self.best_fitness.shape:
+            raise ValueError(f"mean_fitness must match best_fitness {self.best_fitness.shape}, got {self.mean_fitness.shape}")
+        if self.max_fitness.shape != (R,):
+            raise ValueError(f"max_fitness must be (R={R},), got {self.max_fitness.shape}")
+        shape3 = self.best_fitness.shape[:3]
+        self.success = np.asarray(self.success, bool)
+        self.first_success = np.asarray(self.first_success, np.int64)
+        for name in ("success", "first_success"):
+            if getattr(self, name).shape != shape3:
+                raise ValueError(f"{name} must be (V, R, runs) = {shape3}, got {getattr(self, name).shape}")
+        self.best_karva = _nested(self.best_karva, shape3, "best_karva")
+        self.best_expression = _nested(self.best_expression, shape3, "best_expression")
+        self.meta = dict(self.meta or {})
+
+    @classmethod
+    def from_history(
+        cls,
+        variants: Sequence[str],
+        rooms: Sequence[str],
+        best_fitness,
+        mean_fitness,
+        max_fitness,
+        *,
+        best_karva=None,
+        best_expression=None,
+        config_toml: str = "",
+        meta: dict | None = None,
+    ) -> "SweepResult":
+        """A result with ``success`` and ``first_success`` computed from the
+        history (a run succeeds when it reaches its room's maximum)."""
+        success, first = success_from_history(best_fitness, max_fitness)
+        return cls(list(variants), list(rooms), best_fitness, mean_fitness, max_fitness, success, first,
+                   best_karva, best_expression, config_toml, dict(meta or {}))
+
+    # --- shape -------------------------------------------------------------
+    @property
+    def n_runs(self) -> int:
+        return self.best_fitness.shape[2]
+
+    @property
+    def n_generations(self) -> int:
+        return self.best_fitness.shape[3]
+
+    # --- derived tables ------------------------------------------------------
+    def success_rates(self) -> np.ndarray:
+        """``(V, R)`` fraction of runs that succeeded (Table IV / 100)."""
+        return self.success.mean(axis=2)
+
+    def final_best(self) -> np.ndarray:
+        """``(V, R, runs)`` best fitness of the last generation (with elitism,
+        the best of the run)."""
+        return self.best_fitness[..., -1]
+
+    def success_table(self, fmt: str = "md") -> str:
+        """Table IV's layout: rows rooms, columns variants, % success.
+        ``fmt``: ``"md"`` (Markdown) or ``"csv"``."""
+        pct = 100.0 * self.success_rates()  # (V, R)
+        if fmt == "csv":
+            buf = io.StringIO()
+            w = csv.writer(buf, lineterminator="\n")
+            w.writerow(["room", *self.variants])
+            for r, room in enumerate(self.rooms):
+                w.writerow([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))])
+            return buf.getvalue()
+        if fmt != "md":
+            raise ValueError(f"fmt must be 'md' or 'csv', got {fmt!r}")
+        head = "| room | " + " | ".join(_md(v) for v in self.variants) + " |"
+        rule = "|---|" + "---:|" * len(self.variants)
+        rows = [
+            f"| {_md(room)} | " + " | ".join(f"{pct[v, r]:.1f}" for v in range(len(self.variants))) + " |"
+            for r, room in enumerate(self.rooms)
+        ]
+        note = f"\n% of {self.n_runs} runs reaching the room's maximum fitness ({', '.join(f'{r}: {m:g}' for r, m in zip(self.rooms, self.max_fitness))}).\n"
+        return "\n".join([head, rule, *rows]) + "\n" + note
+
+    def summary(self) -> dict[str, Any]:
+        """The content of ``summary.json``."""
+        fb = self.final_best()
+        fm = self.mean_fitness[..., -1]
+        results: dict[str, Any] = {}
+        for v, var in enumerate(self.variants):
+            results[var] = {}
+            for r, room in enumerate(self.rooms):
+                x = fb[v, r]
+                results[var][room] = {
+                    "success_rate": float(self.success[v, r].mean()),
+                    "success_percent": round(100.0 * float(self.success[v, r].mean()), 6),
+                    "successes": int(self.success[v, r].sum()),
+                    "runs": self.n_runs,
+                    "final_best_mean": _finite_or_none(float(np.mean(x))),
+                    "final_best_std": _finite_or_none(float(np.std(x, ddof=1))) if x.size > 1 else None,
+                    "final_mean_mean": _finite_or_none(float(np.mean(fm[v, r]))),
+                    "first_success": [int(g) for g in self.first_success[v, r]],
+                }
+        return {
+            "variants": self.variants,
+            "rooms": self.rooms,
+            "max_fitness": {room: float(m) for room, m in zip(self.rooms, self.max_fitness)},
+            "runs": self.n_runs,
+            "generations": self.n_generations,
+            "results": results,
+        }
+
+    # --- combining ----------------------------------------------------------
+    @classmethod
+    def concat(cls, parts: Sequence["SweepResult"], order: Sequence[str] | None = None) -> "SweepResult":
+        """Join results along the variant axis (e.g. one per compiled
+        program), optionally reordered to ``order`` (the config's variant
+        order).  Parts must share rooms, maxima, runs and generations; the
+        first part's ``config_toml`` and merged ``meta`` are kept."""
+        if not parts:
+            raise ValueError("concat needs at least one SweepResult")
+        first = parts[0]
+        for p in parts[1:]:
+            if p.rooms != first.rooms or not np.array_equal(p.max_fitness, first.max_fitness):
+                raise ValueError(f"parts must share rooms and max_fitness: {p.rooms} vs {first.rooms}")
+            if p.best_fitness.shape[2:] != first.best_fitness.shape[2:]:
+                raise ValueError(f"parts must share (runs, G): {p.best_fitness.shape[2:]} vs {first.best_fitness.shape[2:]}")
+        variants = [v for p in parts for v in p.variants]
+        index = list(range(len(variants))) if order is None else [variants.index(v) for v in order]
+        if order is not None and sorted(index) != list(range(len(variants))):
+            raise ValueError(f"order must be a permutation of {variants}, got {list(order)}")
+        def cat(name):
+            return np.concatenate([getattr(p, name) for p in parts])[index]
+
+        def nested(name):
+            joined = [x for p in parts for x in getattr(p, name)]
+            return [joined[i] for i in index]
+
+        meta: dict[str, Any] = {}
+        for p in parts:
+            meta.update(p.meta)
+        return cls(
+            [variants[i] for i in index], list(first.rooms), cat("best_fitness"), cat("mean_fitness"),
+            first.max_fitness, cat("success"), cat("first_success"), nested("best_karva"), nested("best_expression"),
+            first.config_toml, meta,
+        )
+
+    # --- files --------------------------------------------------------------
+    def save(self, directory: str | os.PathLike) -> list[Path]:
+        """Write the results folder (see the module docstring), every file
+        atomically.
+
+        Args:
+            directory: the folder (created if missing).
+
+        Returns:
+            The paths written.
+        """
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        written = []
+
+        def put(name: str, text: str):
+            written.append(atomic_write_text(d / name, text))
+
+        put("config.toml", self.config_toml)
+        put("history.csv", self.history_csv())
+        put("summary.json", json.dumps(self.summary(), indent=2, allow_nan=False) + "\n")
+        put("success.md", self.success_table("md"))
+        put("success.csv", self.success_table("csv"))
+        records = self._chromosome_records()
+        put("best_chromosomes.json", json.dumps({"variants": self.variants, "rooms": self.rooms, "runs": records}, indent=2, allow_nan=False) + "\n")
+        put("best_chromosomes.md", self._chromosomes_md(records))
+        put("run.json", json.dumps(_jsonable(self.meta), indent=2, allow_nan=False) + "\n")
+        return written
+
+    def history_csv(self) -> str:
+        """``history.csv`` as text (floats written with ``repr``: exact)."""
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(HISTORY_COLUMNS)
+        V, R, N, G = self.best_fitness.shape
+        b = self.best_fitness.tolist()
+        m = self.mean_fitness.tolist()
+        for v in range(V):
+            for r in range(R):
+                for n in range(N):
+                    for g in range(G):
+                        w.writerow((self.variants[v], self.rooms[r], n, g, repr(b[v][r][n][g]), repr(m[v][r][n][g])))
+        return buf.getvalue()
+
+    def _chromosome_records(self) -> list[dict]:
+        run_best = np.max(np.where(np.isnan(self.best_fitness), -np.inf, self.best_fitness), axis=-1)
+        out = []
+        for v, var in enumerate(self.variants):
+            for r, room in enumerate(self.rooms):
+                for n in range(self.n_runs):
+                    out.append({
+                        "variant": var,
+                        "room": room,
+                        "run": n,
+                        "best_fitness": _finite_or_none(float(run_best[v, r, n])),
+                        "karva": self.best_karva[v][r][n],
+                        "expression": self.best_expression[v][r][n],
+                    })
+        return out
+
+    def _chromosomes_md(self, records: list[dict]) -> str:
+        lines = ["# Best chromosome of every run", "",
+                 "Karva notation (genes joined by ` | `) and the decoded network; "
+                 "gene 1 drives the left wheel, gene 2 the right (wallfollow).", ""]
+        key = None
+        for rec in records:
+            if (rec["variant"], rec["room"]) != key:
+                key = (rec["variant"], rec["room"])
+                lines += [f"## {rec['variant']} / {rec['room']}", ""]
+            fit = "n/a" if rec["best_fitness"] is None else f"{rec['best_fitness']:g}"
+            lines.append(f"- run {rec['run']}: best fitness {fit}")
+            if rec["karva"]:
+                lines.append(f"  - Karva: `{rec['karva']}`")
+            if rec["expression"]:
+                lines.append("  - network:")
+                lines.append("")
+                lines += ["    " + s for s in rec["expression"].splitlines()]
+                lines.append("")
+        return "\n".join(lines).rstrip() + "\n"
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike) -> "SweepResult":
+        """Read a results folder written by :meth:`save` (``meta`` from
+        ``run.json``, or from ``summary.json`` in a folder older than it).
+
+        Args:
+            directory: the results folder.
+
+        Returns:
+            The :class:`SweepResult`.
+        """
+        d = Path(directory)
+        summary = json.loads((d / "summary.json").read_text(encoding="utf-8"))
+        variants, rooms = summary["variants"], summary["rooms"]
+        N, G = int(summary["runs"]), int(summary["generations"])
+        V, R = len(variants), len(rooms)
+        vi = {v: i for i, v in enumerate(variants)}
+        ri = {r: i for i, r in enumerate(rooms)}
+        best = np.full((V, R, N, G), np.nan)
+        mean = np.full((V, R, N, G), np.nan)
+        with open(d / "history.csv", newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = tuple(next(reader))
+            if header != HISTORY_COLUMNS:
+                raise ValueError(f"{d / 'history.csv'}: columns must be {HISTORY_COLUMNS}, got {header}")
+            for row in reader:
+                idx = (vi[row[0]], ri[row[1]], int(row[2]), int(row[3]))
+                best[idx] = float(row[4])
+                mean[idx] = float(row[5])
+        first = np.array([[summary["results"][v][r]["first_success"] for r in rooms] for v in variants], np.int64).reshape(V, R, N)
+        karva = expression = None
+        chrom = d / "best_chromosomes.json"
+        if chrom.exists():
+            karva = [[["" for _ in range(N)] for _ in range(R)] for _ in range(V)]
+            expression = [[["" for _ in range(N)] for _ in range(R)] for _ in range(V)]
+            for rec in json.loads(chrom.read_text(encoding="utf-8"))["runs"]:
+                v, r, n = vi[rec["variant"]], ri[rec["room"]], int(rec["run"])
+                karva[v][r][n] = rec["karva"]
+                expression[v][r][n] = rec["expression"]
+        config = d / "config.toml"
+        run = d / "run.json"
+        meta = json.loads(run.read_text(encoding="utf-8")) if run.exists() else summary.get("meta", {})
+        return cls(
+            variants, rooms, best, mean, [summary["max_fitness"][r] for r in rooms],
+            first >= 0, first, karva, expression,
+            config.read_text(encoding="utf-8") if config.exists() else "",
+            meta,
+        )
+
+
+def _md(text: str) -> str:
+    return str(text).replace("|", "\\|")
+
+
+def _jsonable(o):
+    """``meta`` as strict JSON: numpy values as Python ones, non-finite
+    floats as ``null``, paths and other objects as strings."""
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, np.generic):
+        o = o.item()
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if o is None or isinstance(o, (bool, int, str)):
+        return o
+    return str(o)
+
+
+__all__ = ["SweepResult", "success_from_history", "HISTORY_COLUMNS", "TABLE_I_MAX"]

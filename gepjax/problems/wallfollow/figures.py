@@ -1,0 +1,78 @@
+"""Pictures of evolved controllers: the best robot of each variant driving
+in each room, drawn by ``sims.wallfollow.render``.
+
+Reads a results folder (``config.toml`` and the ``best_<variant>.npz``
+arrays written by :func:`gepjax.experiments.sweep.save`), replays the best run's best
+chromosome in the simulator and writes ``trajectory_<variant>_<room>.png``.
+"""
+
+from __future__ import annotations
+
+import functools
+import pathlib
+
+import jax
+import numpy as np
+
+from gepjax.program import decode
+
+from . import task as _task
+from gepjax.genome import Population
+from gepjax.experiments.names import safe_name
+
+
+def eval_params_of(cfg):
+    """The traced neuron-output parameters of a scalar config."""
+    from gepjax.experiments.build import eval_params_of as _ep
+
+    return _ep(cfg)
+
+
+def best_rollout(cfg, genes, weights, room_index: int):
+    """Replay one chromosome (``genes (G, L)``, ``weights (G, A)``) of a
+    scalar wallfollow config in room ``room_index``; returns the
+    ``RolloutResult`` with its trajectory."""
+    spec = cfg.spec()
+    tp = _task.instances(cfg)[room_index].params
+    ep = eval_params_of(cfg)
+    prog = decode(spec, Population(np.asarray(genes), np.asarray(weights)), ep)
+    return _replay(spec, _task.n_steps(cfg))(prog, tp.room, tp.sim)
+
+
+@functools.lru_cache(maxsize=None)
+def _replay(spec, n_steps: int):
+    """One compiled replay per genome layout: rooms and simulator parameters
+    are traced, so every variant and room of a sweep shares it."""
+    from sims.wallfollow import rollout
+
+    controller = _task.controller_for(spec)
+    return jax.jit(lambda prog, room, sim: rollout(controller, prog, room, sim, n_steps, trajectory=True))
+
+
+def trajectory_figures(result, directory) -> list[pathlib.Path]:
+    """For every variant and room, the trajectory of the run with the best
+    final fitness.  Returns the PNG paths (nothing for toy tasks)."""
+    from sims.wallfollow import load_room
+    from sims.wallfollow.render import save_room_figure
+
+    from gepjax.experiments.config import expand_variants, load_config
+
+    d = pathlib.Path(directory)
+    cfg = load_config(d / "config.toml")
+    variants = {v.label: v.config for v in expand_variants(cfg)}
+    final = np.asarray(result.best_fitness)[..., -1]  # (V, R, runs)
+    written = []
+    for vi, label in enumerate(result.variants):
+        f = d / f"best_{safe_name(label)}.npz"
+        if label not in variants or not f.exists():
+            continue
+        arrs = np.load(f)
+        for ri, room in enumerate(result.rooms):
+            k = int(np.argmax(final[vi, ri]))
+            res = best_rollout(variants[label], arrs["genes"][ri, k], arrs["weights"][ri, k], ri)
+            title = (f"{label} in {room}, run {k}: fitness {float(res.fitness):.0f}, "
+                     f"covered {int(res.covered)}, collisions {int(res.collisions)}")
+            p = d / f"trajectory_{safe_name(label)}_{safe_name(room)}.png"
+            save_room_figure(load_room(room), p, trajectory=np.asarray(res.trajectory), title=title)
+            written.append(p)
+    return written

@@ -1,0 +1,416 @@
+"""Decoding (Karva, breadth-first) and evaluation of fixed-shape GEP and GEP-NN
+chromosomes: paper section II (translation, open reading frames), section III
+(equation 2, weights and thresholds from Dw/Dt) and DESIGN.md sections 2-3.
+
+Abbreviations: ``h`` head length, ``n`` largest arity, ``E = h + t`` the
+K-expression length (head + tail), ``T`` number of terminals, ``G`` genes,
+``P`` programs (population or robots), ``ORF`` open reading frame, ``Dw``/``Dt``
+weight/threshold domains.
+
+Two stages, because they run at very different rates:
+
+``decode`` (once per individual per generation) turns one integer chromosome
+into a :class:`Program`; everything that depends only on the genome is
+precomputed there.  The first child of ORF node ``i`` is at ``1 + sum(arity[j]
+for j < i)`` (a prefix sum, DESIGN.md section 2), levels are the fixed points
+of the same prefix sum, and Dw/Dt are consumed by ranks computed from pairwise
+comparisons, so no Python object is built per tree and a whole population
+decodes in one vmapped call.
+
+``apply`` (once per input vector: every simulator step of every robot) is the
+hot path.  Only head positions can hold functions and children always follow
+their parent, so the head nodes are evaluated in reverse position order by a
+static unroll over ``h``: node ``i`` only reads nodes ``j > i``.  A neuron
+(equation 2) computes
+
+    s_i = sum_t A[i, t] x_t + sum_{j > i} B[i, j] v_j - theta_i,   v_i = f_i(s_i)
+
+with ``A`` (h, T) the weights of the node's terminal children summed per
+terminal and ``B`` (h, h) strictly upper-triangular weights on its function
+children; min-max scaling (equation 9) of a child, ``gain*f + offset``, is
+folded into its parent's ``B`` and ``theta``, so only the root pays for it.
+Non-neuron nodes (arithmetic, IFLTE) read child slot ``k`` by a small index
+``child_idx`` in ``[0, T+h)`` (terminal ``t`` or head node ``T+j``) with a
+compare-and-select chain, compute every op of the spec's function set
+(static: ops outside the set cost nothing) and select the node's op.  A
+terminal root is node 0 reading its terminal through the identity (a linear
+neuron with unit weight, or the ``pass`` op), so a gene's value is always
+``v_0``.  Everything outside the ORF has zero weights.
+
+Layout, measured on XLA:CPU (``python -m benchmarks.bench_eval``): the evaluation
+tables live in ``Program.kernel`` as one 0-d array per entry, so that a
+vmapped population stores each entry as one contiguous ``(P,)`` array.
+XLA:CPU vectorises elementwise code along the contiguous minor axis only;
+with the tables as ``(P, G, h, T)`` arrays the same computation ran 3x slower
+for neurons.  ``apply`` also ties the kernel to ``x`` in an
+``optimization_barrier``: otherwise XLA hoists every per-program comparison
+(``child_idx == t``, ``activation == c``) out of a rollout loop into hundreds
+of loop-carried mask arrays, and the step becomes memory-bound (10x slower
+for IFLTE).  Consumers should take the per-gene outputs as columns
+(``out[..., g]``); carrying a ``(P, G)`` array through further elementwise
+work makes XLA:CPU loop over the size-``G`` minor axis without vectorising.
+
+Non-finite values: inputs and node values saturate at
+``functions.SATURATION`` (2**100), so unused zero weights never multiply an
+``inf`` and protected arithmetic on finite inputs never makes NaN.  A NaN
+input makes every output of that program NaN (the dense weighted sums touch
+every input); the robot's readings are always finite.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from gepjax import activations as fn
+from gepjax.genome import ACTIVATION_ID, GenomeSpec, Population, SpecError
+
+
+class Kernel(NamedTuple):
+    """The evaluation tables of one program, each entry a 0-d array (see the
+    module docstring for why).  Flat tuples in row-major order of the index
+    named after each field; only the fields of the spec's kind are filled.
+
+    Neuron sets: ``term_w`` [g, i, t] (G*h*T) f32 weight of terminal ``t``
+    into head node ``i``; ``head_w`` [g, i, j>i] (G*h*(h-1)/2) f32 weight of
+    head node ``j`` into ``i`` with the child's scaling gain folded in;
+    ``theta`` [g, i] f32 threshold with the children's scaling offsets
+    folded in; ``activation`` [g, i] int32; ``out_gain``, ``out_offset`` [g]
+    f32 the root's scaling.  Other sets: ``child_idx`` [g, i, k] (G*h*n)
+    int32 in ``[0, T+h)``; ``node_op`` [g, i] int32 index into
+    :func:`node_ops`.  ``ramp_lambda``, ``ramp_eps``: equation (5).
+    """
+
+    term_w: tuple = ()
+    head_w: tuple = ()
+    theta: tuple = ()
+    activation: tuple = ()
+    out_gain: tuple = ()
+    out_offset: tuple = ()
+    child_idx: tuple = ()
+    node_op: tuple = ()
+    ramp_lambda: jax.Array | float = 2.0
+    ramp_eps: jax.Array | float = 1.5
+
+
+class Program(NamedTuple):
+    """One decoded chromosome; a population of programs is the same pytree
+    with a leading ``P`` axis on every leaf (``jax.vmap(decode)``).
+
+    Structure and resolved parameters, one row per gene (for introspection,
+    printing and tests; :func:`apply` reads only ``kernel``):
+
+    - ``symbols`` (G, E) int32 head+tail symbols; ``in_orf`` (G, E) bool;
+      ``orf_len`` (G,) int32; ``depth`` (G, E) int32 level of each ORF
+      position (root 0, -1 outside); ``first_child`` (G, E) int32 position of
+      each ORF function's first child (-1 otherwise).
+    - per head position ``i`` and child slot ``k``: ``child_pos`` (G, h, n)
+      int32 position of the child (-1: no such child); ``child_idx`` (G, h, n)
+      int32 the child as terminal ``t`` or head node ``T+j``; ``node_op``
+      (G, h) int32 index into :func:`node_ops`.
+    - GEP-NN: ``child_widx`` (G, h, n) int32 weight-array index of each edge
+      (-1: none); ``child_w`` (G, h, n) f32 its weight; ``theta_idx`` (G, h)
+      int32 Dt index (-1: fixed threshold or not a neuron); ``theta`` (G, h)
+      f32; ``activation`` (G, h) int32; ``scaled`` (G, h) bool; ``gain``,
+      ``offset`` (G, h) f32 equation (9) as ``gain * f + offset``.
+    - ``kernel``: :class:`Kernel`, what :func:`apply` evaluates.
+    """
+
+    symbols: jax.Array
+    in_orf: jax.Array
+    orf_len: jax.Array
+    depth: jax.Array
+    first_child: jax.Array
+    child_pos: jax.Array
+    child_idx: jax.Array
+    node_op: jax.Array
+    child_widx: jax.Array
+    child_w: jax.Array
+    theta_idx: jax.Array
+    theta: jax.Array
+    activation: jax.Array
+    scaled: jax.Array
+    gain: jax.Array
+    offset: jax.Array
+    kernel: Kernel
+
+
+def _is_neural_set(spec: GenomeSpec) -> bool:
+    kinds = {f.op == "neuron" for f in spec.functions}
+    if len(kinds) > 1:
+        raise SpecError("functions", "a set mixing neurons with plain GEP functions is not supported "
+            f"(got {[f.name for f in spec.functions]})"
+        )
+    return kinds == {True}
+
+
+def node_ops(spec: GenomeSpec) -> tuple[str, ...]:
+    """The ops a head node can perform, in the order ``node_op`` indexes
+    them: the distinct ops of the function set, then ``pass`` (the identity on
+    child 0, which a terminal root uses)."""
+    ops = []
+    for f in spec.functions:
+        if f.op not in ops:
+            ops.append(f.op)
+    return tuple(ops) + ("pass",)
+
+
+def activation_candidates(spec: GenomeSpec) -> tuple[int, ...]:
+    """Activation ids a node of this spec can have (static): all of them when
+    some neuron takes the run's traced activation, else the fixed ones plus
+    linear (a terminal root's identity)."""
+    fixed = {ACTIVATION_ID[f.activation] for f in spec.functions if f.activation is not None}
+    if any(f.activation is None for f in spec.functions) or not fixed:
+        return tuple(range(len(ACTIVATION_ID)))
+    return tuple(sorted(fixed | {fn.LINEAR}))
+
+
+def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
+    """Per-gene decode (vmapped over the genes by :func:`decode`)."""
+    h, n, E = spec.head, spec.max_arity, spec.expr_len
+    F, T = spec.n_functions, spec.n_terminals
+    neural = _is_neural_set(spec)
+    pos = jnp.arange(E)
+
+    sym = gene[:E]
+    # Only head positions may hold functions (a valid genome never has one in
+    # the tail; reading it as a terminal keeps every child inside the gene).
+    is_fun = (sym < F) & (pos < h)
+    fsym = jnp.clip(sym, 0, F - 1)
+    arity_tab = jnp.array([f.arity for f in spec.functions], jnp.int32)
+    ar = jnp.where(is_fun, arity_tab[fsym], 0)
+
+    # Karva: the first child of node i is at 1 + sum of arities before i.
+    first_child = 1 + jnp.cumsum(ar) - ar
+    # Position p is read iff an earlier node allocated it (p < first child of
+    # p); the ORF is the prefix where that holds.
+    in_orf = jnp.cumprod((pos < first_child).astype(jnp.int32)).astype(bool)
+    orf_len = jnp.sum(in_orf).astype(jnp.int32)
+
+    # Levels: level k spans [b_k, b_{k+1}) with b_1 = 1 and b_{k+1} the
+    # first-child index of position b_k (the first position level k+1 reads).
+    fc_ext = jnp.concatenate([first_child, (1 + jnp.sum(ar))[None]])
+    bounds = [jnp.int32(1)]
+    for _ in range(h - 1):
+        bounds.append(fc_ext[jnp.minimum(bounds[-1], E)])
+    depth = sum((pos >= b).astype(jnp.int32) for b in bounds)
+    depth = jnp.where(in_orf, depth, -1)
+
+    # Child slot k of head node i is position first_child[i] + k.
+    hpos = jnp.arange(h)
+    node_fun = is_fun[:h] & in_orf[:h]
+    k = jnp.arange(n)
+    valid = node_fun[:, None] & (k[None, :] < ar[:h, None])  # (h, n)
+    cpos = jnp.clip(first_child[:h, None] + k[None, :], 0, E - 1)
+    c_fun = is_fun[cpos]
+    child_idx = jnp.where(c_fun, T + cpos, sym[cpos] - F)
+    # A terminal root is node 0 reading its own terminal (identity).
+    root_term = ~is_fun[0]
+    child_idx = child_idx.at[0, 0].set(jnp.where(root_term, sym[0] - F, child_idx[0, 0]))
+    child_idx = jnp.where(valid | ((hpos == 0)[:, None] & (k == 0)[None, :] & root_term), child_idx, 0)
+    child_pos = jnp.where(valid, cpos, -1)
+
+    ops = node_ops(spec)
+    op_of_fun = jnp.array([ops.index(f.op) for f in spec.functions], jnp.int32)
+    node_op = jnp.where(node_fun, op_of_fun[fsym[:h]], len(ops) - 1).astype(jnp.int32)
+
+    out = dict(symbols=sym.astype(jnp.int32), in_orf=in_orf, orf_len=orf_len, depth=depth.astype(jnp.int32),
+               first_child=jnp.where(in_orf & is_fun, first_child, -1).astype(jnp.int32),
+               child_pos=child_pos.astype(jnp.int32), child_idx=child_idx.astype(jnp.int32), node_op=node_op)
+    if not neural:
+        out.update(child_widx=jnp.full((h, n), -1, jnp.int32), child_w=jnp.zeros((h, n), jnp.float32),
+                   theta_idx=jnp.full((h,), -1, jnp.int32), theta=jnp.zeros((h,), jnp.float32),
+                   activation=jnp.full((h,), fn.LINEAR, jnp.int32), scaled=jnp.zeros((h,), bool),
+                   gain=jnp.ones((h,), jnp.float32), offset=jnp.zeros((h,), jnp.float32))
+        return out
+
+    # Weights and thresholds (DESIGN.md section 2).  before[j, i]: neuron j
+    # takes its Dw entries (and its Dt entry) before neuron i does.
+    d = depth[:h]
+    if spec.weight_order == "deepest_first":
+        # Ferreira's order: deepest level first, left to right in a level.
+        before = (d[:, None] > d[None, :]) | ((d[:, None] == d[None, :]) & (hpos[:, None] < hpos[None, :]))
+    else:
+        before = hpos[:, None] < hpos[None, :]
+    before = before & node_fun[:, None]
+    w_base = jnp.sum(jnp.where(before, ar[:h, None], 0), axis=0)  # first Dw entry of node i
+    t_rank = jnp.sum(before.astype(jnp.int32), axis=0)  # its Dt entry
+    slot = jnp.clip(w_base[:, None] + k[None, :], 0, spec.dw_len - 1)
+    child_widx = jnp.where(valid, gene[spec.dw_start + slot], -1)
+    child_w = jnp.where(valid, warr[jnp.clip(child_widx, 0, spec.array_size - 1)], 0.0)
+    if spec.has_dt:
+        theta_idx = jnp.where(node_fun, gene[spec.dt_start + jnp.clip(t_rank, 0, h - 1)], -1)
+        theta = jnp.where(node_fun, warr[jnp.clip(theta_idx, 0, spec.array_size - 1)], 0.0)
+    else:
+        theta_idx = jnp.full((h,), -1, jnp.int32)
+        theta = jnp.where(node_fun, jnp.float32(spec.fixed_threshold), 0.0)
+
+    fixed = jnp.array([-1 if f.activation is None else ACTIVATION_ID[f.activation] for f in spec.functions],
+                      jnp.int32)[fsym[:h]]
+    act = jnp.where(fixed < 0, params.activation, fixed)
+    act = jnp.where(node_fun, act, fn.LINEAR).astype(jnp.int32)
+    scaled = jnp.logical_and(params.scaled, act != fn.LINEAR) & node_fun
+    gain, offset = fn.scale_coefficients(act, scaled, params)
+    out.update(child_widx=child_widx.astype(jnp.int32), child_w=child_w.astype(jnp.float32),
+               theta_idx=theta_idx.astype(jnp.int32), theta=theta.astype(jnp.float32), activation=act,
+               scaled=scaled, gain=gain, offset=offset)
+
+    # Dense tables: A (h, T) by terminal, B (h, h) by head node, the child's
+    # scaling folded into B and theta.
+    onehot_t = (valid & ~c_fun)[..., None] & (child_idx[..., None] == jnp.arange(T))
+    onehot_h = (valid & c_fun)[..., None] & (cpos[..., None] == hpos)
+    A = jnp.einsum("ik,ikt->it", child_w, onehot_t.astype(jnp.float32))
+    A = A.at[0].add(jnp.where(root_term, (sym[0] - F) == jnp.arange(T), False).astype(jnp.float32))
+    B = jnp.einsum("ik,ikj->ij", child_w, onehot_h.astype(jnp.float32))
+    out["_A"] = A
+    out["_B"] = B * gain[None, :]
+    out["_theta"] = theta - B @ offset
+    return out
+
+
+def _kernel(spec: GenomeSpec, g: dict, params: fn.EvalParams) -> Kernel:
+    G, h, n, T = spec.n_genes, spec.head, spec.max_arity, spec.n_terminals
+    lam = jnp.asarray(params.ramp_lambda, jnp.float32)
+    eps = jnp.asarray(params.ramp_eps, jnp.float32)
+    if not _is_neural_set(spec):
+        return Kernel(
+            child_idx=tuple(g["child_idx"][a, i, k] for a in range(G) for i in range(h) for k in range(n)),
+            node_op=tuple(g["node_op"][a, i] for a in range(G) for i in range(h)),
+            ramp_lambda=lam, ramp_eps=eps)
+    return Kernel(
+        term_w=tuple(g["_A"][a, i, t] for a in range(G) for i in range(h) for t in range(T)),
+        head_w=tuple(g["_B"][a, i, j] for a in range(G) for i in range(h) for j in range(i + 1, h)),
+        theta=tuple(g["_theta"][a, i] for a in range(G) for i in range(h)),
+        activation=tuple(g["activation"][a, i] for a in range(G) for i in range(h)),
+        out_gain=tuple(g["gain"][a, 0] for a in range(G)),
+        out_offset=tuple(g["offset"][a, 0] for a in range(G)),
+        ramp_lambda=lam, ramp_eps=eps)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def decode(spec: GenomeSpec, individual: Population, params: fn.EvalParams) -> Program:
+    """Decode ONE individual: ``individual.genes`` (G, L) int32 and
+    ``individual.weights`` (G, A) f32 into a :class:`Program` (fixed shapes;
+    jit- and vmap-able; ``spec`` static).
+
+    Weights (DESIGN.md section 2): the ORF's neurons consume Dw in Ferreira's
+    deepest-level-first order (depth descending, then position), each taking
+    ``arity`` consecutive Dw entries for its children left to right;
+    thresholds come from Dt in the same order, or are all
+    ``spec.fixed_threshold`` without Dt.  ``spec.weight_order ==
+    "breadth_first"`` consumes both in position order (top-down) instead.
+    Jitted with ``spec`` static (inlined when called inside a trace), so an
+    eager call compiles once per spec instead of once per primitive.
+    """
+    genes = jnp.asarray(individual.genes, jnp.int32)
+    weights = jnp.asarray(individual.weights, jnp.float32)
+    if weights.shape[-1] == 0:  # non-neural specs carry no weight array
+        weights = jnp.zeros(genes.shape[:-1] + (1,), jnp.float32)
+    g = jax.vmap(_decode_gene, in_axes=(None, 0, 0, None))(spec, genes, weights, params)
+    fields = {f: g[f] for f in Program._fields if f != "kernel"}
+    return Program(**fields, kernel=_kernel(spec, g, params))
+
+
+def _apply_neural(spec: GenomeSpec, kr: Kernel, x):
+    G, h, T = spec.n_genes, spec.head, spec.n_terminals
+    cands = activation_candidates(spec)
+    tri = [(i, j) for i in range(h) for j in range(i + 1, h)]
+    outs = []
+    for g in range(G):
+        v = [None] * h
+        for i in reversed(range(h)):
+            base = (g * h + i) * T
+            s = kr.term_w[base] * x[0]
+            for t in range(1, T):
+                s = s + kr.term_w[base + t] * x[t]
+            s = s - kr.theta[g * h + i]
+            for j in range(i + 1, h):
+                s = s + kr.head_w[g * len(tri) + tri.index((i, j))] * v[j]
+            a = fn.raw_activation(kr.activation[g * h + i], s, kr.ramp_lambda, kr.ramp_eps, cands)
+            v[i] = fn.saturate(a)
+        outs.append(fn.saturate(kr.out_gain[g] * v[0] + kr.out_offset[g]))
+    return outs
+
+
+def _apply_ops(spec: GenomeSpec, kr: Kernel, x):
+    G, h, n, T = spec.n_genes, spec.head, spec.max_arity, spec.n_terminals
+    ops = node_ops(spec)
+    # IFLTE only moves inputs around; arithmetic can grow without bound.
+    needs_clamp = any(o not in ("iflte", "pass") for o in ops)
+    outs = []
+    for g in range(G):
+        v = [None] * h
+        for i in reversed(range(h)):
+            args = []
+            for k in range(n):
+                ci = kr.child_idx[(g * h + i) * n + k]
+                c = x[0]
+                for t in range(1, T):
+                    c = jnp.where(ci == t, x[t], c)
+                for j in range(i + 1, h):
+                    c = jnp.where(ci == T + j, v[j], c)
+                args.append(c)
+            out = args[0]  # "pass", the last op
+            for o in reversed(range(len(ops) - 1)):
+                val = fn.apply_op(ops[o], args[: fn.OP_ARITY[ops[o]]])
+                out = jnp.where(kr.node_op[g * h + i] == o, val, out)
+            v[i] = fn.saturate(out) if needs_clamp else out
+        outs.append(v[0])
+    return outs
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def apply(spec: GenomeSpec, program: Program, x) -> jax.Array:
+    """Evaluate one decoded chromosome on ONE input vector ``x`` (T,) f32;
+    returns ``(spec.n_outputs,)`` f32: one value per gene (``multi``: moGEP,
+    GEP-NN), the genes folded left to right with ``spec.linker`` (``link``:
+    mgGEP), or the single gene (``single``: ugGEP).  A few flops per head
+    node and terminal, no gathers; vmap it over robots or samples.  Jitted
+    with ``spec`` static, like :func:`decode`."""
+    # Tie the tables to x: nothing derived from the program alone can then be
+    # hoisted out of a caller's loop into loop-carried masks (module doc).
+    kr, x = jax.lax.optimization_barrier((program.kernel, jnp.asarray(x, jnp.float32)))
+    x = fn.saturate(x)
+    xs = [x[t] for t in range(spec.n_terminals)]
+    roots = _apply_neural(spec, kr, xs) if _is_neural_set(spec) else _apply_ops(spec, kr, xs)
+    if spec.combine == "multi":
+        return jnp.stack(roots)
+    if spec.combine == "single":
+        return roots[0][None]
+    acc = roots[0]
+    for r in roots[1:]:
+        acc = fn.link(spec.linker, acc, r)
+    return acc[None]
+
+
+def _evaluate_population(spec: GenomeSpec, pop: Population, params: fn.EvalParams, X):
+    # params may be shared (scalar leaves) or per individual (leading P axis).
+    p_axis = 0 if jnp.ndim(params.activation) == 1 else None
+    progs = jax.vmap(decode, in_axes=(None, 0, p_axis))(spec, pop, params)
+    return jax.vmap(lambda prog: jax.vmap(lambda x: apply(spec, prog, x))(X))(progs)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def evaluate_population(spec: GenomeSpec, pop: Population, params: fn.EvalParams, X) -> jax.Array:
+    """Decode a population ``pop`` (genes (P, G, L) int32, weights (P, G, A)
+    f32) and evaluate every program on every row of ``X`` (B, T); returns
+    (P, B, n_outputs) f32.  Jitted with ``spec`` static: one compilation per
+    spec and shapes.  ``params`` is shared (scalar leaves) or per individual
+    (leaves with a leading P axis)."""
+    return _evaluate_population(spec, pop, params, X)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def decode_population(spec: GenomeSpec, pop: Population, params: fn.EvalParams) -> Program:
+    """:func:`decode` vmapped over a population (params shared)."""
+    return jax.vmap(decode, in_axes=(None, 0, None))(spec, pop, params)
+
+
+def apply_cases(spec: GenomeSpec, programs: Program, X) -> jax.Array:
+    """Every program of a batch (leaves with a leading ``P`` axis) on every
+    fitness case ``X`` (B, T); returns (P, B, n_outputs) f32.  Pure (not
+    jitted): a task's fitness calls it inside the generation's program."""
+    return jax.vmap(lambda prog: jax.vmap(lambda x: apply(spec, prog, x))(X))(programs)

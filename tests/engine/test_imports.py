@@ -1,0 +1,38 @@
+"""``import gepjax`` loads the engine only: no runner, report, plotting,
+TOML, checkpoint or simulator code (checked in a fresh interpreter)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+FORBIDDEN = ("gepjax.experiments", "gepjax.problems.", "sims", "matplotlib", "orbax", "scipy", "tomllib", "tomli", "tqdm")
+
+
+def test_import_gepjax_loads_the_engine_only():
+    code = "import json, sys, gepjax; print(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    mods = json.loads(out)
+    bad = [m for m in mods if m.startswith(FORBIDDEN) or m in ("sims",)]
+    assert not bad, f"import gepjax loaded {bad}"
+    assert "gepjax.evolve" in mods and "gepjax.program" in mods
+
+
+@pytest.mark.parametrize("name", ["sweep", "load_config", "Config", "ConfigError", "SweepResult"])
+def test_runner_names_load_lazily(name):
+    import gepjax
+
+    assert getattr(gepjax, name) is not None
+
+
+def test_no_unwrapping_and_no_task_name_tests_outside_problems():
+    import pathlib
+    import re
+
+    root = pathlib.Path(__file__).resolve().parents[2] / "gepjax"
+    for path in root.rglob("*.py"):
+        text = path.read_text()
+        assert "__wrapped__" not in text, path
+        if "problems" not in path.relative_to(root).parts:
+            assert not re.search(r"\.task *(==|!=| in )", text), f"{path} tests a task's name"

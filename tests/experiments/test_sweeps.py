@@ -1,0 +1,133 @@
+"""Sweeps end to end (issue 4 checks, issue 5 device checks): shipped
+configs run and write their results folder; an activation sweep is one
+compiled program whose slices equal separate runs; results do not depend on
+the device count; checkpoints resume bit-exactly; two processes equal one."""
+
+from __future__ import annotations
+
+import csv
+import os
+import pathlib
+import socket
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from gepjax.experiments import sweep as sweeps
+from gepjax.experiments.config import ConfigError, load_config
+from gepjax.problems.wallfollow import task as wallfollow_task
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
+# One tiny shape for every shipped config, so configs with the same genome
+# layout share one compiled program (the lru_cache in sweeps._programs).
+TINY = ["population=6", "runs=2", "generations=2", "chunk=2", "seconds=0.5"]
+FILES = ["config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.md",
+         "best_chromosomes.json"]
+
+
+def _tiny(cfg):
+    over = [t for t in TINY if not (cfg.task != "wallfollow" and t.startswith("seconds"))]
+    return sweeps.resolve(cfg, over)
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+def test_shipped_config_runs_and_writes_results(path, tmp_path):
+    cfg = _tiny(load_config(path))
+    res = sweeps.sweep(cfg, out=tmp_path, progress=False)
+    V, R = len(cfg.expand()), len(cfg.rooms)
+    assert res.best_fitness.shape == (V, R, 2, 2)
+    assert np.all(np.isfinite(res.best_fitness))
+    for f in FILES:
+        assert (tmp_path / f).is_file(), f
+    with open(tmp_path / "history.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == ["variant", "room", "run", "generation", "best_fitness", "mean_fitness"]
+    assert len(rows) == 1 + V * R * 2 * 2
+    # Elitism (the paper's replication of the best) keeps the best monotone.
+    assert np.all(np.diff(res.best_fitness, axis=-1) >= 0)
+
+
+@pytest.fixture(scope="module")
+def small_ramp():
+    return sweeps.resolve(ROOT / "configs" / "gepnn-ramp.toml", ["population=8", "runs=2", "generations=3",
+                                                                  "chunk=2", "seconds=1.0"])
+
+
+def test_activation_sweep_is_one_program_and_slices_equal_single_runs(small_ramp):
+    before = wallfollow_task.TRACES.get("wallfollow", 0)
+    acts = ["linear", "ramp", "logistic", "hyperbolic"]
+    res = sweeps.sweep(small_ramp, progress=False, activation=acts)
+    traced = wallfollow_task.TRACES["wallfollow"] - before
+    assert traced <= 1, f"the fitness was traced {traced} times for one sweep"
+    assert res.meta["programs"] == 1
+    assert res.variants == [f"activation={a}" for a in acts]
+    single = sweeps.sweep(small_ramp, progress=False, activation="logistic")
+    np.testing.assert_array_equal(res.best_fitness[2], single.best_fitness[0])
+    np.testing.assert_array_equal(res.mean_fitness[2], single.mean_fitness[0])
+    assert res.best_karva[2] == single.best_karva[0]
+
+
+def test_one_and_two_devices_give_identical_results(small_ramp):
+    assert len(jax.devices()) >= 2, "conftest asks for two host devices"
+    two = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
+    one = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:1])
+    np.testing.assert_array_equal(one.best_fitness, two.best_fitness)
+    np.testing.assert_array_equal(one.mean_fitness, two.mean_fitness)
+    assert one.best_karva == two.best_karva
+
+
+def test_checkpoint_resume_is_bit_exact(small_ramp, tmp_path):
+    cfg = small_ramp.replace(generations=5, chunk=1, checkpoint_every=1)
+    full = sweeps.sweep(cfg, progress=False, checkpoint_dir=tmp_path / "ck")
+    # Simulate a crash after generation 4: drop the newest checkpoint, rerun.
+    steps = sorted(int(p.name) for p in (tmp_path / "ck" / "group0").iterdir() if p.name.isdigit())
+    assert steps[-1] == 5
+    import shutil
+
+    shutil.rmtree(tmp_path / "ck" / "group0" / str(steps[-1]))
+    resumed = sweeps.sweep(cfg, progress=False, checkpoint_dir=tmp_path / "ck")
+    assert resumed.meta["resumed_from"] == [4], "the rerun must start from the checkpoint, not from scratch"
+    np.testing.assert_array_equal(full.best_fitness, resumed.best_fitness)
+    np.testing.assert_array_equal(full.mean_fitness, resumed.mean_fitness)
+    assert full.best_karva == resumed.best_karva
+    # A checkpoint of another config is refused, not silently continued.
+    with pytest.raises(ConfigError, match="another config"):
+        sweeps.sweep(cfg.replace(one_point=0.5), progress=False, checkpoint_dir=tmp_path / "ck")
+
+
+def test_bad_values_stop_before_compiling(small_ramp):
+    with pytest.raises(ConfigError, match="ramp_eps"):
+        sweeps.sweep(small_ramp, overrides=["ramp_lambda=1.0"], progress=False)
+    with pytest.raises(ConfigError, match="rooms"):
+        sweeps.sweep(small_ramp, overrides=["rooms=['env3']"], progress=False)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_on_localhost_equal_one(tmp_path):
+    """JAX's multi-controller runtime over loopback: two processes, one host
+    device each, each taking half of the batch (XOR, 4 runs)."""
+    over = ["--set", "runs=4", "--set", "generations=4", "--set", "chunk=2", "--set", "population=10"]
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
+    port = _free_port()
+    cmd = [sys.executable, "-m", "gepjax.experiments.cli", "sweep", str(ROOT / "configs" / "xor.toml"), *over, "--quiet",
+           "--no-report", "--cpu-devices", "1", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
+    procs = [subprocess.Popen(cmd + ["--process-id", str(i), "--out", str(tmp_path / f"multi{i}")], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for i in range(2)]
+    outs = [p.communicate(timeout=300)[0] for p in procs]
+    for p, o in zip(procs, outs):
+        assert p.returncode == 0, o[-3000:]
+    single = sweeps.sweep(load_config(ROOT / "configs" / "xor.toml"), overrides=[o for o in over if o != "--set"],
+                          progress=False, out=tmp_path / "single")
+    multi = (tmp_path / "multi0" / "history.csv").read_text()
+    assert multi == (tmp_path / "single" / "history.csv").read_text()
+    assert not (tmp_path / "multi1").exists(), "only process 0 writes results"
+    assert single.meta["processes"] == 1
