@@ -17,8 +17,8 @@ def safe_name(label: str) -> str:
     Examples:
         >>> safe_name("gepnn-ramp")
         'gepnn-ramp'
-        >>> safe_name("maps/small.txt")[:6]
-        'small_'
+        >>> safe_name("maps/small.txt")[:10]
+        'small.txt_'
     """
     text = str(label)
     is_path = "/" in text or "\\" in text
