@@ -135,15 +135,32 @@ def to_karva(spec: GenomeSpec, individual) -> list[str]:
 _decode_jit = ev.decode  # jitted, spec static
 
 
+def _signed_sum(terms, digits: int) -> str:
+    """``w1*a + w2*b - theta`` with each sign written once: ``[(0.41, "*FL"),
+    (-1.2, "*R"), (-0.33, "")]`` -> ``0.41*FL - 1.20*R - 0.33``."""
+    out = []
+    for i, (w, rest) in enumerate(terms):
+        neg = math.copysign(1.0, w) < 0 and f"{abs(w):.{digits}f}" != f"{0:.{digits}f}"
+        mag = f"{abs(w):.{digits}f}{rest}"
+        if i == 0:
+            out.append(("-" if neg else "") + mag)
+        else:
+            out.append((" - " if neg else " + ") + mag)
+    return "".join(out)
+
+
 def to_expression(
     spec: GenomeSpec, individual: Population, params: fn.EvalParams | None = None, digits: int = 2
 ) -> list[str]:
     """Each gene of ``individual`` as a readable expression or network, as the
     engine decodes it (weights and thresholds resolved from the gene's weight
-    array, nested neurons inline), e.g. ``D[ramp](0.41*FL + -1.20*R - 0.33)``
+    array, nested neurons inline), e.g. ``D[ramp](0.41*FL - 1.20*R - 0.33)``
     (``name[activation](w*input + ... - theta)``, ``, scaled`` when equation
     (9) applies), ``(F <= R ? L : BL)`` for IFLTE, ``sqrt(a)``,
-    ``(a / b)``.  ``params`` defaults to :func:`functions.eval_params`."""
+    ``(a / b)``.  Every sign is written once: a negative weight is
+    subtracted (``0.41*FL - 1.20*R``) and a negative threshold added
+    (``... + 1.60``).  ``params`` defaults to
+    :func:`gepjax.activations.eval_params`."""
     params = fn.eval_params(spec=spec) if params is None else params
     if not isinstance(individual, Population):
         genes = _gene_rows(individual)
@@ -162,8 +179,9 @@ def to_expression(
             act = ACTIVATIONS[int(prog.activation[g, p])]
             base = f.name[: -len(f.activation) - 1] if f.activation and f.name.endswith("-" + f.activation) else f.name
             tag = act + (", scaled" if bool(prog.scaled[g, p]) else "")
-            terms = " + ".join(f"{float(prog.child_w[g, p, k]):.{digits}f}*{c}" for k, c in enumerate(kids))
-            return f"{base}[{tag}]({terms} - {float(prog.theta[g, p]):.{digits}f})"
+            terms = _signed_sum([(float(prog.child_w[g, p, k]), f"*{c}") for k, c in enumerate(kids)]
+                                + [(-float(prog.theta[g, p]), "")], digits)
+            return f"{base}[{tag}]({terms})"
         if f.op == "sqrt":
             return f"sqrt({kids[0]})"
         if f.op == "iflte":
@@ -247,6 +265,25 @@ def _functions(arity: Mapping[str, int], neural: bool) -> tuple[Function, ...]:
     return tuple(out)
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_float32(name: str, values) -> None:
+    """Raise a one-line :class:`SpecError` naming ``name`` unless every value
+    is a finite real number within float32's range (a larger one would
+    silently become ``inf`` in the engine)."""
+    for i, v in enumerate(np.ravel(np.asarray(values, dtype=object))):
+        where = "" if np.size(values) == 1 else f"value {i} "
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise SpecError(name, f"{where}must be a real number, got {v!r}") from None
+        if not math.isfinite(x):
+            raise SpecError(name, f"{where}must be finite, got {v!r}")
+        if abs(x) > _F32_MAX:
+            raise SpecError(name, f"{where}must lie within float32's range (|x| <= {_F32_MAX:.7g}), got {v!r}")
+
+
 @functools.partial(jax.jit, static_argnums=0)
 def _engine_eval(spec, genes, weights, params, x):
     prog = ev.decode(spec, Population(genes, weights), params)
@@ -286,6 +323,11 @@ def evaluate(
     G = len(toks_list)
     neural = weights is not None
     warrs = _split_weights(weights, G, isinstance(gene, list))
+    _check_float32("threshold", [] if threshold is None else [threshold])
+    for gi, w in enumerate(warrs or ()):
+        _check_float32("weights" if G == 1 else f"weights[{gi}]", w)
+    for name, value in (inputs or {}).items():
+        _check_float32(f"inputs[{name!r}]", [value])
     functions = _functions(arity, neural)
     n = max(f.arity for f in functions)
     has_dt = _has_dt(toks_list, head, n, neural)

@@ -1,27 +1,131 @@
 """The ``gepjax`` command: ``run``, ``sweep``, ``report``, ``bench``, ``demo``.
 
 ``gepjax sweep CONFIG [--set key=value ...] [--out DIR]`` runs every variant,
-room and seeded run of a config (issue 4) and writes the results folder and
-its report; ``gepjax run CONFIG`` is the same for a single-variant config.
+room and seeded run of a config and writes the results folder and its
+report; ``gepjax run CONFIG`` is the same for a single-variant config.
 Device set-up happens here, before JAX starts its backend: on a CPU the batch
 is split over ``--cpu-devices`` host devices (default: one per core, at most
 2 unless asked), and ``--coordinator/--num-processes/--process-id`` join a
 multi-process run through JAX's own ``jax.distributed`` runtime.
+
+One error path (:func:`main`): every mistake in what the user gave (a
+:class:`~gepjax.errors.UserError` and its subclasses, a map or simulator
+parameter error of ``sims.wallfollow``, a gene string error, a missing,
+unreadable or binary file, a bad option) ends the command with exit status
+2 and one line on stderr, ``gepjax: <field or file>: <what is allowed>``,
+without a traceback unless ``--debug`` (or the environment variable
+``GEPJAX_DEBUG=1``).  Anything else is a bug: its traceback is shown,
+under a line asking for a report.  Ctrl-C ends with status 130 and one line
+saying whether the run can be resumed.  Warnings are one line each,
+``gepjax: warning: ...``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
 import pathlib
 import sys
 import time
+import warnings
 
+from gepjax.errors import UserError
 
 # Modules that add subcommands: each defines ``add_cli(subparsers)``, whose
-# parsers set ``fn`` (and the device defaults, as ``report`` does).
+# parsers set ``fn`` (and the device defaults, as ``report`` does).  A
+# plugin's user errors follow the same path as the built-in commands'.
 _PLUGINS: tuple[str, ...] = ()
+
+EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
+# Heads above this compile for minutes (the engine's compile time grows with
+# the head); the config refuses heads above ``config.MAX_HEAD``.
+LONG_COMPILE_HEAD = 16
+_BUG_LINE = ("gepjax: internal error (a bug, not a mistake in your input); please report it with the command "
+             "line and the traceback")
+
+
+class _UsageError(UserError):
+    """A command line that argparse refuses (unknown option, bad value)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``gepjax: <command>: <message>``,
+    raised as a user error instead of printing the usage and exiting."""
+
+    def error(self, message):  # noqa: D401 (argparse's API)
+        command = self.prog.removeprefix("gepjax").strip()
+        text = f"{message} (see `{self.prog} --help`)"
+        raise _UsageError(command, text) if command else _UsageError(text)
+
+
+def _at_least(low: int, what: str = "an integer"):
+    """An argparse type: an integer >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what} >= {low}, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"must be {what} >= {low}, got {v}")
+        return v
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+def user_error_types() -> tuple[type[BaseException], ...]:
+    """The exception types that mean "the user's input is wrong", not a bug:
+    :class:`~gepjax.errors.UserError` (and so ``ConfigError``,
+    ``SpecError``), ``sims.wallfollow``'s ``MapError`` and
+    ``SimParamsError``, :class:`gepjax.karva.GeneError`, and the file
+    errors of a path the user gave (missing, a folder, no permission, not
+    UTF-8 text).
+
+    Returns:
+        A tuple for ``except``.
+    """
+    types: list[type[BaseException]] = [UserError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
+                                        PermissionError, UnicodeDecodeError]
+    with contextlib.suppress(ImportError):
+        from sims.wallfollow import MapError, SimParamsError
+
+        types += [MapError, SimParamsError]
+    with contextlib.suppress(ImportError):
+        from gepjax.karva import GeneError
+
+        types.append(GeneError)
+    return tuple(types)
+
+
+def error_line(e: BaseException) -> str:
+    """The one stderr line of a user error: ``gepjax: <field>: <message>``.
+
+    Args:
+        e: an instance of one of :func:`user_error_types`.
+
+    Returns:
+        One line (newlines inside the message are folded into spaces).
+    """
+    if isinstance(e, UnicodeDecodeError):
+        text = f"a file is not UTF-8 text ({e.reason} at byte {e.start}); give a text file"
+    elif isinstance(e, OSError) and e.filename is not None:
+        text = f"{e.filename}: {e.strerror or e}"
+    elif isinstance(e, UserError) or str(e):
+        text = str(e)
+    else:
+        text = type(e).__name__
+    return "gepjax: " + " ".join(text.split())
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    text = " ".join(str(message).split())
+    if not issubclass(category, UserWarning) or category.__module__.startswith(("jax", "numpy", "scipy")):
+        text = f"{category.__name__}: {text}"
+    print(f"gepjax: warning: {text}", file=sys.stderr if file is None else file, flush=True)
 
 
 def _setup_devices(args) -> None:
@@ -32,48 +136,81 @@ def _setup_devices(args) -> None:
         jax.config.update("jax_num_cpu_devices", int(n))
     except RuntimeError:
         # JAX already started in this process (main() called from Python, a
-        # notebook): keep the devices it has rather than fail.
-        if args.cpu_devices is not None:
-            raise
+        # notebook): keep the devices it has rather than fail, unless a
+        # different count was asked for explicitly.
+        have = jax.local_device_count() if jax.default_backend() == "cpu" else None
+        if args.cpu_devices is not None and have is not None and have != args.cpu_devices:
+            raise UserError("--cpu-devices", f"JAX already started in this process with {have} CPU device(s); "
+                            f"cannot switch to {args.cpu_devices} (run the command in a new process)") from None
     if args.coordinator:
         if args.num_processes is None or args.process_id is None:
-            sys.exit("gepjax: --coordinator needs --num-processes and --process-id")
+            raise UserError("--coordinator", "needs --num-processes and --process-id")
+        if not 0 <= args.process_id < args.num_processes:
+            raise UserError("--process-id", f"must be in [0, --num-processes = {args.num_processes}), "
+                            f"got {args.process_id}")
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
         jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
+    elif args.num_processes is not None or args.process_id is not None:
+        raise UserError("--num-processes", "--num-processes and --process-id need --coordinator HOST:PORT")
     if args.compile_cache:
-        jax.config.update("jax_compilation_cache_dir", str(pathlib.Path(args.compile_cache).absolute()))
+        cache = pathlib.Path(args.compile_cache)
+        if cache.exists() and not cache.is_dir():
+            raise UserError("--compile-cache", f"{cache} is a file; give a folder")
+        jax.config.update("jax_compilation_cache_dir", str(cache.absolute()))
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def _device_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("devices")
-    g.add_argument("--cpu-devices", type=int, default=None, help="host devices to split a CPU into (default: min(2, cores))")
+    g.add_argument("--cpu-devices", type=_at_least(1), default=None,
+                   help="host devices to split a CPU into (>= 1; default: min(2, cores))")
     g.add_argument("--coordinator", default=None, help="HOST:PORT of process 0, for a multi-process run (jax.distributed)")
-    g.add_argument("--num-processes", type=int, default=None)
-    g.add_argument("--process-id", type=int, default=None)
+    g.add_argument("--num-processes", type=_at_least(1), default=None)
+    g.add_argument("--process-id", type=_at_least(0), default=None)
     g.add_argument("--compile-cache", default=None, help="persistent XLA compilation cache folder")
+
+
+def _no_devices(p: argparse.ArgumentParser) -> None:
+    p.set_defaults(cpu_devices=None, coordinator=None, num_processes=None, process_id=None, compile_cache=None)
+
+
+def _interrupt_line(cfg, checkpoint_dir) -> str:
+    """What Ctrl-C during a sweep says: whether and how it can be resumed."""
+    if cfg.checkpoint_every > 0:
+        where = f" (checkpoints in {checkpoint_dir})" if checkpoint_dir else ""
+        return (f"gepjax: interrupted; checkpoint_every = {cfg.checkpoint_every}: rerun the same command to resume "
+                f"from the last checkpoint{where}")
+    return ("gepjax: interrupted; this sweep cannot be resumed (checkpoint_every = 0); rerun it from the start, "
+            f"with --set checkpoint_every={cfg.chunk} to make it resumable")
 
 
 def _cmd_sweep(args) -> int:
     from gepjax.experiments import sweep as sweeps
-    from gepjax.experiments.config import ConfigError
+    from gepjax.experiments.config import MAX_HEAD
 
-    try:
-        cfg = sweeps.resolve(args.config, args.set or ())
-    except (ConfigError, FileNotFoundError) as e:
-        sys.exit(f"gepjax: {e}")
-    if args.command == "run" and len(cfg.expand()) > 1:
-        sys.exit(f"gepjax run: {args.config} has {len(cfg.expand())} variants; use `gepjax sweep`")
+    cfg = sweeps.resolve(args.config, args.set or ())
+    variants = cfg.expand()
+    if args.command == "run" and len(variants) > 1:
+        raise UserError(args.config, f"has {len(variants)} variants; `gepjax run` takes one: use `gepjax sweep`")
+    heads = sorted({v.config.head for v in variants if v.config.head > LONG_COMPILE_HEAD})
+    if heads:
+        warnings.warn(f"head = {heads[-1]}: the compile time grows with the head (minutes above "
+                      f"{LONG_COMPILE_HEAD}; at most {MAX_HEAD})", UserWarning, stacklevel=1)
     out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / cfg.name
     ckpt = args.checkpoint_dir or (out / "checkpoints" if cfg.checkpoint_every else None)
+    args.interrupt_line = _interrupt_line(cfg, ckpt)
+    kwargs = {"overwrite": True} if args.overwrite else {}
     t0 = time.perf_counter()
-    result = sweeps.sweep(cfg, out=out, progress=not args.quiet, checkpoint_dir=ckpt, report=not args.no_report)
+    result = sweeps.sweep(cfg, out=out, progress=not args.quiet, checkpoint_dir=args.checkpoint_dir,
+                          report=not args.no_report, **kwargs)
     import jax
 
     if jax.process_index() == 0:
+        meta = result.meta
         print(result.success_table())
-        print(f"\nwall time {time.perf_counter() - t0:.1f} s on {result.meta['device_kind']} x{len(result.meta['devices'])}"
-              f" ({result.meta['programs']} compiled program(s)); results in {out}/")
+        print(f"\nwall time {time.perf_counter() - t0:.1f} s on {meta.get('device_kind', '?')} "
+              f"x{len(meta.get('devices', ())) or '?'} ({meta.get('programs', '?')} compiled program(s)); "
+              f"results in {out}/")
     return 0
 
 
@@ -89,6 +226,14 @@ def _cmd_report(args) -> int:
 def _cmd_bench(args) -> int:
     from gepjax.experiments import bench
 
+    if args.json:  # refuse a path that cannot be written before the minutes of timing
+        path = pathlib.Path(args.json)
+        if path.is_dir():
+            raise UserError("--json", f"{path} is a folder; give a file name")
+        if not path.parent.is_dir():
+            raise UserError("--json", f"the folder {path.parent} does not exist")
+        if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+            raise UserError("--json", f"{path} cannot be written (permission denied)")
     return bench.main(args)
 
 
@@ -98,38 +243,87 @@ def _cmd_demo(args) -> int:
     return demo.main(["--seed", str(args.seed), "--runs", str(args.runs)]) or 0
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="gepjax", description="Batched GEP / GEP-NN / moGEP in JAX")
-    sub = parser.add_subparsers(dest="command", required=True)
+def build_parser() -> argparse.ArgumentParser:
+    """The ``gepjax`` argument parser, plugins' subcommands included.
+
+    Returns:
+        The parser; its errors raise a :class:`~gepjax.errors.UserError`
+        instead of exiting.
+    """
+    parser = _Parser(prog="gepjax", description="Batched GEP / GEP-NN / moGEP in JAX")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of user errors too (or GEPJAX_DEBUG=1)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, helptext in (("sweep", "run every variant x room x run of a config"), ("run", "run a single-variant config")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("config", help="a TOML config, e.g. configs/table4.toml")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field (repeatable)")
         p.add_argument("--out", default=None, help="results folder (default results/<config name>)")
         p.add_argument("--checkpoint-dir", default=None, help="checkpoint folder (default <out>/checkpoints when checkpoint_every > 0)")
+        p.add_argument("--overwrite", action="store_true",
+                       help="replace results and checkpoints of another config in --out / --checkpoint-dir")
         p.add_argument("--no-report", action="store_true", help="skip tables, figures and statistics")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         _device_args(p)
         p.set_defaults(fn=_cmd_sweep)
     p = sub.add_parser("report", help="tables, figures and statistics of a results folder")
     p.add_argument("results_dir")
-    p.set_defaults(fn=_cmd_report, cpu_devices=None, coordinator=None, compile_cache=None)
+    _no_devices(p)
+    p.set_defaults(fn=_cmd_report)
     p = sub.add_parser("bench", help="speed of the paper's configs on this machine")
     p.add_argument("--json", default=None, metavar="PATH", help="write the numbers as JSON")
-    p.add_argument("--generations", type=int, default=2, help="timed generations per config and room")
-    p.add_argument("--reference-robots", type=int, default=2, help="robots timed in the NumPy reference")
+    p.add_argument("--generations", type=_at_least(1), default=2, help="timed generations per config and room")
+    p.add_argument("--reference-robots", type=_at_least(1), default=2, help="robots timed in the NumPy reference")
     p.add_argument("--no-ablation", action="store_true", help="skip the sensing/control/motion breakdown")
     _device_args(p)
     p.set_defaults(fn=_cmd_bench)
     p = sub.add_parser("demo", help="evolve XOR with GEP-NN step units (a few seconds)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--runs", type=int, default=20)
-    p.set_defaults(fn=_cmd_demo, cpu_devices=None, coordinator=None, compile_cache=None)
+    p.add_argument("--seed", type=_at_least(0), default=0)
+    p.add_argument("--runs", type=_at_least(1), default=20)
+    _no_devices(p)
+    p.set_defaults(fn=_cmd_demo)
     for module in _PLUGINS:  # commands defined beside the code they run
         importlib.import_module(module).add_cli(sub)
-    args = parser.parse_args(argv)
-    _setup_devices(args)
-    return args.fn(args)
+    for p in sub.choices.values():  # --debug after the command too; SUPPRESS keeps the top level's
+        if "--debug" not in p._option_string_actions:
+            p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the ``gepjax`` command line.
+
+    Args:
+        argv: the arguments (default ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0 on success, 2 for a user error (one line on
+        stderr), 130 after Ctrl-C; a command's own status otherwise.  A bug
+        is re-raised after a line asking for a report.
+    """
+    debug = os.environ.get("GEPJAX_DEBUG", "") not in ("", "0")
+    args = None
+    with warnings.catch_warnings():
+        warnings.showwarning = _one_line_warning
+        try:
+            parser = build_parser()
+            try:
+                args = parser.parse_args(argv)
+            except SystemExit as e:  # --help, --version
+                return e.code if isinstance(e.code, int) else 0
+            debug = debug or bool(getattr(args, "debug", False))
+            _setup_devices(args)
+            return args.fn(args)
+        except KeyboardInterrupt:
+            print(getattr(args, "interrupt_line", None) or "gepjax: interrupted", file=sys.stderr, flush=True)
+            return EXIT_INTERRUPTED
+        except user_error_types() as e:
+            if debug:
+                raise
+            print(error_line(e), file=sys.stderr, flush=True)
+            return EXIT_USER_ERROR
+        except Exception:
+            print(_BUG_LINE, file=sys.stderr, flush=True)
+            raise
 
 
 if __name__ == "__main__":

@@ -60,6 +60,23 @@ _LENGTHS = operators.DEFAULT_LENGTHS
 
 _MISSING = object()
 
+# The largest head a config accepts.  The engine's compile time grows with
+# the head (XOR, one gene, on a 2-core CPU: head 4 about 14 s, 32 about 90 s,
+# 64 about 130 s; the robot task more), so a mistyped head (200) would look
+# like a hung command instead of an error.
+MAX_HEAD = 64
+
+
+def _head(key, v):
+    v = _int(1)(key, v)
+    if v > MAX_HEAD:
+        raise ConfigError(key, f"must be <= {MAX_HEAD}, got {v} (the compile time grows with the head: "
+                          f"minutes at {MAX_HEAD})")
+    return v
+
+
+_head.kind = f"integer in [1, {MAX_HEAD}]"
+
 
 # --------------------------------------------------------------------------
 # The fields.  Declaration order is the order of to_toml and of labels.
@@ -138,7 +155,7 @@ class Config:
     task: str = _f("wallfollow", _enum(TASKS), "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
     # --- genome (Table III; section IV-B-1/2) ---------------------------
     function_set: str = _f("neural", _enum(FUNCTION_SETS), "neural = D/T/Q neurons, mixed = 12 functions (V-A), iflte = moGEP")
-    head: int = _f(4, _int(1), "head length h")
+    head: int = _f(4, _head, "head length h")
     genes: int = _f(2, _int(1), "genes per chromosome (wallfollow: one per wheel, gene 1 left)")
     terminals: tuple[str, ...] = _f((), _or_default(_names()), "terminal names, in order ([] = the task's inputs; wallfollow: its sensors)")
     weight_array_size: int = _f(100, _int(1), "values in each gene's weight array (GEP-NN)")
@@ -417,6 +434,8 @@ def _variant_spec(i: int, table) -> VariantSpec:
     if not isinstance(table, Mapping):
         raise ConfigError(f"variants[{i}]", f"must be a table with a label, got {table!r}")
     label = table.get("label", _MISSING)
+    if label is _MISSING:
+        raise ConfigError(where + "label", "missing: every [[variants]] table needs a label (a non-empty string)")
     if not isinstance(label, str) or not label.strip():
         raise ConfigError(where + "label", f"every [[variants]] table needs a non-empty string label, got {label!r}")
     overrides = {}
@@ -616,11 +635,23 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> Config:
         data = dict(source)
     else:
         path = os.fspath(source)
-        with open(path, "rb") as fh:
-            try:
-                data = tomllib.load(fh)
-            except tomllib.TOMLDecodeError as e:
-                raise ConfigError(os.path.basename(path), f"not valid TOML: {e}") from None
+        try:
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        except IsADirectoryError:
+            raise ConfigError(path, "is a folder; give a TOML config file (e.g. configs/quick.toml)") from None
+        except FileNotFoundError:
+            raise ConfigError(path, "no such config file") from None
+        except OSError as e:
+            raise ConfigError(path, f"cannot be read ({e.strerror or e})") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ConfigError(path, f"is not a text file (not UTF-8 at byte {e.start}); a config is TOML text") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(path, f"not valid TOML: {e}") from None
         data.setdefault("name", os.path.splitext(os.path.basename(path))[0])
     for key, value in data.items():
         if key == "variants":
@@ -657,9 +688,11 @@ def apply_overrides(cfg: Config, overrides: Iterable[str]) -> Config:
     of one ``[[variants]]`` table.  Values are TOML literals; bare words are
     strings."""
     for item in overrides:
-        if "=" not in item:
-            raise ConfigError(item, "an override must read key=value")
+        if not isinstance(item, str) or "=" not in item:
+            raise ConfigError(str(item), "an override must read key=value")
         key, text = (s.strip() for s in item.split("=", 1))
+        if not key:
+            raise ConfigError(item, "an override must read key=value with a non-empty key")
         value = parse_value(text)
         labels = {s.label: i for i, s in enumerate(cfg.variants)}
         if key in _BY_NAME or key == "variants":

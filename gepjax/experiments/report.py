@@ -1,22 +1,29 @@
 """Reports of a results folder: Table IV, Figures 5-7 and Figure 8 of the
-paper (section V), as Markdown, CSV and PNG (issue 4 item 4).
+paper (section V), as Markdown, CSV and PNG.
 
-``report(dir)`` reads what :meth:`gepjax.experiments.results.SweepResult.save` wrote and
-adds:
+``report(dir)`` first checks the folder (:func:`check_results_folder`: a
+damaged, truncated or edited folder is refused in one line naming the file
+and row), reads what :meth:`gepjax.experiments.results.SweepResult.save`
+wrote and adds (every file written atomically):
 
 - ``success.md`` / ``success.csv``: the success-rate table (Table IV).
 - ``fitness_best.png`` / ``fitness_mean.png``: best and mean population
-  fitness over generations, one panel per room, one line per variant, the
-  line the mean over runs and the band its standard deviation (``band="std"``,
-  the paper's "average ... over the simulation runs") or the median and
-  inter-quartile range (``band="iqr"``); the room's maximum dashed.
+  fitness over generations, one panel per room, one line per variant: the
+  median over runs, with a band of quantiles across runs (``band="iqr"``,
+  the interquartile range, or ``band="minmax"``), so that no band leaves
+  what the runs hold (a mean +- std band over skewed fitness would rise
+  above the room's maximum); the room's maximum dashed.
 - ``stats.md`` / ``stats.json``: Friedman's test with (room, run) blocks and
   variants as treatments on the final best fitness and on the mean fitness
-  (Figure 8's two panels; :data:`gepjax.experiments.stats.MEASURES`), average ranks,
-  Nemenyi's CD, pairwise Wilcoxon signed-rank tests with Holm's correction.
+  (Figure 8's two panels; :data:`gepjax.experiments.stats.MEASURES`), average
+  ranks, Nemenyi's CD, pairwise Wilcoxon signed-rank tests with Holm's
+  correction; each decision is labelled with its test.
 - ``cd_best.png`` / ``cd_mean.png``: critical-difference diagrams (Figure 8:
-  a bold bar joins variants that are not significantly different).
-- ``report.md``: an index of all of it.
+  average ranks, 1 = best; a bold bar joins variants that Nemenyi's test
+  does not tell apart), titled with the measure ranked.
+- ``report.md``: an index of all of it.  It holds no wall time, date or
+  machine (they change between two runs of one config): ``run.json`` does,
+  and ``report.md`` links it.
 
 Figures use matplotlib's object API (``matplotlib.figure.Figure``) and never
 pyplot, so no backend or display is needed and no global state changes.
@@ -30,10 +37,12 @@ directory) -> iterable of paths`` instead.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
 import warnings
+import zipfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
@@ -45,10 +54,210 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
+from gepjax.errors import UserError
 from gepjax.experiments import stats
-from gepjax.experiments.results import SweepResult
+from gepjax.experiments.results import HISTORY_COLUMNS, SweepResult
+from gepjax.experiments.safeio import atomic_path, atomic_write_text
 
 ExtraHook = Callable[[SweepResult, Path], Iterable[os.PathLike | str]]
+
+
+class ResultsFolderError(UserError):
+    """A results folder that is missing, incomplete or inconsistent;
+    ``field`` names the file (and the message its row or key)."""
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ResultsFolderError(str(path), f"not valid JSON ({e}); the file is damaged: rerun the sweep") from None
+    except OSError as e:
+        raise ResultsFolderError(str(path), f"cannot be read ({e.strerror or e})") from None
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _check_summary(path: Path) -> dict:
+    s = _read_json(path)
+    if not isinstance(s, dict):
+        raise ResultsFolderError(str(path), "must hold a JSON object with variants, rooms, runs, generations")
+    for key in ("variants", "rooms", "runs", "generations", "max_fitness", "results"):
+        if key not in s:
+            raise ResultsFolderError(str(path), f"has no {key!r}; the file is damaged or not a gepjax summary")
+    for key in ("variants", "rooms"):
+        v = s[key]
+        if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
+            raise ResultsFolderError(str(path), f"{key} must be a non-empty list of names, got {v!r}")
+        if len(set(v)) != len(v):
+            raise ResultsFolderError(str(path), f"{key} repeats a name: {v!r}")
+    for key in ("runs", "generations"):
+        if not _is_int(s[key]) or s[key] < 1:
+            raise ResultsFolderError(str(path), f"{key} must be an integer >= 1, got {s[key]!r}")
+    mf = s["max_fitness"]
+    if not isinstance(mf, dict) or any(not isinstance(mf.get(r), (int, float)) or isinstance(mf.get(r), bool)
+                                       for r in s["rooms"]):
+        raise ResultsFolderError(str(path), f"max_fitness must give a number for every room {s['rooms']}")
+    res = s["results"]
+    N, G = s["runs"], s["generations"]
+    for v in s["variants"]:
+        for r in s["rooms"]:
+            cell = res.get(v) if isinstance(res, dict) else None
+            cell = cell.get(r) if isinstance(cell, dict) else None
+            first = cell.get("first_success") if isinstance(cell, dict) else None
+            if not isinstance(first, list) or len(first) != N:
+                raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].first_success must list {N} runs "
+                                         f"(runs = {N}), got {first!r}")
+            bad = [g for g in first if not _is_int(g) or not -1 <= g < G]
+            if bad:
+                raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].first_success holds {bad[0]!r}, "
+                                         f"not a generation in [0, {G}) or -1 (generations = {G})")
+    return s
+
+
+def _check_history(path: Path, s: dict) -> None:
+    variants, rooms, N, G = s["variants"], s["rooms"], s["runs"], s["generations"]
+    vi = {v: i for i, v in enumerate(variants)}
+    ri = {r: i for i, r in enumerate(rooms)}
+    seen = np.zeros((len(variants), len(rooms), N, G), bool)
+    where = f"{path}"
+    try:
+        fh = open(path, newline="", encoding="utf-8")
+    except FileNotFoundError:
+        raise ResultsFolderError(where, "missing: the results folder is incomplete (the sweep was interrupted "
+                                 "before saving, or the file was deleted); rerun the sweep") from None
+    except OSError as e:
+        raise ResultsFolderError(where, f"cannot be read ({e.strerror or e})") from None
+    try:
+        with fh:
+            reader = csv.reader(fh)
+            header = tuple(next(reader, ()))
+            if header != HISTORY_COLUMNS:
+                raise ResultsFolderError(where, f"row 1 (the header) must be {','.join(HISTORY_COLUMNS)}, "
+                                         f"got {','.join(header) or 'an empty file'}")
+            for line, row in enumerate(reader, start=2):
+                at = f"row {line}"
+                if len(row) != len(HISTORY_COLUMNS):
+                    raise ResultsFolderError(where, f"{at} has {len(row)} of {len(HISTORY_COLUMNS)} columns "
+                                             "(a truncated or edited file)")
+                v, r, run, gen, b, m = row
+                if v not in vi:
+                    raise ResultsFolderError(where, f"{at}: variant {v!r} is not one of summary.json's {variants}")
+                if r not in ri:
+                    raise ResultsFolderError(where, f"{at}: room {r!r} is not one of summary.json's {rooms}")
+                try:
+                    k, g = int(run), int(gen)
+                except ValueError:
+                    raise ResultsFolderError(where, f"{at}: run and generation must be integers, got {run!r}, "
+                                             f"{gen!r}") from None
+                if not 0 <= k < N:
+                    raise ResultsFolderError(where, f"{at}: run {k} is outside summary.json's runs = {N}")
+                if not 0 <= g < G:
+                    raise ResultsFolderError(where, f"{at}: generation {g} is outside summary.json's "
+                                             f"generations = {G} (0 to {G - 1})")
+                for name, text in (("best_fitness", b), ("mean_fitness", m)):
+                    try:
+                        float(text)
+                    except ValueError:
+                        raise ResultsFolderError(where, f"{at}, column {name}: {text!r} is not a number") from None
+                idx = (vi[v], ri[r], k, g)
+                if seen[idx]:
+                    raise ResultsFolderError(where, f"{at} repeats variant {v!r}, room {r!r}, run {k}, "
+                                             f"generation {g}")
+                seen[idx] = True
+    except UnicodeDecodeError as e:
+        raise ResultsFolderError(where, f"is not UTF-8 text (byte {e.start}); the file is damaged") from None
+    except csv.Error as e:
+        raise ResultsFolderError(where, f"not a valid CSV file ({e})") from None
+    if not seen.all():
+        v, r, k, g = (int(x) for x in np.argwhere(~seen)[0])
+        raise ResultsFolderError(where, f"holds {int(seen.sum())} of the {seen.size} rows summary.json announces "
+                                 f"({len(variants)} variants x {len(rooms)} rooms x {N} runs x {G} generations); "
+                                 f"first missing: variant {variants[v]!r}, room {rooms[r]!r}, run {k}, generation "
+                                 f"{g} (a truncated history.csv or an edited summary.json)")
+
+
+def _check_chromosomes(path: Path, s: dict) -> None:
+    c = _read_json(path)
+    runs = c.get("runs") if isinstance(c, dict) else None
+    if not isinstance(runs, list):
+        raise ResultsFolderError(str(path), "must hold a JSON object with a list 'runs'")
+    for i, rec in enumerate(runs):
+        ok = (isinstance(rec, dict) and rec.get("variant") in s["variants"] and rec.get("room") in s["rooms"]
+              and _is_int(rec.get("run")) and 0 <= rec["run"] < s["runs"]
+              and isinstance(rec.get("karva", ""), str) and isinstance(rec.get("expression", ""), str))
+        if not ok:
+            raise ResultsFolderError(str(path), f"runs[{i}] must name a variant, room and run of summary.json "
+                                     f"and hold karva and expression strings; got {rec!r:.120}")
+
+
+def _check_npz(path: Path, s: dict) -> None:
+    R, N = len(s["rooms"]), s["runs"]
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(z.files)
+            if not {"genes", "weights"} <= names:
+                raise ResultsFolderError(str(path), f"must hold arrays genes and weights, holds {sorted(names)}")
+            for name in ("genes", "weights"):
+                shape = z[name].shape
+                if shape[:2] != (R, N):
+                    raise ResultsFolderError(str(path), f"{name} must start with (rooms, runs) = {(R, N)}, "
+                                             f"got shape {shape}")
+    except ResultsFolderError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
+        raise ResultsFolderError(str(path), f"not a readable .npz file ({e}); the file is damaged: rerun the "
+                                 "sweep or delete it (the report then skips its figures)") from None
+
+
+def check_results_folder(results_dir: str | os.PathLike) -> dict:
+    """Check that a folder holds complete, consistent sweep results before a
+    report reads it.
+
+    Checks: the folder exists and is a folder; ``summary.json`` is there,
+    valid and complete (variants, rooms, runs, generations, every run's
+    ``first_success``); ``history.csv`` has the right header and exactly one
+    row per (variant, room, run, generation) that ``summary.json``
+    announces, every value a number (a truncated file, an edited generation
+    count, a foreign variant or room are found); ``best_chromosomes.json``,
+    ``run.json`` and ``best_*.npz``, when present, are readable and fit.
+
+    Args:
+        results_dir: the folder a sweep wrote.
+
+    Returns:
+        The parsed ``summary.json``.
+
+    Raises:
+        ResultsFolderError: (a :class:`~gepjax.errors.UserError`) naming the
+            file and the row, column or key that is wrong.
+    """
+    d = Path(results_dir)
+    if not d.exists():
+        raise ResultsFolderError(str(d), "no such results folder")
+    if not d.is_dir():
+        raise ResultsFolderError(str(d), "is a file, not a results folder (give the folder a sweep wrote, "
+                                 "e.g. results/quick)")
+    summary = d / "summary.json"
+    if not summary.is_file():
+        what = "is empty" if not any(d.iterdir()) else "has no summary.json"
+        raise ResultsFolderError(str(d), f"{what}: not a results folder (a sweep writes summary.json, history.csv "
+                                 "and config.toml there); give the --out folder of a finished sweep")
+    s = _check_summary(summary)
+    _check_history(d / "history.csv", s)
+    if (d / "best_chromosomes.json").exists():
+        _check_chromosomes(d / "best_chromosomes.json", s)
+    if (d / "run.json").exists() and not isinstance(_read_json(d / "run.json"), dict):
+        raise ResultsFolderError(str(d / "run.json"), "must hold a JSON object")
+    from gepjax.experiments.names import safe_name
+
+    names = {f"best_{safe_name(v)}.npz" for v in s["variants"]}
+    for p in sorted(d.glob("best_*.npz")):
+        if p.name in names:
+            _check_npz(p, s)
+    return s
 
 
 def _colors(n: int):
@@ -58,60 +267,110 @@ def _colors(n: int):
     return [cmap(i if n <= 20 else i / max(1, n - 1)) for i in range(n)]
 
 
-def plot_curves(result: SweepResult, which: str, path: str | os.PathLike, *, band: str = "std") -> Path:
+BANDS = {
+    "iqr": ("median", "interquartile range", (25.0, 50.0, 75.0)),
+    "minmax": ("median", "min to max", (0.0, 50.0, 100.0)),
+}
+
+
+def curve_bands(x: np.ndarray, band: str = "iqr") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The line and band of one variant's curve: quantiles over runs, so the
+    band never leaves the data (a mean +- std band of skewed fitness rises
+    above the room's maximum).
+
+    Args:
+        x: ``(runs, G)`` fitness; NaN (a missing value) is ignored.
+        band: ``"iqr"`` (median, 25th-75th percentile) or ``"minmax"``
+            (median, min-max).
+
+    Returns:
+        ``lo, mid, hi``, each ``(G,)``, with ``min <= lo <= mid <= hi <= max``
+        of the runs at every generation (NaN where every run is NaN).
+    """
+    if band not in BANDS:
+        raise ValueError(f"band must be one of {tuple(BANDS)}, got {band!r}")
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN generations give NaN (a gap)
+        lo, mid, hi = np.nanpercentile(np.asarray(x, np.float64), BANDS[band][2], axis=0)
+    return lo, mid, hi
+
+
+def plot_curves(result: SweepResult, which: str, path: str | os.PathLike, *, band: str = "iqr") -> Path:
     """Fitness over generations (Figures 5-7): one panel per room, one line
-    per variant with a band across runs.  ``which``: ``"best"`` (best of
-    generation) or ``"mean"`` (mean population fitness).  A y-axis spanning
-    large penalties (mean fitness with -1000 per wandering step) turns
-    symmetric-logarithmic, linear within the room's maximum."""
+    per variant, the median over runs, with a band of quantiles across runs
+    (:func:`curve_bands`: ``"iqr"`` the interquartile range, ``"minmax"``
+    the range), so no band leaves what the runs hold.  The room's maximum is
+    dashed.  A y-axis spanning large penalties (mean fitness with -1000 per
+    wandering step) turns symmetric-logarithmic, linear within the room's
+    maximum.
+
+    Args:
+        result: the results.
+        which: ``"best"`` (best of generation) or ``"mean"`` (mean
+            population fitness).
+        path: the PNG to write (atomically).
+        band: ``"iqr"`` or ``"minmax"``.
+
+    Returns:
+        ``path``.
+    """
     if which not in ("best", "mean"):
         raise ValueError(f"which must be 'best' or 'mean', got {which!r}")
-    if band not in ("std", "iqr"):
-        raise ValueError(f"band must be 'std' or 'iqr', got {band!r}")
+    if band not in BANDS:
+        raise ValueError(f"band must be one of {tuple(BANDS)}, got {band!r}")
     data = result.best_fitness if which == "best" else result.mean_fitness  # (V, R, runs, G)
     V, R, N, G = data.shape
     gens = np.arange(G)
     fig = Figure(figsize=(5.0 * R + 1.0, 3.8), layout="constrained")
     axes = fig.subplots(1, R, squeeze=False, sharey=False)[0]
     colors = _colors(V)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN generations plot as gaps
-        for r, ax in enumerate(axes):
-            for v in range(V):
-                x = data[v, r]  # (runs, G)
-                if band == "std":
-                    mid = np.nanmean(x, axis=0)
-                    sd = np.nanstd(x, axis=0, ddof=1) if N > 1 else np.zeros(G)
-                    lo, hi = mid - sd, mid + sd
-                else:
-                    lo, mid, hi = np.nanpercentile(x, [25, 50, 75], axis=0)
-                ax.plot(gens, mid, color=colors[v], lw=1.5, label=result.variants[v])
-                if N > 1:
-                    ax.fill_between(gens, lo, hi, color=colors[v], alpha=0.18, lw=0)
-            top = result.max_fitness[r]
-            ax.axhline(top, color="0.3", ls="--", lw=0.8)
-            finite = data[:, r][np.isfinite(data[:, r])]
-            if finite.size and finite.min() < -10.0 * max(1.0, abs(top)):
-                # Linear up to the decade above the maximum, so that the
-                # success region stays readable and decade ticks stay clean.
-                ax.set_yscale("symlog", linthresh=10.0 ** math.ceil(math.log10(max(1.0, abs(top)))))
-            ax.set_title(f"{result.rooms[r]} (max {top:g})")
-            ax.set_xlabel("generation")
-            ax.set_ylabel(f"{which} fitness")
-            ax.grid(alpha=0.3)
-    stat = "mean ± std" if band == "std" else "median, IQR"
-    fig.suptitle(f"{'Best' if which == 'best' else 'Mean'} fitness over {N} runs ({stat})")
+    for r, ax in enumerate(axes):
+        for v in range(V):
+            lo, mid, hi = curve_bands(data[v, r], band)
+            ax.plot(gens, mid, color=colors[v], lw=1.5, label=result.variants[v])
+            if N > 1:
+                ax.fill_between(gens, lo, hi, color=colors[v], alpha=0.18, lw=0)
+        top = result.max_fitness[r]
+        ax.axhline(top, color="0.3", ls="--", lw=0.8, label="room maximum" if r == R - 1 else None)
+        finite = data[:, r][np.isfinite(data[:, r])]
+        if finite.size and finite.min() < -10.0 * max(1.0, abs(top)):
+            # Linear up to the decade above the maximum, so that the
+            # success region stays readable and decade ticks stay clean.
+            ax.set_yscale("symlog", linthresh=10.0 ** math.ceil(math.log10(max(1.0, abs(top)))))
+        ax.set_title(f"{result.rooms[r]} (max {top:g})")
+        ax.set_xlabel("generation")
+        ax.set_ylabel(f"{which} fitness" if which == "best" else "mean population fitness")
+        ax.grid(alpha=0.3)
+    line, spread, _ = BANDS[band]
+    what = "Best fitness of each generation" if which == "best" else "Mean population fitness"
+    fig.suptitle(f"{what}: {line} of {N} run(s)" + (f", band = {spread} across runs" if N > 1 else ""))
     axes[-1].legend(fontsize="small", loc="best")
-    path = Path(path)
-    fig.savefig(path, dpi=110)
+    return _save_figure(fig, Path(path))
+
+
+def _save_figure(fig: Figure, path: Path, **kw) -> Path:
+    """Write a figure atomically (a crash leaves the old PNG or the new one)."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png", **kw)
     return path
 
 
 def plot_cd(comparison: stats.Comparison, path: str | os.PathLike) -> Path:
-    """A critical-difference diagram (Demšar 2006, Figure 8 of the paper):
-    average ranks on an axis (1 = best, at the left), each variant's name
-    joined to its rank, and a bold bar under every group of variants whose
-    ranks lie within Nemenyi's CD (not significantly different)."""
+    """A critical-difference diagram (Demšar 2006, Figure 8 of the paper).
+
+    The axis is the average Friedman rank of each variant over the (room,
+    run) blocks (1 = best, at the left; lower is better), each variant's
+    name joined to its rank, and a bold bar under every group of variants
+    whose ranks lie within Nemenyi's CD (not significantly different at
+    ``alpha``).  The title names the measure ranked.
+
+    Args:
+        comparison: a :class:`~gepjax.experiments.stats.Comparison` with a CD.
+        path: the PNG to write (atomically).
+
+    Returns:
+        ``path``.
+    """
     labels, ranks = comparison.labels, np.asarray(comparison.average_ranks, float)
     k = len(labels)
     order = np.argsort(ranks, kind="stable")
@@ -120,21 +379,27 @@ def plot_cd(comparison: stats.Comparison, path: str | os.PathLike) -> Path:
     y_axis, step = 0.0, 0.5
     y0 = -0.45 - 0.3 * len(comparison.groups)  # first label row, under the group bars
     bottom = y0 - step * (n_rows - 1) - 0.35
-    fig = Figure(figsize=(7.0, 0.55 * (1.15 - bottom)))
+    top_y = 1.75
+    fig = Figure(figsize=(7.0, 0.55 * (top_y - bottom)))
     ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
     lo_x, hi_x = 1.0, float(max(k, 2))
     ax.set_xlim(lo_x - 0.25 * (hi_x - lo_x) - 0.8, hi_x + 0.25 * (hi_x - lo_x) + 0.8)
-    ax.set_ylim(bottom, 1.15)
+    ax.set_ylim(bottom, top_y)
     ax.plot([lo_x, hi_x], [y_axis, y_axis], color="k", lw=1)
     for t in range(1, int(hi_x) + 1):
         ax.plot([t, t], [y_axis, y_axis + 0.1], color="k", lw=1)
         ax.text(t, y_axis + 0.18, str(t), ha="center", va="bottom", fontsize=9)
+    ax.text((lo_x + hi_x) / 2, y_axis + 0.45, "average rank (1 = best; lower is better)", ha="center",
+            va="bottom", fontsize=9)
     if comparison.cd is not None:
         cd = comparison.cd
-        ax.plot([lo_x, lo_x + cd], [0.75, 0.75], color="k", lw=1.5)
+        ax.plot([lo_x, lo_x + cd], [1.0, 1.0], color="k", lw=1.5)
         for x in (lo_x, lo_x + cd):
-            ax.plot([x, x], [0.68, 0.82], color="k", lw=1)
-        ax.text(lo_x + cd / 2, 0.85, f"CD = {cd:.2f}", ha="center", va="bottom", fontsize=9)
+            ax.plot([x, x], [0.93, 1.07], color="k", lw=1)
+        ax.text(lo_x + cd / 2, 1.1, f"Nemenyi CD = {cd:.2f} (alpha = {comparison.alpha:g})", ha="left"
+                if cd < 1.0 else "center", va="bottom", fontsize=9)
+    ax.text((ax.get_xlim()[0] + ax.get_xlim()[1]) / 2, top_y - 0.05,
+            f"Friedman ranks of {comparison.description}", ha="center", va="top", fontsize=9.5, weight="bold")
     # Group bars sit just under the axis, staggered.
     for g, members in enumerate(comparison.groups):
         rs = [ranks[labels.index(m)] for m in members]
@@ -148,9 +413,7 @@ def plot_cd(comparison: stats.Comparison, path: str | os.PathLike) -> Path:
             ax.text(x_end + (-0.08 if side == "left" else 0.08), y, f"{labels[i]} ({ranks[i]:.2f})",
                     ha="right" if side == "left" else "left", va="center", fontsize=9)
     ax.set_axis_off()
-    path = Path(path)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    return path
+    return _save_figure(fig, Path(path), bbox_inches="tight")
 
 
 def write_stats(result: SweepResult, directory: str | os.PathLike, *, alpha: float = 0.05) -> tuple[dict[str, stats.Comparison], list[Path]]:
@@ -160,31 +423,50 @@ def write_stats(result: SweepResult, directory: str | os.PathLike, *, alpha: flo
     written = []
     lines = ["# Statistical comparison (Friedman's test, Figure 8)", "",
              "Blocks: every (room, run) pair (run r of every variant shares one random stream, so runs are paired); "
-             "treatments: the variants; rank 1 = highest fitness, ties share the average rank. "
-             "Post-hoc: Nemenyi's critical difference, and Wilcoxon signed-rank tests with Holm's correction.", ""]
+             "treatments: the variants; rank 1 = highest fitness (lower rank is better), ties share the average "
+             "rank. Post-hoc, two tests, each with its own decision: Nemenyi's test on the average ranks (critical "
+             "difference CD; the CD diagrams), and Wilcoxon's signed-rank test on every pair with Holm's "
+             "correction for the number of pairs.", ""]
     for m, c in comps.items():
         lines.append(c.to_markdown())
         if c.cd is not None:
             written.append(plot_cd(c, d / f"cd_{m}.png"))
-            lines += [f"![critical difference, {m}](cd_{m}.png)", ""]
-    (d / "stats.md").write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+            lines += [f"![critical-difference diagram: average ranks of {c.description}](cd_{m}.png)", ""]
+    atomic_write_text(d / "stats.md", "\n".join(lines).rstrip() + "\n")
     payload = {"alpha": alpha, "measures": stats.MEASURES, "comparisons": {m: c.to_dict() for m, c in comps.items()}}
-    (d / "stats.json").write_text(json.dumps(payload, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    atomic_write_text(d / "stats.json", json.dumps(payload, indent=2, allow_nan=False) + "\n")
     return comps, [d / "stats.md", d / "stats.json", *written]
 
 
 def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None = None, alpha: float = 0.05,
-           band: str = "std") -> list[Path]:
-    """Write the report files of a results folder (see the module docstring)
-    and return their paths.  ``extra``: hooks ``fn(result, directory) ->
-    paths`` run after the standard files."""
+           band: str = "iqr") -> list[Path]:
+    """Write the report files of a results folder (see the module docstring).
+
+    The folder is checked first (:func:`check_results_folder`): a damaged or
+    incomplete one is refused, naming the file and row, before anything is
+    written.
+
+    Args:
+        results_dir: the folder a sweep wrote.
+        extra: hooks ``fn(result, directory) -> paths`` run after the
+            standard files (default: the problem's ``figures`` hook).
+        alpha: the significance level of the tests.
+        band: the band of the fitness curves, ``"iqr"`` or ``"minmax"``.
+
+    Returns:
+        The paths written.
+
+    Raises:
+        ResultsFolderError: the folder is missing, incomplete or inconsistent.
+    """
+    if band not in BANDS:
+        raise ValueError(f"band must be one of {tuple(BANDS)}, got {band!r}")
     d = Path(results_dir)
+    check_results_folder(d)
     result = SweepResult.load(d)
     written: list[Path] = []
     for fmt in ("md", "csv"):
-        p = d / f"success.{fmt}"
-        p.write_text(result.success_table(fmt), encoding="utf-8")
-        written.append(p)
+        written.append(atomic_write_text(d / f"success.{fmt}", result.success_table(fmt)))
     figures = [plot_curves(result, w, d / f"fitness_{w}.png", band=band) for w in ("best", "mean")]
     written += figures
     comps, stat_files = write_stats(result, d, alpha=alpha)
@@ -195,9 +477,7 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
     for hook in extra:
         extra_files += [Path(p) for p in hook(result, d) or ()]
     written += extra_files
-    index = d / "report.md"
-    index.write_text(_index(result, comps, extra_files, d), encoding="utf-8")
-    written.append(index)
+    written.append(atomic_write_text(d / "report.md", _index(result, comps, extra_files, d)))
     return written
 
 
@@ -206,6 +486,10 @@ def problem_figures(result: SweepResult, directory: Path) -> list[Path]:
     hook), or nothing when it has none."""
     from gepjax.task import make_task
 
+    if not (Path(directory) / "config.toml").is_file():
+        warnings.warn(f"{Path(directory) / 'config.toml'} is missing: the problem's figures (trajectories) "
+                      "are skipped", stacklevel=2)
+        return []
     try:
         task = tomllib.loads(result.config_toml).get("task", "wallfollow")
     except tomllib.TOMLDecodeError:
@@ -223,10 +507,10 @@ def _config_name(text: str) -> str | None:
 
 def _index(result: SweepResult, comps: dict[str, stats.Comparison], extra: list[Path], d: Path) -> str:
     name = result.meta.get("name") or _config_name(result.config_toml) or d.name
+    # Wall times, dates, machines and devices differ between two runs of the
+    # same config: they live in run.json, so that report.md depends on the
+    # results alone.
     lines = [f"# Results: {name}", ""]
-    facts = {k: result.meta[k] for k in ("wall_time_s", "machine", "device", "command", "date") if k in result.meta}
-    if facts:
-        lines += [f"- {k}: {v}" for k, v in facts.items()] + [""]
     lines += [f"{len(result.variants)} variant(s), {len(result.rooms)} room(s), {result.n_runs} run(s) of "
               f"{result.n_generations} generation(s).", "", "## Success rates (Table IV)", "", result.success_table("md"),
               "## Fitness over generations (Figures 5-7)", "", "![best fitness](fitness_best.png)", "",
@@ -237,7 +521,9 @@ def _index(result: SweepResult, comps: dict[str, stats.Comparison], extra: list[
                          + ", ".join(f"{lab} {r:.2f}" for lab, r in sorted(zip(c.labels, c.average_ranks), key=lambda t: t[1])))
         else:
             lines.append(f"- {c.description}: " + ("; ".join(c.notes) or "no Friedman test"))
-    lines += ["", "Details: [stats.md](stats.md); best chromosomes: [best_chromosomes.md](best_chromosomes.md).", ""]
+    lines += ["", "Details: [stats.md](stats.md); best chromosomes: [best_chromosomes.md](best_chromosomes.md)"
+              + ("; wall and compile times, machine and devices of this run: [run.json](run.json)"
+                 if (d / "run.json").exists() else "") + ".", ""]
     if extra:
         lines += ["## More", ""]
         for p in extra:
@@ -247,4 +533,5 @@ def _index(result: SweepResult, comps: dict[str, stats.Comparison], extra: list[
     return "\n".join(lines)
 
 
-__all__ = ["report", "plot_curves", "plot_cd", "write_stats", "ExtraHook"]
+__all__ = ["report", "check_results_folder", "ResultsFolderError", "curve_bands", "BANDS", "plot_curves", "plot_cd",
+           "write_stats", "ExtraHook"]

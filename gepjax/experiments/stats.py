@@ -149,7 +149,11 @@ def friedman(data: np.ndarray) -> FriedmanResult | None:
 @dataclasses.dataclass
 class PairResult:
     """One pairwise comparison: Wilcoxon's signed-rank test (scipy) with
-    Holm's correction over all pairs, and Nemenyi's p-value."""
+    Holm's correction over all pairs, and Nemenyi's test on the average
+    ranks.  Two decisions, one per test: ``significant`` is the
+    Holm-corrected Wilcoxon test's (``holm_pvalue < alpha``),
+    ``nemenyi_significant`` Nemenyi's (the rank gap exceeds the CD, as in
+    the CD diagram)."""
 
     a: str
     b: str
@@ -160,6 +164,7 @@ class PairResult:
     nemenyi_pvalue: float
     significant: bool  # Holm-adjusted Wilcoxon p < alpha
     note: str = ""
+    nemenyi_significant: bool = False  # |rank difference| > Nemenyi's CD
 
 
 def pairwise_wilcoxon(data: np.ndarray) -> list[tuple[int, int, float, float, str]]:
@@ -211,7 +216,7 @@ class Comparison:
             lines += [f"> {n}" for n in self.notes] + [""]
         if not self.labels:
             return "\n".join(lines)
-        lines += ["| variant | mean | average rank |", "|---|---:|---:|"]
+        lines += ["| variant | mean | average rank (1 = best) |", "|---|---:|---:|"]
         ranked = bool(self.average_ranks)
         order = np.argsort(self.average_ranks, kind="stable") if ranked else range(len(self.labels))
         for i in order:
@@ -233,13 +238,22 @@ class Comparison:
             lines.append(f"Nemenyi: q_alpha = {self.q_alpha:.3f}, CD = {self.cd:.3f}. Groups not significantly different: {grp}.")
             lines.append("")
         if self.pairs:
-            lines += ["| pair | rank diff | Wilcoxon W | p | p (Holm) | p (Nemenyi) | significant |",
-                      "|---|---:|---:|---:|---:|---:|:---:|"]
+            lines += [
+                f"Pairs: two post-hoc tests, each with its own decision at alpha = {self.alpha}. "
+                "Wilcoxon: the signed-rank test on the paired blocks (W, raw p, and p with Holm's correction "
+                "over all pairs; the decision uses the Holm p). Nemenyi: the test on the average ranks (p; "
+                "the decision is a rank gap above the CD, as in the CD diagram).",
+                "",
+                "| pair (a vs b) | average rank a - b | Wilcoxon W | Wilcoxon p | Wilcoxon p (Holm) "
+                "| differ by Wilcoxon-Holm | Nemenyi p | differ by Nemenyi |",
+                "|---|---:|---:|---:|---:|:---:|---:|:---:|"]
             for pr in self.pairs:
                 w = "" if math.isnan(pr.wilcoxon_statistic) else f"{pr.wilcoxon_statistic:g}"
+                nem = pr.nemenyi_significant
                 lines.append(
                     f"| {pr.a} vs {pr.b} | {pr.rank_difference:+.3f} | {w} | {format_p(pr.wilcoxon_pvalue)} | "
-                    f"{format_p(pr.holm_pvalue)} | {format_p(pr.nemenyi_pvalue)} | {'yes' if pr.significant else 'no'} |"
+                    f"{format_p(pr.holm_pvalue)} | {'yes' if pr.significant else 'no'} | "
+                    f"{format_p(pr.nemenyi_pvalue)} | {'yes' if nem else 'no'} |"
                 )
             lines.append("")
         return "\n".join(lines)
@@ -284,7 +298,8 @@ def compare(data: np.ndarray, labels: Sequence[str], *, measure: str = "", descr
     adj = holm([p for *_, p, _ in raw])
     pairs = [
         PairResult(labels[i], labels[j], float(ranks[i] - ranks[j]), stat, p, float(h),
-                   nemenyi_pvalue(ranks[i], ranks[j], k, n), bool(h < alpha), note)
+                   nemenyi_pvalue(ranks[i], ranks[j], k, n), bool(h < alpha), note,
+                   bool(abs(ranks[i] - ranks[j]) > cd + 1e-12))
         for (i, j, stat, p, note), h in zip(raw, adj)
     ]
     groups = [[labels[i] for i in g] for g in nemenyi_groups(ranks, cd)]

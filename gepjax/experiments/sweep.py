@@ -22,6 +22,12 @@ compile); the last one masks the generations past the end.  The initial
 population is generated unevaluated (``evolve.init``) and the
 first step of the first chunk evaluates it, so the rollout is compiled once
 per program.
+
+Nothing is lost: the results folder is checked before anything compiles,
+locked while it is written, written atomically and never replaced by the
+results of another config without ``overwrite=True``; checkpoints
+(:mod:`gepjax.experiments.checkpoint`) resume bit-exactly.  :func:`sweep`
+documents the rules.
 """
 
 from __future__ import annotations
@@ -157,7 +163,8 @@ class _GroupRun:
 
 def _prepare_group(variants: list[Variant], n_devices: int) -> _GroupRun:
     c0 = variants[0].config
-    R, K = len(c0.rooms), c0.runs
+    names = [i.name for i in build.instances(c0)]  # the room axis: the problem's instances, not cfg.rooms
+    R, K = len(names), c0.runs
     params, keys, level = [], [], []
     task = build.build_task(c0, group=[v.config for v in variants])
     for v in variants:
@@ -175,7 +182,7 @@ def _prepare_group(variants: list[Variant], n_devices: int) -> _GroupRun:
     params += [params[-1]] * pad
     keys += [keys[-1]] * pad
     level += [level[-1]] * pad
-    return _GroupRun(variants, list(c0.rooms), K, n_real, _stack(params), np.stack(keys), max_fit, np.array(level))
+    return _GroupRun(variants, names, K, n_real, _stack(params), np.stack(keys), max_fit, np.array(level))
 
 
 # --------------------------------------------------------------------------
@@ -237,7 +244,7 @@ def validate(variants: Sequence[Variant]) -> None:
             build.build_task(v.config)
         except ConfigError as e:
             raise ConfigError(e.key, f"{e.message} (variant {v.label!r})") from None
-    for field, labels in (("variants", [v.label for v in variants]), ("rooms", list(variants[0].config.rooms))):
+    for field, labels in (("variants", [v.label for v in variants]), ("rooms", [i.name for i in build.instances(variants[0].config)])):
         seen: dict[str, str] = {}
         for label in labels:
             other = seen.setdefault(safe_name(label), label)
@@ -393,7 +400,9 @@ def sweep(
             _check_results_folder(out, cfg, overwrite)
         if checkpoint_dir is not None:
             checkpoint_dir = safeio.check_writable_folder(checkpoint_dir, "checkpoint_dir")
-            if out is None or not writer or out.resolve() not in checkpoint_dir.resolve().parents:
+            inside = out is not None and writer and (out.resolve() == checkpoint_dir.resolve()
+                                                     or out.resolve() in checkpoint_dir.resolve().parents)
+            if not inside:
                 locks.enter_context(safeio.FolderLock(checkpoint_dir, "checkpoint_dir"))
         return _sweep(cfg, variants, mesh, out if writer else None, checkpoint_dir, progress, report, unroll, overwrite)
 
@@ -404,7 +413,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     c_first = variants[0].config
     G = c_first.generations
     groups = group_variants(variants)
-    V, R, K = len(variants), len(c_first.rooms), c_first.runs
+    V, K = len(variants), c_first.runs
     # Host work first, for every program: parameters, fingerprints and the
     # checkpoint to resume (a refusal comes before anything compiles).
     plans = []
@@ -419,6 +428,8 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
             store.remove_temporaries()
             restored = store.resume_point(G, fp, overwrite)
         plans.append((idx, gv, g, fp, store, restored))
+    rooms = plans[0][2].rooms
+    R = len(rooms)
     best = np.zeros((V, R, K, G))
     mean = np.zeros((V, R, K, G))
     karvas = [[[""] * K for _ in range(R)] for _ in range(V)]
@@ -482,7 +493,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     }
     result = SweepResult(
         variants=[v.label for v in variants],
-        rooms=list(c_first.rooms),
+        rooms=list(rooms),
         best_fitness=best,
         mean_fitness=mean,
         max_fitness=max_fit,
@@ -565,11 +576,12 @@ def _compiled_chunk(st: _Static, mesh: Mesh, chunk_fn, states, params):
     return _COMPILED[key], 0.0
 
 
-def _restore(restored: ckpt.Restored, g: _GroupRun, G: int, mesh: Mesh, template):
-    """The sharded states and the (B, G) histories of a checkpoint."""
+def _restore(restored: ckpt.Restored, g: _GroupRun, G: int, fresh):
+    """The states and the (B, G) histories of a checkpoint; ``fresh``: an
+    initial state (key as key data), whose shapes and shardings it takes."""
     B, done = len(g.key_data), restored.step
     host = ckpt.state_from_arrays(restored.arrays, B)
-    want = jax.tree.map(lambda s: (tuple(s.shape), np.dtype(s.dtype)), template)
+    want = jax.tree.map(lambda s: (tuple(s.shape), np.dtype(s.dtype)), fresh)
     have = jax.tree.map(lambda a: (a.shape, a.dtype), host)
     if jax.tree.leaves(want) != jax.tree.leaves(have) or restored.arrays["best"].shape != (g.n_real, done):
         raise ConfigError("checkpoint_every", f"the checkpoint at generation {done} of {g.variants[0].label!r} does "
@@ -577,7 +589,9 @@ def _restore(restored: ckpt.Restored, g: _GroupRun, G: int, mesh: Mesh, template
     h_best, h_mean = np.zeros((B, G)), np.zeros((B, G))
     h_best[:, :done] = ckpt.pad(restored.arrays["best"], B)
     h_mean[:, :done] = ckpt.pad(restored.arrays["mean"], B)
-    states = _to_global(host, mesh)
+    # The shardings of a fresh state (XLA replicates zero-size arrays, e.g.
+    # moGEP's weights), so the compiled chunk program takes either.
+    states = jax.tree.map(lambda x, like: jax.make_array_from_callback(x.shape, like.sharding, lambda i: x[i]), host, fresh)
     return states._replace(key=jax.random.wrap_key_data(states.key)), h_best, h_mean
 
 
@@ -592,8 +606,7 @@ def _run_group(st: _Static, mesh: Mesh, g: _GroupRun, cfg: Config, progress: boo
     params = _to_global(g.params, mesh)
     keys = _to_global(g.key_data, mesh)
     if restored is not None:
-        template = jax.eval_shape(lambda k: _key_data(init_fn(k)), keys)
-        states, h_best, h_mean = _restore(restored, g, G, mesh, template)
+        states, h_best, h_mean = _restore(restored, g, G, _key_data(init_fn(keys)))
         done = restored.step
     else:
         states, done = init_fn(keys), 0

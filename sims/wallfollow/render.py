@@ -1,70 +1,115 @@
-"""Pictures of rooms and runs with matplotlib (Agg backend, no display).
+"""Pictures of rooms and runs with matplotlib's object API.
 
 Shows what equation (8) rewards (the wall-adjacent cells of Table I, shaded)
-and what a controller did (its trajectory); ``animate_rollout`` writes an
-animated GIF of a run (matplotlib's animation with the pillow writer).
+and what a controller did (its trajectory), with both axes in metres and a
+legend for the start pose, the path, the end pose and the wall-adjacent
+cells.  ``animate_rollout`` writes an animated GIF of a run (matplotlib's
+animation with the pillow writer).
+
+Figures are ``matplotlib.figure.Figure`` objects saved through the Agg
+canvas: importing this module never selects a backend or touches pyplot, so
+a user's interactive backend stays as it was.
 """
 
 from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
+from matplotlib import animation
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, FancyArrow, Patch, Rectangle
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib import animation  # noqa: E402
-from matplotlib.patches import Circle, Rectangle  # noqa: E402
-
-from .rooms import Room  # noqa: E402
+from .rooms import Room
 
 RADIUS = 0.3
+WALL_COLOR = "0.35"
+ADJACENT_COLOR = "#cfe3f7"
+START_COLOR = "tab:red"
+PATH_COLORS = ("tab:orange", "tab:purple", "tab:green", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
-def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None):
-    """Draw ``room`` on ``ax`` (a new figure if None) and return the axes.
+def new_figure(room: Room, width: float = 6.0) -> tuple[Figure, object]:
+    """A Figure (with an Agg canvas) and one axes sized to ``room``'s aspect,
+    room for the legend below."""
+    n_rows, n_cols = room.shape
+    fig = Figure(figsize=(width, width * n_rows / n_cols + 0.9), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot()
 
-    Walls dark grey, wall-adjacent cells light blue, the start pose as an
-    arrow; ``trajectory`` (n, 3) poses as a line with the final disc;
-    ``visited`` an optional (R, C) bool grid outlined in green.
+
+def _trajectories(trajectory) -> list[np.ndarray]:
+    if trajectory is None:
+        return []
+    if isinstance(trajectory, (list, tuple)):
+        return [np.asarray(t) for t in trajectory]
+    t = np.asarray(trajectory)
+    return [t] if t.ndim == 2 else list(t)
+
+
+def _legend(ax, n_paths: int) -> None:
+    handles = [Line2D([], [], color=START_COLOR, marker=">", ls="", ms=8, label="start")]
+    if n_paths:
+        color = PATH_COLORS[0]
+        handles += [Line2D([], [], color=color, lw=1.2, label="path" if n_paths == 1 else f"paths ({n_paths})"),
+                    Line2D([], [], color=color, marker="o", mfc="none", ls="", ms=9, label="end")]
+    handles.append(Patch(color=ADJACENT_COLOR, label="wall-adjacent cell"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(handles), fontsize=8,
+              frameon=False, handletextpad=0.4, columnspacing=1.2)
+
+
+def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, legend: bool = True):
+    """Draw ``room`` on ``ax`` (a new Figure's axes if None) and return the axes.
+
+    Walls dark grey, wall-adjacent cells light blue, the start pose as a red
+    arrow; ``trajectory``: (n, 3) poses (or a list of them, one colour each)
+    as a line ending in the robot's disc; ``visited`` an optional (R, C) bool
+    grid outlined in green.  Axes in metres; ``legend`` below the room.
     """
     if ax is None:
-        _, ax = plt.subplots(figsize=(6, 6 * room.shape[0] / room.shape[1]))
+        _, ax = new_figure(room)
     n_rows, n_cols = room.shape
     for r in range(n_rows):
         for c in range(n_cols):
             y = n_rows - 1 - r
             if not room.free[r, c]:
-                ax.add_patch(Rectangle((c, y), 1, 1, color="0.35", lw=0))
+                ax.add_patch(Rectangle((c, y), 1, 1, color=WALL_COLOR, lw=0))
             elif room.wall_adjacent[r, c]:
-                ax.add_patch(Rectangle((c, y), 1, 1, color="#cfe3f7", lw=0))
+                ax.add_patch(Rectangle((c, y), 1, 1, color=ADJACENT_COLOR, lw=0))
             if visited is not None and visited[r, c]:
                 ax.add_patch(Rectangle((c + 0.05, y + 0.05), 0.9, 0.9, fill=False, ec="tab:green", lw=1))
     for x1, y1, x2, y2 in room.segments:
         ax.plot([x1, x2], [y1, y2], color="k", lw=1.5)
-    sx, sy, st = room.start
-    ax.arrow(sx, sy, 0.6 * math.cos(st), 0.6 * math.sin(st), width=0.08, color="tab:red", length_includes_head=True)
-    if trajectory is not None:
-        traj = np.asarray(trajectory)
-        ax.plot(traj[:, 0], traj[:, 1], color="tab:orange", lw=1.2)
-        ax.add_patch(Circle(traj[-1, :2], RADIUS, fill=False, ec="tab:orange", lw=1.5))
+    paths = _trajectories(trajectory)
+    starts = [p[0] for p in paths] if paths else [np.asarray(room.start)]
+    for sx, sy, st in starts:
+        ax.add_patch(FancyArrow(sx, sy, 0.6 * math.cos(st), 0.6 * math.sin(st), width=0.08, color=START_COLOR,
+                                length_includes_head=True, zorder=4))
+    for i, traj in enumerate(paths):
+        color = PATH_COLORS[i % len(PATH_COLORS)]
+        ax.plot(traj[:, 0], traj[:, 1], color=color, lw=1.2, zorder=3)
+        ax.add_patch(Circle(traj[-1, :2], RADIUS, fill=False, ec=color, lw=1.5, zorder=3))
     ax.set_xlim(0, n_cols)
     ax.set_ylim(0, n_rows)
     ax.set_aspect("equal")
     ax.set_xticks(range(0, n_cols + 1, 5))
     ax.set_yticks(range(0, n_rows + 1, 5))
-    ax.set_title(title if title is not None else room.name)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title if title is not None else room.name, fontsize=9)
+    if legend:
+        _legend(ax, len(paths))
     return ax
 
 
-def save_room_figure(room: Room, path, trajectory=None, title=None, dpi=100):
-    """Write a PNG (or any matplotlib format) of ``draw_room``."""
-    fig, ax = plt.subplots(figsize=(6, 6 * room.shape[0] / room.shape[1]))
-    draw_room(room, ax, trajectory=trajectory, title=title)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    plt.close(fig)
+def save_room_figure(room: Room, path, trajectory=None, title=None, dpi=100, visited=None):
+    """Write a PNG (or any format matplotlib's Agg canvas writes) of
+    :func:`draw_room`; returns ``path``."""
+    fig, ax = new_figure(room)
+    draw_room(room, ax, trajectory=trajectory, title=title, visited=visited)
+    fig.savefig(path, dpi=dpi)
     return path
 
 
@@ -79,12 +124,18 @@ def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 2
     frames = list(range(0, len(traj), stride))
     if frames[-1] != len(traj) - 1:
         frames.append(len(traj) - 1)
-    fig, ax = plt.subplots(figsize=(5, 5 * room.shape[0] / room.shape[1]))
-    draw_room(room, ax, title=title)
-    (line,) = ax.plot([], [], color="tab:orange", lw=1.2)
-    disc = Circle(traj[0, :2], RADIUS, fill=False, ec="tab:orange", lw=1.5)
+    fig, ax = new_figure(room, width=5.0)
+    draw_room(room, ax, title=title, legend=False)
+    ax.patches[-1].remove()  # the map's start arrow: draw the run's own
+    st = traj[0]
+    ax.add_patch(FancyArrow(st[0], st[1], 0.6 * math.cos(st[2]), 0.6 * math.sin(st[2]), width=0.08,
+                            color=START_COLOR, length_includes_head=True, zorder=4))
+    _legend(ax, 1)
+    color = PATH_COLORS[0]
+    (line,) = ax.plot([], [], color=color, lw=1.2)
+    disc = Circle(traj[0, :2], RADIUS, fill=False, ec=color, lw=1.5)
     ax.add_patch(disc)
-    (heading,) = ax.plot([], [], color="tab:orange", lw=1.5)
+    (heading,) = ax.plot([], [], color=color, lw=1.5)
 
     def update(i):
         k = frames[i]
@@ -94,7 +145,6 @@ def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 2
         heading.set_data([x, x + RADIUS * math.cos(t)], [y, y + RADIUS * math.sin(t)])
         return line, disc, heading
 
-    anim = animation.FuncAnimation(fig, update, frames=len(frames), blit=True)
+    anim = animation.FuncAnimation(fig, update, frames=len(frames), blit=False)
     anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
-    plt.close(fig)
     return path

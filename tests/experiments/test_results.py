@@ -55,7 +55,7 @@ def test_save_writes_every_file_with_exact_columns(tmp_path):
     written = res.save(tmp_path)
     names = {p.name for p in written}
     assert names == {"config.toml", "history.csv", "summary.json", "success.md", "success.csv",
-                     "best_chromosomes.md", "best_chromosomes.json"}
+                     "best_chromosomes.md", "best_chromosomes.json", "run.json"}
     with open(tmp_path / "history.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == HISTORY_COLUMNS == ("variant", "room", "run", "generation", "best_fitness", "mean_fitness")
@@ -71,7 +71,9 @@ def test_save_writes_every_file_with_exact_columns(tmp_path):
     assert cell["final_best_mean"] == pytest.approx(fb.mean())
     assert cell["final_best_std"] == pytest.approx(fb.std(ddof=1))
     assert cell["first_success"] == res.first_success[1, 1].tolist()
-    assert summary["meta"]["bad"] is None and summary["meta"]["machine"] == "test box"
+    assert "meta" not in summary  # the run's facts live in run.json: summary.json depends on the config alone
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["bad"] is None and meta["machine"] == "test box"
     chrom = json.loads((tmp_path / "best_chromosomes.json").read_text())
     assert len(chrom["runs"]) == 3 * 2 * 4 and chrom["runs"][0]["karva"] == "D000FL | TQ"
     assert "D000FL | TQ" in (tmp_path / "best_chromosomes.md").read_text()

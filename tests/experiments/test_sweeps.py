@@ -26,7 +26,7 @@ CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
 # layout share one compiled program (the lru_cache in sweeps._programs).
 TINY = ["population=6", "runs=2", "generations=2", "chunk=2", "seconds=0.5"]
 FILES = ["config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.md",
-         "best_chromosomes.json"]
+         "best_chromosomes.json", "run.json"]
 
 
 def _tiny(cfg):

@@ -44,6 +44,17 @@ def _hz(key, v):
 _hz.kind = "'every_step' | number > 0"
 
 
+def _test_rooms(key, v):
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) and x.strip() for x in v):
+        raise ConfigError(key, f"must be a list of room names, sets or map files, got {v!r}")
+    return tuple(x.strip() for x in v)
+
+
+_test_rooms.kind = "list of room names"
+
+
 def _sim_default(name):
     v = _SIM[name]
     return None if name == "max_wheel_speed" and math.isinf(v) else float(v)
@@ -67,6 +78,14 @@ FIELDS = (
     Field("motor_noise", _sim_default("motor_noise"), _float(0.0), "wheel-speed noise: speed x (1 + N(0, this)) per "
           "step, after the clip", sweep=True),
     Field("noise_trials", 1, _int(1), "rollouts per evaluation under noise, fitness their mean"),
+    Field("train_on", "each", _enum(_task.TRAIN_ON), "'each': one set of runs per room (a set such as "
+          "'generated:0-7' or a folder expands to one per room; 'a+b' is one joint set); 'all': one set of runs "
+          "trained on every listed room at once"),
+    Field("room_fitness", "mean", _enum(_task.ROOM_FITNESS), "fitness of a joint set: the mean or the min over "
+          "its rooms of equation 8 / the room's maximum (maximum 1.0)"),
+    Field("test_rooms", (), _test_rooms, "held-out rooms (names, sets, map files, folders) where the report "
+          "evaluates every run's best controller (generalisation.md); [] = none", list_valued=True),
+    Field("test_starts", 10, _int(0), "random wall-adjacent start poses per test room, beside the map's start"),
     Field("collision_penalty", _sim_default("collision_penalty"), _float(0.0), "C of equation 8, per blocked step",
           sweep=True),
     Field("wander_penalty", _sim_default("wander_penalty"), _float(0.0),
@@ -108,21 +127,34 @@ class WallFollow(Problem):
         program (noise is drawn when any of them has a noise level)."""
         group = [cfg] if group is None else list(group)
         noisy = any(c.sensor_noise > 0 or c.motor_noise > 0 for c in group)
+        entries = _task.room_entries(cfg)
+        room_fitness = level = None
+        if _task.joint(entries):
+            room_fitness = cfg.room_fitness
+            level = _task.joint_success_level(entries, room_fitness)
         return _task.wallfollow_task(cfg.spec(), _task.n_steps(cfg), unroll, cfg.collision, noisy,
-                                     cfg.noise_trials if noisy else 1)
+                                     cfg.noise_trials if noisy else 1, room_fitness, level)
 
     def instances(self, cfg):
         return _task.instances(cfg)
 
     def work(self, cfg) -> int:
-        return _task.n_steps(cfg)
+        return _task.work(cfg)
 
     # --- hooks -------------------------------------------------------------
     def hook_figures(self, result, directory):
-        """Trajectory PNGs of the best run of each variant and room."""
+        """The robot's part of the report: trajectory PNGs of the best run of
+        each variant and room; under noise, the robustness table
+        (``robustness.md``/``.csv``, :func:`.studies.robustness`); with
+        ``test_rooms``, the held-out evaluation (``generalisation.md``/``.csv``,
+        :func:`.studies.generalisation`)."""
+        from . import studies
         from .figures import trajectory_figures
 
-        return trajectory_figures(result, directory)
+        written = list(trajectory_figures(result, directory))
+        written += studies.robustness(result, directory)
+        written += studies.generalisation(result, directory)
+        return written
 
     def hook_rollout(self, cfg, genes, weights, room_index: int):
         """Replay one chromosome in one of the config's rooms, with its trajectory."""
@@ -135,6 +167,21 @@ class WallFollow(Problem):
         from . import bench
 
         return bench
+
+    def hook_export(self, cfg):
+        """What an exported controller records about the robot: inputs,
+        outputs and every simulator field (:func:`.controllers.export_fields`)."""
+        from .controllers import export_fields
+
+        return export_fields(cfg)
+
+    def hook_evaluate(self):
+        """The controller-evaluation backend: rollouts of any controller in
+        any room from the map's or random starts, and their pictures
+        (:mod:`.controllers`)."""
+        from . import controllers
+
+        return controllers
 
 
 register_task("wallfollow", WallFollow)

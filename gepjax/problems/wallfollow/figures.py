@@ -28,31 +28,34 @@ def eval_params_of(cfg):
     return _ep(cfg)
 
 
-def best_rollout(cfg, genes, weights, room_index: int):
+def best_rollout(cfg, genes, weights, room_index: int, room_in_entry: int = 0):
     """Replay one chromosome (``genes (G, L)``, ``weights (G, A)``) of a
-    scalar wallfollow config in room ``room_index``; returns the
-    ``RolloutResult`` with its trajectory."""
+    scalar wallfollow config in entry ``room_index`` of its room axis (room
+    ``room_in_entry`` of a joint entry), with the config's sensing and
+    collision rule and without noise; returns the ``RolloutResult`` with its
+    trajectory."""
     spec = cfg.spec()
     tp = _task.instances(cfg)[room_index].params
+    room = tp.room if tp.room_valid is None else jax.tree.map(lambda a: a[room_in_entry], tp.room)
     ep = eval_params_of(cfg)
     prog = decode(spec, Population(np.asarray(genes), np.asarray(weights)), ep)
-    return _replay(spec, _task.n_steps(cfg))(prog, tp.room, tp.sim)
+    return _replay(spec, _task.n_steps(cfg), cfg.collision)(prog, room, tp.sim, tp.sensor_mask)
 
 
 @functools.lru_cache(maxsize=None)
-def _replay(spec, n_steps: int):
+def _replay(spec, n_steps: int, collision: str = "swept"):
     """One compiled replay per genome layout: rooms and simulator parameters
     are traced, so every variant and room of a sweep shares it."""
     from sims.wallfollow import rollout
 
     controller = _task.controller_for(spec)
-    return jax.jit(lambda prog, room, sim: rollout(controller, prog, room, sim, n_steps, trajectory=True))
+    return jax.jit(lambda prog, room, sim, mask: rollout(controller, prog, room, sim, n_steps, trajectory=True,
+                                                         sensor_mask=mask, collision=collision))
 
 
 def trajectory_figures(result, directory) -> list[pathlib.Path]:
     """For every variant and room, the trajectory of the run with the best
     final fitness.  Returns the PNG paths (nothing for toy tasks)."""
-    from sims.wallfollow import load_room
     from sims.wallfollow.render import save_room_figure
 
     from gepjax.experiments.config import expand_variants, load_config
@@ -67,12 +70,16 @@ def trajectory_figures(result, directory) -> list[pathlib.Path]:
         if label not in variants or not f.exists():
             continue
         arrs = np.load(f)
+        entries = _task.room_entries(variants[label])
         for ri, room in enumerate(result.rooms):
             k = int(np.argmax(final[vi, ri]))
-            res = best_rollout(variants[label], arrs["genes"][ri, k], arrs["weights"][ri, k], ri)
-            title = (f"{label} in {room}, run {k}: fitness {float(res.fitness):.0f}, "
-                     f"covered {int(res.covered)}, collisions {int(res.collisions)}")
-            p = d / f"trajectory_{safe_name(label)}_{safe_name(room)}.png"
-            save_room_figure(load_room(room), p, trajectory=np.asarray(res.trajectory), title=title)
-            written.append(p)
+            for j, r in enumerate(entries[ri].rooms):
+                res = best_rollout(variants[label], arrs["genes"][ri, k], arrs["weights"][ri, k], ri, j)
+                where = room if len(entries[ri].rooms) == 1 else f"{r.name} (trained on {room})"
+                title = (f"{label} in {where}, run {k}: fitness {float(res.fitness):.0f}, "
+                         f"covered {int(res.covered)}, collisions {int(res.collisions)}")
+                stem = room if len(entries[ri].rooms) == 1 else f"{room}_{r.name}"
+                p = d / f"trajectory_{safe_name(label)}_{safe_name(stem)}.png"
+                save_room_figure(r, p, trajectory=np.asarray(res.trajectory), title=title)
+                written.append(p)
     return written

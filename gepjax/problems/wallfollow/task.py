@@ -6,11 +6,37 @@ Table II, and the fitness is equation (8) over ``seconds / dt`` simulator
 steps.  The simulator is deterministic unless the config asks for sensor or
 motor noise; noise keys are folded from the fitness key the engine passes,
 so noise-free results never depend on them.
+
+Rooms and training sets (:func:`room_entries`).  ``rooms`` lists room
+selectors (``sims.wallfollow.load_rooms``: ``env1``, a generated set such as
+``generated:0-7``, a map file, a folder of map files) and keeps one set of
+runs per *entry*:
+
+- ``train_on = "each"`` (the default): every room is its own entry, so a
+  selector that names several rooms (``generated:0-7``, a folder) expands to
+  one entry per room, named so that the name loads that room again
+  (``generated:3``, ``folder/room.txt``); a one-room selector keeps its own
+  text as the name.  A selector list joined with ``+`` (``"env1+env2"``) is
+  one *joint* entry: its runs train on all its rooms together.
+- ``train_on = "all"``: one joint entry of every listed room, named by the
+  entries joined with ``+`` (``"env1+env2"``, ``"generated:0-7"``).
+
+A joint entry rolls every individual out in each of its rooms in the same
+jitted call (a vmapped room axis of the task parameters) and scores it by
+``room_fitness`` over its rooms (``"mean"`` or ``"min"``) of equation (8)
+divided by the room's maximum (Table I), so its maximum is 1.0.  When any
+entry is joint, every entry of the config is scored that way (a single room
+is a joint set of one), so that one success level serves the compiled
+program: fitness exactly 1.0, i.e. every training room fully covered without
+a penalty (:func:`joint_success_level`).  Joint entries with fewer rooms
+than the largest are padded with a masked copy of their last room, which
+costs as much as a real room.
 """
 
 from __future__ import annotations
 
 import functools
+import os
 from typing import Any, NamedTuple
 
 import jax
@@ -20,7 +46,7 @@ import numpy as np
 from gepjax import program as prog_lib
 from gepjax.errors import UserError
 from gepjax.genome import GenomeSpec
-from gepjax.task import Instance, Task
+from gepjax.task import SUCCESS_TOL, Instance, Task
 
 # Wall slots of the rooms of one program: ``None`` pads every room only to the
 # largest room's own count (both built-in rooms: 12 segments), measured
@@ -31,15 +57,31 @@ MAX_SEGMENTS = None
 # "a sweep compiles its evaluation once" check; tracing is a Python-side event).
 TRACES: dict[str, int] = {}
 
+TRAIN_ON = ("each", "all")
+ROOM_FITNESS = ("mean", "min")
+JOIN = "+"
+
 
 class WallfollowParams(NamedTuple):
-    """Traced task parameters of the robot task: one room's padded arrays,
-    the simulator parameters (penalties, wheel-speed clip, noise levels) and
-    the sensor refresh mask ``(n_steps + 1,)`` bool (all true: every step)."""
+    """Traced task parameters of the robot task: the room's padded arrays
+    (with a leading room axis for a joint entry), the simulator parameters
+    (penalties, wheel-speed clip, noise levels), the sensor refresh mask
+    ``(n_steps + 1,)`` bool (all true: every step) and, for a joint entry,
+    ``room_valid`` ``(N,)`` bool (false: padding)."""
 
     room: Any
     sim: Any
     sensor_mask: Any = None
+    room_valid: Any = None
+
+
+class Entry(NamedTuple):
+    """One entry of the results' room axis: its name, its rooms
+    (``sims.wallfollow.Room``) and whether it is a joint training set."""
+
+    name: str
+    rooms: tuple
+    joint: bool
 
 
 def n_steps(cfg) -> int:
@@ -47,43 +89,93 @@ def n_steps(cfg) -> int:
     return int(round(cfg.seconds / cfg.dt))
 
 
+def _per_trial_fn(controller, steps: int, unroll: int, collision: str, room_fitness):
+    """``per_trial(programs, keys, tp) -> (pop,)``: one evaluation of every
+    individual, ``keys`` ``(pop,)`` (or ``None``: no noise drawn)."""
+    from sims.wallfollow import rollout
+
+    def over_pop(programs, room, tp, keys):
+        def one(prog, key):
+            return rollout(controller, prog, room, tp.sim, steps, unroll=unroll, sensor_mask=tp.sensor_mask,
+                           key=key, collision=collision).fitness
+
+        if keys is None:
+            return jax.vmap(lambda prog: one(prog, None))(programs)
+        return jax.vmap(one)(programs, keys)
+
+    def per_trial(programs, keys, tp: WallfollowParams):
+        if room_fitness is None:
+            return over_pop(programs, tp.room, tp, keys)
+        # Rooms outside, robots inside: the simulator's batching rules put
+        # the innermost vmap (the robots) on the fast axis.
+        n_rooms = tp.room_valid.shape[0]
+        if keys is None:
+            fs = jax.vmap(lambda room: over_pop(programs, room, tp, None))(tp.room)
+        else:
+            fs = jax.vmap(lambda room, j: over_pop(programs, room, tp, jax.vmap(lambda k: jax.random.fold_in(k, j))(keys)))(
+                tp.room, jnp.arange(n_rooms))
+        norm = fs / tp.room.max_fitness[:, None]  # (N, pop)
+        valid = tp.room_valid[:, None]
+        if room_fitness == "mean":
+            return jnp.sum(jnp.where(valid, norm, 0.0), axis=0) / jnp.sum(valid).astype(jnp.float32)
+        return jnp.min(jnp.where(valid, norm, jnp.inf), axis=0)
+
+    return per_trial
+
+
 @functools.lru_cache(maxsize=None)
 def wallfollow_task(spec: GenomeSpec, steps: int, unroll: int = 1, collision: str = "swept", noisy: bool = False,
-                    trials: int = 1) -> Task:
+                    trials: int = 1, room_fitness: str | None = None, success_level: float | None = None) -> Task:
     """The wall-following task for ``spec`` (cached: one Task object, hence
     one compiled program, per static setting).
 
-    ``collision``: the simulator's collision rule; ``noisy``: draw sensor and
-    motor noise (levels in the traced ``SimParams``), ``trials`` rollouts per
-    evaluation, fitness their mean.  Noise keys come from the fitness key the
-    engine passes: individual ``i``, trial ``t`` uses ``fold_in(fold_in(key,
-    i), t)``, never a new split of the run's key, so noise-free runs keep
-    their random stream."""
-    from sims.wallfollow import rollout
+    Args:
+        spec: the genome layout (two outputs, one per wheel).
+        steps: simulator steps per evaluation.
+        unroll: the rollout's scan unroll (speed only).
+        collision: the simulator's collision rule.
+        noisy: draw sensor and motor noise (levels in the traced
+            ``SimParams``); ``trials`` rollouts per evaluation, fitness their
+            mean.  Noise keys come from the fitness key the engine passes:
+            individual ``i``, trial ``t`` uses ``fold_in(fold_in(key, i),
+            t)`` (and room ``j`` of a joint entry ``fold_in`` of that with
+            ``j``), never a new split of the run's key, so noise-free runs
+            keep their random stream.
+        trials: rollouts per evaluation under noise.
+        room_fitness: ``None`` (the task parameters hold one room; equation
+            (8)), or ``"mean"`` / ``"min"``: they hold a room axis and the
+            fitness is that statistic over the valid rooms of equation (8)
+            over the room's maximum.
+        success_level: the absolute success level (``None``: the room's
+            maximum less ``SUCCESS_TOL``).
 
+    Returns:
+        The :class:`~gepjax.task.Task`.
+    """
     if spec.n_outputs != 2:
         raise UserError("genes", f"the robot needs two outputs (one gene per wheel, combine='multi'); got {spec.n_outputs}")
+    if room_fitness not in (None, *ROOM_FITNESS):
+        raise UserError("room_fitness", f"must be one of {ROOM_FITNESS}, got {room_fitness!r}")
 
-    controller = controller_for(spec)
-
-    def one(prog, tp, key):
-        return rollout(controller, prog, tp.room, tp.sim, steps, unroll=unroll, sensor_mask=tp.sensor_mask,
-                       key=key, collision=collision).fitness
+    per_trial = _per_trial_fn(controller_for(spec), steps, unroll, collision, room_fitness)
 
     def fitness(programs, key, tp: WallfollowParams):
         TRACES["wallfollow"] = TRACES.get("wallfollow", 0) + 1
         if not noisy:
-            return jax.vmap(lambda prog: one(prog, tp, None))(programs)
-        n = jax.tree.leaves(programs)[0].shape[0]
+            return per_trial(programs, None, tp)
+        return jnp.mean(trial_fitness(per_trial, programs, key, tp, trials), axis=0)
 
-        def noisy_one(prog, i):
-            k = jax.random.fold_in(key, i)
-            fs = jax.vmap(lambda t: one(prog, tp, jax.random.fold_in(k, t)))(jnp.arange(trials))
-            return jnp.mean(fs)
+    return Task(fitness=fitness, name="wallfollow", success_level=success_level)
 
-        return jax.vmap(noisy_one)(programs, jnp.arange(n))
 
-    return Task(fitness=fitness, name="wallfollow")
+def trial_fitness(per_trial, programs, key, tp, trials: int):
+    """``(trials, pop)`` fitness of every individual in every noise trial:
+    individual ``i``, trial ``t`` draws from ``fold_in(fold_in(key, i), t)``
+    (trials outside, robots inside)."""
+    n = jax.tree.leaves(programs)[0].shape[0]
+    ind_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
+    return jax.vmap(lambda t: per_trial(programs, jax.vmap(lambda k: jax.random.fold_in(k, t))(ind_keys), tp))(
+        jnp.arange(trials))
 
 
 def controller_for(spec: GenomeSpec):
@@ -102,19 +194,116 @@ def controller_for(spec: GenomeSpec):
     return controller
 
 
-def load_rooms(cfg):
-    """The ``sims.wallfollow.Room`` objects of a config's ``rooms``."""
-    from sims.wallfollow import BUILTIN_ROOMS, MapError, load_room
+# --- rooms ---------------------------------------------------------------------
 
-    rooms = []
-    for r in cfg.rooms:
-        try:
-            rooms.append(load_room(r))
-        except MapError as e:
-            raise UserError("rooms", f"{r!r}: {e}") from None
-        except OSError as e:
-            raise UserError("rooms", f"{r!r} is neither a built-in room {list(BUILTIN_ROOMS)} nor a readable map file ({e.strerror or e})") from None
-    return rooms
+
+def _selectors(item: str) -> list[str]:
+    """The selectors of one ``rooms`` entry: ``a+b`` is two, unless the
+    whole text is a map file or folder."""
+    if JOIN in item and not os.path.exists(item):
+        parts = [p.strip() for p in item.split(JOIN)]
+        if any(not p for p in parts):
+            raise UserError("rooms", f"{item!r}: an empty room name around {JOIN!r}")
+        return parts
+    return [item]
+
+
+def _load(selector: str) -> list:
+    from sims.wallfollow import BUILTIN_ROOMS, MapError
+    from sims.wallfollow import load_rooms as _sims_load_rooms
+
+    try:
+        return _sims_load_rooms(selector)
+    except MapError as e:
+        raise UserError("rooms", f"{selector!r}: {e}") from None
+    except OSError as e:
+        raise UserError("rooms", f"{selector!r} is neither a built-in room {list(BUILTIN_ROOMS)}, a generated set "
+                        f"nor a readable map file or folder ({e.strerror or e})") from None
+
+
+def _expanded(selector: str) -> list[tuple[str, Any]]:
+    """``(name, room)`` of every room a selector names; a name loads its
+    room again (``generated:3``, ``folder/file.txt``)."""
+    rooms = _load(selector)
+    if len(rooms) == 1:
+        return [(selector, rooms[0])]
+    if os.path.isdir(selector):
+        files = sorted(f for f in os.listdir(selector) if f.endswith(".txt") and os.path.isfile(os.path.join(selector, f)))
+        return [(os.path.join(selector, f), r) for f, r in zip(files, rooms)]
+    return [(r.name, r) for r in rooms]
+
+
+def room_entries(cfg) -> list[Entry]:
+    """The entries of the results' room axis (see the module docstring).
+
+    Args:
+        cfg: a scalar wallfollow config (``rooms``, ``train_on``).
+
+    Returns:
+        One :class:`Entry` per set of runs, in order.
+
+    Raises:
+        UserError: an unknown room, a room twice in one entry, or two
+            entries with one name.
+    """
+    train_on = getattr(cfg, "train_on", "each")
+    items = list(cfg.rooms)
+    if train_on == "all":
+        named = [nr for item in items for s in _selectors(item) for nr in _expanded(s)]
+        entries = [Entry(JOIN.join(items), tuple(r for _, r in named), True)]
+        groups = [(entries[0].name, named)]
+    else:
+        entries, groups = [], []
+        for item in items:
+            sels = _selectors(item)
+            if len(sels) > 1:
+                named = [nr for s in sels for nr in _expanded(s)]
+                entries.append(Entry(item, tuple(r for _, r in named), True))
+                groups.append((item, named))
+            else:
+                for name, room in _expanded(item):
+                    entries.append(Entry(name, (room,), False))
+    for name, named in groups:
+        seen = [n for n, _ in named]
+        dup = sorted({n for n in seen if seen.count(n) > 1})
+        if dup:
+            raise UserError("rooms", f"{name!r} names {dup} more than once")
+    names = [e.name for e in entries]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UserError("rooms", f"the rooms {dup} appear more than once (train_on = {train_on!r} runs each room "
+                        "once); list each room once")
+    return entries
+
+
+def joint(entries) -> bool:
+    """Whether the entries are scored jointly (any entry is a joint set)."""
+    return any(e.joint for e in entries)
+
+
+def joint_success_level(entries, room_fitness: str) -> float:
+    """The success level of jointly scored entries: below 1.0 (every room of
+    the entry fully covered without a penalty: exactly 1.0 in float32) by
+    less than the smallest step one missed cell can make, so a success
+    implies every training room within ``SUCCESS_TOL`` of its maximum, as a
+    single room's success does.
+
+    With ``mean`` over ``n`` rooms, a shortfall ``d`` in a room of maximum
+    ``m`` lowers the fitness by ``d / (n m)``; the level is ``1 -
+    SUCCESS_TOL / (N M)`` with ``N`` the most rooms of an entry and ``M``
+    the largest maximum (``min``: ``1 - SUCCESS_TOL / M``).  With one room
+    of 72 cells (env1) one missed cell is 1/72 below 1.0; with 8 rooms of
+    up to 90 cells, 1/720; the plain rule (``1.0 - SUCCESS_TOL``) would
+    accept a missed cell once ``n m`` exceeds 1000."""
+    m = max(r.max_fitness for e in entries for r in e.rooms)
+    n = max(len(e.rooms) for e in entries) if room_fitness == "mean" else 1
+    return 1.0 - SUCCESS_TOL / (n * m)
+
+
+def load_rooms(cfg):
+    """The distinct ``sims.wallfollow.Room`` objects of a config's entries,
+    in order of first appearance."""
+    return load_rooms_of(room_entries(cfg))
 
 
 def sim_params_of(cfg):
@@ -150,22 +339,55 @@ def sensor_mask_of(cfg) -> np.ndarray:
     return np.concatenate([mask, [True]]).astype(bool)
 
 
-def instances(cfg) -> list[Instance]:
-    """Per-room traced task parameters, padded to one shape, and each room's
-    maximum fitness (Table I: its wall-adjacent cells)."""
+def instances(cfg, entries=None) -> list[Instance]:
+    """One :class:`~gepjax.task.Instance` per entry (:func:`room_entries`):
+    traced task parameters, every room padded to one shape, and the entry's
+    maximum fitness (a single room: Table I, its wall-adjacent cells;
+    jointly scored entries: 1.0)."""
     from sims.wallfollow import stack_rooms
 
-    rooms = load_rooms(cfg)
+    entries = room_entries(cfg) if entries is None else entries
+    rooms = load_rooms_of(entries)
+    index = {id(r): i for i, r in enumerate(rooms)}
     grid = (max(r.shape[0] for r in rooms), max(r.shape[1] for r in rooms))
     stacked = stack_rooms(rooms, MAX_SEGMENTS, grid)
     sim = sim_params_of(cfg)
     mask = sensor_mask_of(cfg)
-    return [
-        Instance(name, WallfollowParams(jax.tree.map(lambda a, i=i: a[i], stacked), sim, mask), float(room.max_fitness))
-        for i, (name, room) in enumerate(zip(cfg.rooms, rooms))
-    ]
+    if not joint(entries):
+        return [Instance(e.name, WallfollowParams(jax.tree.map(lambda a, i=index[id(e.rooms[0])]: a[i], stacked), sim,
+                                                  mask), float(e.rooms[0].max_fitness))
+                for e in entries]
+    n = max(len(e.rooms) for e in entries)
+    out = []
+    for e in entries:
+        idx = [index[id(r)] for r in e.rooms]
+        idx += [idx[-1]] * (n - len(idx))
+        valid = np.arange(n) < len(e.rooms)
+        room = jax.tree.map(lambda a, ix=np.asarray(idx): a[ix], stacked)
+        out.append(Instance(e.name, WallfollowParams(room, sim, mask, valid), 1.0))
+    return out
+
+
+def load_rooms_of(entries) -> list:
+    """The distinct rooms of ``entries``, in order of first appearance."""
+    out, seen = [], set()
+    for e in entries:
+        for r in e.rooms:
+            if id(r) not in seen:
+                seen.add(id(r))
+                out.append(r)
+    return out
 
 
 def max_fitness(cfg) -> np.ndarray:
-    """``(R,)`` maximum fitness of the config's rooms."""
-    return np.array([r.max_fitness for r in load_rooms(cfg)], np.float64)
+    """``(R,)`` maximum fitness of the config's entries."""
+    return np.array([i.max_fitness for i in instances(cfg)], np.float64)
+
+
+def work(cfg) -> int:
+    """Simulator steps per evaluation of one individual: steps x rooms of
+    the largest entry (when scored jointly) x noise trials."""
+    entries = room_entries(cfg)
+    rooms = max(len(e.rooms) for e in entries) if joint(entries) else 1
+    noisy = cfg.sensor_noise > 0 or cfg.motor_noise > 0
+    return n_steps(cfg) * rooms * (cfg.noise_trials if noisy else 1)

@@ -1,0 +1,302 @@
+"""The robot's side of exported controllers: what an export records about the
+simulator, and rollouts of any controller in any room.
+
+- :func:`export_fields`: the inputs (the 8 readings in the simulator's order
+  F, FL, L, BL, B, BR, R, FR, metres from the robot's perimeter, Table II),
+  the outputs (wheel speeds in m/s, gene 1 left, section IV-C) and every
+  simulator field the problem declares, so a controller file says how it
+  was evaluated.
+- :func:`rollouts`: many controllers in many rooms (built-in names, map
+  files, ``Room`` objects; padded to one shape so one compile serves them
+  all) from the map's start or from random wall-adjacent start poses, in one
+  jitted call per genome layout; fitness by equation (8).
+- :func:`pictures`: a trajectory PNG and an animated GIF per room.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import pathlib
+import zlib
+from typing import NamedTuple, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gepjax.errors import UserError
+
+from . import task as _task
+
+START_MODES = ("map", "random")
+
+
+def export_fields(cfg) -> dict:
+    """What a controller file records about the robot (the ``export`` hook).
+
+    Args:
+        cfg: a scalar wallfollow config.
+
+    Returns:
+        ``{"inputs", "input_range", "outputs", "output_units", "simulator"}``;
+        ``simulator`` holds every field of the problem (dt, seconds,
+        wheel_distance, max_wheel_speed, sensor_hz, sensor_schedule,
+        collision, noise, penalties) plus the robot's radius, the sensor
+        names, angles and range and the steps per evaluation.
+    """
+    from sims.wallfollow import SENSOR_NAMES
+    from sims.wallfollow.robot import DEFAULTS
+
+    from . import FIELDS
+
+    sim = {f.name: getattr(cfg, f.name) for f in FIELDS}
+    rng = DEFAULTS["sensor_range"]
+    sim.update(
+        n_steps=_task.n_steps(cfg),
+        radius=DEFAULTS["radius"],
+        sensors=list(SENSOR_NAMES),
+        sensor_angles_deg=[45.0 * k for k in range(len(SENSOR_NAMES))],
+        sensor_angles="counter-clockwise from the heading, on the perimeter",
+        sensor_range=rng,
+        sensor_range_from="perimeter",
+        units={"length": "m", "time": "s", "angle": "deg", "wheel_speed": "m/s"},
+        max_wheel_speed_note="outputs are raw wheel speeds in m/s; the caller clips them to max_wheel_speed "
+                             "(none: no clip, as in the paper)",
+    )
+    return {"inputs": list(SENSOR_NAMES), "input_range": [0.0, float(rng)], "outputs": ["v_left", "v_right"],
+            "output_units": "m/s", "simulator": sim}
+
+
+# --- rooms and starts ------------------------------------------------------------
+
+
+def load_rooms(rooms) -> list:
+    """``sims.wallfollow.Room`` objects of built-in names, ``generated:N``
+    names, map files or ``Room`` objects; a one-line :class:`UserError`
+    naming the room otherwise."""
+    from sims.wallfollow import BUILTIN_ROOMS, MapError, Room, load_room
+
+    out = []
+    for r in rooms:
+        if isinstance(r, Room):
+            out.append(r)
+            continue
+        try:
+            out.append(load_room(r))
+        except MapError as e:
+            raise UserError("room", f"{r}: {e}") from None
+        except OSError as e:
+            raise UserError("room", f"{r!r} is neither a built-in room {list(BUILTIN_ROOMS)} nor a readable map file "
+                            f"({e.strerror or e})") from None
+    if not out:
+        raise UserError("room", "give at least one room")
+    return out
+
+
+def start_poses(room, start: str = "map", starts: int = 1, seed: int = 0) -> np.ndarray:
+    """``(K, 3)`` start poses ``x, y, theta`` in ``room``.
+
+    Args:
+        room: a ``sims.wallfollow.Room``.
+        start: ``"map"`` (the map's start marker, ``K = 1``) or ``"random"``
+            (centres of wall-adjacent cells, drawn without replacement while
+            there are enough, headings uniform in ``[-pi, pi)``).
+        starts: ``K``.
+        seed: the draws depend only on ``seed`` and the room's map.
+
+    Examples:
+        >>> from sims.wallfollow import load_room
+        >>> start_poses(load_room("env1"), "random", 3, seed=1).shape
+        (3, 3)
+    """
+    if start not in START_MODES:
+        raise UserError("start", f"must be one of {START_MODES}, got {start!r}")
+    if not isinstance(starts, (int, np.integer)) or starts < 1:
+        raise UserError("starts", f"must be an integer >= 1, got {starts!r}")
+    if start == "map":
+        if starts != 1:
+            raise UserError("starts", f"the map's start is one pose; {starts} starts need start = 'random'")
+        return np.asarray(room.start, np.float64)[None]
+    digest = zlib.crc32(np.packbits(room.free).tobytes() + repr(room.shape).encode())
+    rng = np.random.default_rng([int(seed), digest])
+    cells = np.argwhere(room.wall_adjacent)
+    pick = rng.choice(len(cells), size=starts, replace=starts > len(cells))
+    rows, cols = cells[pick, 0], cells[pick, 1]
+    x = cols + 0.5
+    y = room.shape[0] - 1 - rows + 0.5
+    theta = rng.uniform(-math.pi, math.pi, starts)
+    return np.stack([x, y, theta], axis=1).astype(np.float64)
+
+
+# --- rollouts ------------------------------------------------------------------
+
+
+class Rollouts(NamedTuple):
+    """Rollouts of ``C`` controllers in ``R`` rooms from ``K`` starts each.
+
+    ``rooms``: the ``Room`` objects; ``room_names``; ``max_fitness`` ``(R,)``
+    (Table I: each room's wall-adjacent cells); ``poses`` ``(R, K, 3)``;
+    ``fitness`` ``(C, R, K)`` (equation 8), ``covered``, ``collisions``,
+    ``wandering`` int ``(C, R, K)``; ``trajectory`` ``(C, R, K, n + 1, 3)``
+    or None."""
+
+    rooms: list
+    room_names: list
+    max_fitness: np.ndarray
+    poses: np.ndarray
+    fitness: np.ndarray
+    covered: np.ndarray
+    collisions: np.ndarray
+    wandering: np.ndarray
+    trajectory: np.ndarray | None
+
+
+def _sim_params(sim: dict):
+    from sims.wallfollow import SimParamsError, sim_params
+    from sims.wallfollow.robot import DEFAULTS
+
+    keys = [k for k in DEFAULTS if k in sim]
+    values = {k: sim[k] for k in keys}
+    if values.get("max_wheel_speed", 0.0) is None:
+        values["max_wheel_speed"] = math.inf
+    try:
+        return sim_params(**values)
+    except SimParamsError as e:
+        raise UserError("simulator", str(e)) from None
+
+
+def _mask(sim: dict, steps: int) -> np.ndarray:
+    from sims.wallfollow.schedule import sensor_schedule
+
+    try:
+        mask = sensor_schedule(steps, float(sim.get("dt", 0.05)), sim.get("sensor_hz", "every_step"),
+                               sim.get("sensor_schedule", "simbad"))
+    except ValueError as e:
+        raise UserError("sensor_hz", str(e)) from None
+    return np.concatenate([mask, [True]]).astype(bool)
+
+
+@functools.lru_cache(maxsize=None)
+def _batched(spec, n_steps: int, collision: str, trajectory: bool, noisy: bool):
+    """One compiled function per genome layout and static setting: vmapped
+    over controllers (decoded once each), rooms and starts."""
+    from gepjax.genome import Population
+    from gepjax.program import decode
+    from sims.wallfollow import rollout
+
+    controller = _task.controller_for(spec)
+
+    def one(prog, sim, mask, room, pose, key):
+        res = rollout(controller, prog, room._replace(start=pose), sim, n_steps, trajectory=trajectory,
+                      sensor_mask=mask, key=key if noisy else None, collision=collision)
+        return res.fitness, res.covered, res.collisions, res.wandering, res.trajectory
+
+    def per_controller(genes, weights, ep, sim, mask, rooms, poses, keys):
+        prog = decode(spec, Population(genes, weights), ep)
+        over_starts = jax.vmap(one, in_axes=(None, None, None, None, 0, 0))
+        return jax.vmap(over_starts, in_axes=(None, None, None, 0, 0, 0))(prog, sim, mask, rooms, poses, keys)
+
+    return jax.jit(jax.vmap(per_controller, in_axes=(0, 0, 0, 0, 0, None, None, 0)))
+
+
+def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: str = "map", starts: int = 1,
+             seed: int = 0, trajectory: bool = False) -> Rollouts:
+    """Roll every controller out in every room from every start.
+
+    Args:
+        controllers: :class:`gepjax.experiments.export.Controller` objects
+            (anything with ``spec()``, ``individual()``, ``eval_params()``
+            and ``simulator``).
+        rooms: built-in names, ``generated:N`` names, map files or ``Room``
+            objects; padded to one shape (``stack_rooms``).
+        steps: simulator steps (default: each controller's own,
+            ``seconds / dt`` of its config).
+        start, starts, seed: see :func:`start_poses`.
+        trajectory: also return the poses of every step.
+
+    Returns:
+        :class:`Rollouts`.  Controllers sharing a genome layout (and steps
+        and collision rule) run in one jitted call; noise levels of a
+        controller's simulator apply, drawn from ``seed``.
+    """
+    from sims.wallfollow import stack_rooms
+
+    room_objs = load_rooms(list(rooms))
+    names = [r if isinstance(r, str) else r.name for r in rooms]
+    poses = np.stack([start_poses(r, start, starts, seed) for r in room_objs])  # (R, K, 3)
+    grid = (max(r.shape[0] for r in room_objs), max(r.shape[1] for r in room_objs))
+    stacked = stack_rooms(room_objs, None, grid)
+    C, R, K = len(controllers), len(room_objs), poses.shape[1]
+    groups: dict[tuple, list[int]] = {}
+    for i, c in enumerate(controllers):
+        sim = c.simulator
+        n = int(steps) if steps is not None else int(sim.get("n_steps") or round(sim["seconds"] / sim["dt"]))
+        if n < 1:
+            raise UserError("steps", f"must be >= 1, got {n}")
+        noisy = float(sim.get("sensor_noise", 0.0)) > 0 or float(sim.get("motor_noise", 0.0)) > 0
+        groups.setdefault((c.spec(), n, sim.get("collision", "swept"), noisy), []).append(i)
+    fit = np.zeros((C, R, K))
+    cov, col, wan = (np.zeros((C, R, K), np.int64) for _ in range(3))
+    traj = {}
+    base = jax.random.PRNGKey(int(seed))
+    for (spec, n, collision, noisy), idx in groups.items():
+        inds = [controllers[i].individual() for i in idx]
+        genes = jnp.asarray(np.stack([np.asarray(p.genes) for p in inds]))
+        weights = jnp.asarray(np.stack([np.asarray(p.weights) for p in inds]))
+        eps = jax.tree.map(lambda *a: jnp.stack(a), *[controllers[i].eval_params() for i in idx])
+        sims = jax.tree.map(lambda *a: jnp.stack(a), *[_sim_params(controllers[i].simulator) for i in idx])
+        masks = jnp.asarray(np.stack([_mask(controllers[i].simulator, n) for i in idx]))
+        keys = jax.vmap(lambda c: jax.vmap(lambda r: jax.vmap(lambda k: jax.random.fold_in(
+            jax.random.fold_in(jax.random.fold_in(base, c), r), k))(jnp.arange(K)))(jnp.arange(R)))(
+            jnp.asarray(idx, jnp.int32))
+        f, cv, cl, wd, tr = _batched(spec, n, collision, trajectory, noisy)(
+            genes, weights, eps, sims, masks, stacked, jnp.asarray(poses, jnp.float32), keys)
+        fit[idx], cov[idx], col[idx], wan[idx] = np.asarray(f), np.asarray(cv), np.asarray(cl), np.asarray(wd)
+        if trajectory:
+            for j, i in enumerate(idx):
+                traj[i] = np.asarray(tr[j])
+    trajectories = None
+    if trajectory:
+        n_max = max(t.shape[-2] for t in traj.values())
+        trajectories = np.full((C, R, K, n_max, 3), np.nan)
+        for i, t in traj.items():
+            trajectories[i, :, :, : t.shape[-2]] = t
+    return Rollouts(room_objs, names, np.array([r.max_fitness for r in room_objs], np.float64), poses, fit, cov, col,
+                    wan, trajectories)
+
+
+# --- pictures --------------------------------------------------------------------
+
+
+def pictures(result: Rollouts, directory, labels: Sequence[str], controller_index: int = 0, gif: bool = True,
+             stride: int = 10) -> list[pathlib.Path]:
+    """A trajectory PNG (every start's path) and an animated GIF (the first
+    start) per room, of controller ``controller_index``.
+
+    Returns the paths written."""
+    from gepjax.experiments.names import safe_name
+    from sims.wallfollow.render import animate_rollout, save_room_figure
+
+    if result.trajectory is None:
+        raise ValueError("pictures need rollouts with trajectory=True")
+    d = pathlib.Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    c = controller_index
+    label = labels[c]
+    out = []
+    for r, (room, name) in enumerate(zip(result.rooms, result.room_names)):
+        paths = [t[~np.isnan(t[:, 0])] for t in result.trajectory[c, r]]
+        f = result.fitness[c, r]
+        title = (f"{label} in {room.name}: fitness {np.mean(f):.0f}, covered {np.mean(result.covered[c, r]):.0f}"
+                 f"/{room.wall_adjacent_count}, collisions {np.mean(result.collisions[c, r]):.0f}"
+                 + (f" (mean of {len(f)} starts)" if len(f) > 1 else ""))
+        stem = f"trajectory_{safe_name(label)}_{safe_name(name)}"
+        png = d / f"{stem}.png"
+        save_room_figure(room, png, trajectory=paths[0] if len(paths) == 1 else paths, title=title)
+        out.append(png)
+        if gif:
+            g = d / f"{stem}.gif"
+            animate_rollout(room, paths[0], g, stride=stride, title=f"{label} in {room.name}")
+            out.append(g)
+    return out

@@ -1,0 +1,5 @@
+"""placeholder"""
+def robustness(result, directory):
+    return []
+def generalisation(result, directory):
+    return []
