@@ -126,7 +126,10 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-sweep", action="store_true", help="skip the end-to-end sweep")
+    ap.add_argument("--cpu-devices", type=int, default=min(2, os.cpu_count() or 1),
+                    help="host devices to split the runs over (as the CLI)")
     args = ap.parse_args(argv)
+    jax.config.update("jax_num_cpu_devices", args.cpu_devices)
     print(f"backend {jax.default_backend()}, {jax.device_count()} device(s); XOR, {args.runs} runs")
     b = breakdown(args.runs, args.repeat)
     s, G, rg = b["seconds"], b["generations"], b["runs"]

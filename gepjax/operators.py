@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from typing import Callable, NamedTuple
 
 import jax
@@ -299,6 +300,57 @@ def gene_recombine_at(a: Population, b: Population, gene) -> tuple[Population, P
 # CPU, against a fraction of a second for one draw of 50 values.
 
 
+_THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+
+
+def _threefry2x32(k0, k1, x0, x1):
+    """The Threefry-2x32 block cipher, 20 rounds (Salmon et al., "Parallel
+    random numbers: as easy as 1, 2, 3", 2011), unrolled in plain uint32
+    array code so that XLA fuses the whole hash into one vectorised loop."""
+    k2 = k0 ^ k1 ^ jnp.uint32(0x1BD11BDA)
+    ks = (k0, k1, k2)
+    x0, x1 = x0 + k0, x1 + k1
+    for i in range(5):
+        for r in _THREEFRY_ROTATIONS[i % 2]:
+            x0 = x0 + x1
+            x1 = (x1 << jnp.uint32(r)) | (x1 >> jnp.uint32(32 - r))
+            x1 = x1 ^ x0
+        x0 = x0 + ks[(i + 1) % 3]
+        x1 = x1 + ks[(i + 2) % 3] + jnp.uint32(i + 1)
+    return x0, x1
+
+
+def _fast_uniform_ok(key, shape) -> bool:
+    if not jax.config.jax_threefry_partitionable or math.prod(shape) >= 2**32:
+        return False
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return str(jax.random.key_impl(key)) in ("threefry2x32", "fry")
+    return key.dtype == jnp.uint32 and key.shape == (2,) and jax.config.jax_default_prng_impl == "threefry2x32"
+
+
+def uniform(key, shape) -> jax.Array:
+    """``jax.random.uniform(key, shape)`` (float32 in ``[0, 1)``), bit for
+    bit, for a Threefry key under JAX's default partitionable scheme
+    (``jax_threefry_partitionable``: element ``i`` of the flattened shape is
+    the hash of the counter ``(0, i)``, its two words xor-ed); any other key
+    or setting calls ``jax.random.uniform`` itself.
+
+    Why: XLA:CPU lowers ``jax.random``'s hash as a loop of 5 iterations over
+    the whole output, which writes and reads the arrays once per iteration;
+    the unrolled hash fuses into one pass (measured 5-7x faster for the
+    ``(30, 95)`` draws per run of the XOR sweep, whose generation it
+    dominated).  ``key``: a typed key or a legacy ``uint32[2]`` key;
+    ``shape``: a static tuple."""
+    shape = tuple(int(d) for d in shape)
+    if not _fast_uniform_ok(key, shape):
+        return jax.random.uniform(key, shape)
+    data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+    count = jax.lax.iota(jnp.uint32, math.prod(shape)).reshape(shape)
+    a, b = _threefry2x32(data[0], data[1], jnp.zeros(shape, jnp.uint32), count)
+    mantissa = ((a ^ b) >> jnp.uint32(9)) | jnp.uint32(0x3F800000)
+    return jax.lax.bitcast_convert_type(mantissa, jnp.float32) - jnp.float32(1.0)
+
+
 def _draw(key, n) -> jax.Array:
     """``n`` (an int or a shape) uniforms in ``[0, 1)`` from ``key``, or
     ``key`` itself reshaped when it already is an array of floats: that is
@@ -307,7 +359,7 @@ def _draw(key, n) -> jax.Array:
     shape = (n,) if isinstance(n, int) else tuple(n)
     if jnp.issubdtype(key.dtype, jnp.floating):
         return key.reshape(shape)
-    return jax.random.uniform(key, shape)
+    return uniform(key, shape)
 
 
 def _int(u, low, high) -> jax.Array:
@@ -558,7 +610,7 @@ def apply_operator(name: str, key, pop: Population, spec: GenomeSpec, rate, leng
     population is a random pairing."""
     op = OPERATORS[name]
     rows = pop.genes.shape[0] // 2 if op.pair else pop.genes.shape[0]
-    u = jax.random.uniform(key, (rows, max(op.n_uniforms(spec), 1)))[:, : op.n_uniforms(spec)]
+    u = uniform(key, (rows, max(op.n_uniforms(spec), 1)))[:, : op.n_uniforms(spec)]
     return _apply_drawn(name, u, pop, spec, rate, lengths)
 
 
@@ -579,8 +631,8 @@ def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates, lengths: 
     k_single, k_pair = jax.random.split(key)
     n_single = sum(sizes[n] for n in names if not OPERATORS[n].pair)
     n_pair = sum(sizes[n] for n in names if OPERATORS[n].pair)
-    u_single = jax.random.uniform(k_single, (P, n_single))
-    u_pair = jax.random.uniform(k_pair, (P // 2, n_pair))
+    u_single = uniform(k_single, (P, n_single))
+    u_pair = uniform(k_pair, (P // 2, n_pair))
     offsets = {False: 0, True: 0}
     for name in names:
         op = OPERATORS[name]

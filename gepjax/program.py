@@ -96,6 +96,44 @@ class Kernel(NamedTuple):
     ramp_eps: jax.Array | float = 1.5
 
 
+class LoopKernel(NamedTuple):
+    """The evaluation tables of one program for heads of :data:`LOOP_HEAD`
+    or more, evaluated by a loop over head positions (module docstring):
+    one array per field, head position leading.
+
+    ``child_idx`` (h, G, n) int32 child slot ``k`` of head node ``i`` as
+    terminal ``t`` or head node ``T+j`` (0 for no child); neuron sets:
+    ``child_w`` (h, G, n) f32 the edge's weight with the child's scaling
+    gain folded in (0 for no child; 1 for a terminal root), ``theta`` (h, G)
+    f32 with the children's scaling offsets folded in, ``activation`` (h, G)
+    int32; other sets: ``node_op`` (h, G) int32.  ``out_gain``,
+    ``out_offset`` (G,) f32 the root's scaling; ``ramp_lambda``,
+    ``ramp_eps``: equation (5)."""
+
+    child_idx: jax.Array
+    child_w: jax.Array | tuple = ()
+    theta: jax.Array | tuple = ()
+    activation: jax.Array | tuple = ()
+    node_op: jax.Array | tuple = ()
+    out_gain: jax.Array | tuple = ()
+    out_offset: jax.Array | tuple = ()
+    ramp_lambda: jax.Array | float = 2.0
+    ramp_eps: jax.Array | float = 1.5
+
+
+# Heads of this length or more are evaluated by a ``lax.fori_loop`` over head
+# positions (LoopKernel) instead of the static unroll (Kernel): the unroll's
+# code, and XLA's compile time, grow with h**2 (measured in the module
+# docstring).
+LOOP_HEAD = 8
+
+
+def uses_loop(spec: GenomeSpec) -> bool:
+    """Whether programs of ``spec`` carry a :class:`LoopKernel` (head length
+    ``>= LOOP_HEAD``) rather than the unrolled :class:`Kernel`."""
+    return spec.head >= LOOP_HEAD
+
+
 class Program(NamedTuple):
     """One decoded chromosome; a population of programs is the same pytree
     with a leading ``P`` axis on every leaf (``jax.vmap(decode)``).
@@ -268,6 +306,13 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     out["_A"] = A
     out["_B"] = B * gain[None, :]
     out["_theta"] = theta - B @ offset
+    # Sparse tables of the loop evaluator: the same folding per edge.
+    c_gain = jnp.where(valid & c_fun, gain[jnp.clip(cpos, 0, h - 1)], 1.0)
+    c_off = jnp.where(valid & c_fun, offset[jnp.clip(cpos, 0, h - 1)], 0.0)
+    w_loop = child_w * c_gain
+    w_loop = w_loop.at[0, 0].set(jnp.where(root_term, 1.0, w_loop[0, 0]))
+    out["_w_loop"] = w_loop
+    out["_theta_loop"] = theta - jnp.sum(child_w * c_off, axis=1)
     return out
 
 
@@ -290,6 +335,29 @@ def _kernel(spec: GenomeSpec, g: dict, params: fn.EvalParams) -> Kernel:
         ramp_lambda=lam, ramp_eps=eps)
 
 
+def _loop_kernel(spec: GenomeSpec, g: dict, params: fn.EvalParams) -> LoopKernel:
+    lam = jnp.asarray(params.ramp_lambda, jnp.float32)
+    eps = jnp.asarray(params.ramp_eps, jnp.float32)
+    head_major = lambda a: jnp.swapaxes(a, 0, 1)  # noqa: E731  (G, h, ...) -> (h, G, ...)
+    if not _is_neural_set(spec):
+        return LoopKernel(child_idx=head_major(g["child_idx"]), node_op=head_major(g["node_op"]),
+                          ramp_lambda=lam, ramp_eps=eps)
+    return LoopKernel(child_idx=head_major(g["child_idx"]), child_w=head_major(g["_w_loop"]),
+                      theta=head_major(g["_theta_loop"]), activation=head_major(g["activation"]),
+                      out_gain=g["gain"][:, 0], out_offset=g["offset"][:, 0], ramp_lambda=lam, ramp_eps=eps)
+
+
+def _decode(spec: GenomeSpec, individual: Population, params: fn.EvalParams, loop: bool) -> Program:
+    genes = jnp.asarray(individual.genes, jnp.int32)
+    weights = jnp.asarray(individual.weights, jnp.float32)
+    if weights.shape[-1] == 0:  # non-neural specs carry no weight array
+        weights = jnp.zeros(genes.shape[:-1] + (1,), jnp.float32)
+    g = jax.vmap(_decode_gene, in_axes=(None, 0, 0, None))(spec, genes, weights, params)
+    fields = {f: g[f] for f in Program._fields if f != "kernel"}
+    kernel = _loop_kernel(spec, g, params) if loop else _kernel(spec, g, params)
+    return Program(**fields, kernel=kernel)
+
+
 @functools.partial(jax.jit, static_argnums=0)
 def decode(spec: GenomeSpec, individual: Population, params: fn.EvalParams) -> Program:
     """Decode ONE individual: ``individual.genes`` (G, L) int32 and
@@ -303,15 +371,11 @@ def decode(spec: GenomeSpec, individual: Population, params: fn.EvalParams) -> P
     ``spec.fixed_threshold`` without Dt.  ``spec.weight_order ==
     "breadth_first"`` consumes both in position order (top-down) instead.
     Jitted with ``spec`` static (inlined when called inside a trace), so an
-    eager call compiles once per spec instead of once per primitive.
+    eager call compiles once per spec instead of once per primitive.  The
+    kernel is a :class:`LoopKernel` when :func:`uses_loop`, else a
+    :class:`Kernel`.
     """
-    genes = jnp.asarray(individual.genes, jnp.int32)
-    weights = jnp.asarray(individual.weights, jnp.float32)
-    if weights.shape[-1] == 0:  # non-neural specs carry no weight array
-        weights = jnp.zeros(genes.shape[:-1] + (1,), jnp.float32)
-    g = jax.vmap(_decode_gene, in_axes=(None, 0, 0, None))(spec, genes, weights, params)
-    fields = {f: g[f] for f in Program._fields if f != "kernel"}
-    return Program(**fields, kernel=_kernel(spec, g, params))
+    return _decode(spec, individual, params, uses_loop(spec))
 
 
 def _apply_neural(spec: GenomeSpec, kr: Kernel, x):
@@ -362,6 +426,45 @@ def _apply_ops(spec: GenomeSpec, kr: Kernel, x):
     return outs
 
 
+def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
+    """Every gene at once, head positions in reverse order in a
+    ``lax.fori_loop``: the carry ``u`` (G, T+h) holds the inputs, then the
+    node values written so far; node ``i`` gathers its ``n`` children from
+    it (they are terminals or nodes ``j > i``, already written)."""
+    G, h, T = spec.n_genes, spec.head, spec.n_terminals
+    neural = _is_neural_set(spec)
+    cands = activation_candidates(spec)
+    ops = node_ops(spec)
+    needs_clamp = any(o not in ("iflte", "pass") for o in ops)
+    u0 = jnp.concatenate([jnp.broadcast_to(x, (G, T)), jnp.zeros((G, h), jnp.float32)], axis=1)
+
+    def node(r, u):
+        i = h - 1 - r
+        idx = kr.child_idx[i]  # (G, n)
+        c = jnp.take_along_axis(u, idx, axis=1, mode="clip")  # (G, n)
+        if neural:
+            w = kr.child_w[i]
+            s = w[:, 0] * c[:, 0]
+            for k in range(1, c.shape[1]):
+                s = s + w[:, k] * c[:, k]
+            s = s - kr.theta[i]
+            v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
+        else:
+            args = [c[:, k] for k in range(c.shape[1])]
+            v = args[0]  # "pass", the last op
+            for o in reversed(range(len(ops) - 1)):
+                v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], args[: fn.OP_ARITY[ops[o]]]), v)
+            if needs_clamp:
+                v = fn.saturate(v)
+        return jax.lax.dynamic_update_slice_in_dim(u, v[:, None], T + i, axis=1)
+
+    u = jax.lax.fori_loop(0, h, node, u0)
+    v0 = u[:, T]
+    if neural:
+        v0 = fn.saturate(kr.out_gain * v0 + kr.out_offset)
+    return [v0[g] for g in range(G)]
+
+
 @functools.partial(jax.jit, static_argnums=0)
 def apply(spec: GenomeSpec, program: Program, x) -> jax.Array:
     """Evaluate one decoded chromosome on ONE input vector ``x`` (T,) f32;
@@ -375,7 +478,10 @@ def apply(spec: GenomeSpec, program: Program, x) -> jax.Array:
     kr, x = jax.lax.optimization_barrier((program.kernel, jnp.asarray(x, jnp.float32)))
     x = fn.saturate(x)
     xs = [x[t] for t in range(spec.n_terminals)]
-    roots = _apply_neural(spec, kr, xs) if _is_neural_set(spec) else _apply_ops(spec, kr, xs)
+    if isinstance(kr, LoopKernel):
+        roots = _apply_loop(spec, kr, x)
+    else:
+        roots = _apply_neural(spec, kr, xs) if _is_neural_set(spec) else _apply_ops(spec, kr, xs)
     if spec.combine == "multi":
         return jnp.stack(roots)
     if spec.combine == "single":

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from gepjax.genome import SpecError
+from gepjax.operators import uniform
 
 TRANSFORMS = ("clamp_zero", "shift_min", "rank")
 TRANSFORM_ID = {name: i for i, name in enumerate(TRANSFORMS)}
@@ -90,7 +91,7 @@ def roulette(key, fitness: jax.Array, n: int, transform=0) -> jax.Array:
     w = roulette_weights(fitness, transform)
     cum = jnp.cumsum(w)
     total = cum[-1]
-    r = total * (1.0 - jax.random.uniform(key, (n,)))  # (0, total]
+    r = total * (1.0 - uniform(key, (n,)))  # (0, total]
     idx = jnp.searchsorted(cum, r, side="left")
     return jnp.clip(idx, 0, fitness.shape[0] - 1).astype(jnp.int32)
 

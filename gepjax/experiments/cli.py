@@ -36,7 +36,7 @@ from gepjax.errors import UserError
 # Modules that add subcommands: each defines ``add_cli(subparsers)``, whose
 # parsers set ``fn`` (and the device defaults, as ``report`` does).  A
 # plugin's user errors follow the same path as the built-in commands'.
-_PLUGINS: tuple[str, ...] = ()
+_PLUGINS: tuple[str, ...] = ("gepjax.experiments.export", "gepjax.experiments.evaluate")
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
@@ -142,15 +142,15 @@ def _setup_devices(args) -> None:
         if args.cpu_devices is not None and have is not None and have != args.cpu_devices:
             raise UserError("--cpu-devices", f"JAX already started in this process with {have} CPU device(s); "
                             f"cannot switch to {args.cpu_devices} (run the command in a new process)") from None
+    n_proc, proc_id = getattr(args, "num_processes", None), getattr(args, "process_id", None)
     if args.coordinator:
-        if args.num_processes is None or args.process_id is None:
+        if n_proc is None or proc_id is None:
             raise UserError("--coordinator", "needs --num-processes and --process-id")
-        if not 0 <= args.process_id < args.num_processes:
-            raise UserError("--process-id", f"must be in [0, --num-processes = {args.num_processes}), "
-                            f"got {args.process_id}")
+        if not 0 <= proc_id < n_proc:
+            raise UserError("--process-id", f"must be in [0, --num-processes = {n_proc}), got {proc_id}")
         jax.config.update("jax_cpu_collectives_implementation", "gloo")
-        jax.distributed.initialize(args.coordinator, num_processes=args.num_processes, process_id=args.process_id)
-    elif args.num_processes is not None or args.process_id is not None:
+        jax.distributed.initialize(args.coordinator, num_processes=n_proc, process_id=proc_id)
+    elif n_proc is not None or proc_id is not None:
         raise UserError("--num-processes", "--num-processes and --process-id need --coordinator HOST:PORT")
     if args.compile_cache:
         cache = pathlib.Path(args.compile_cache)
@@ -186,7 +186,7 @@ def _interrupt_line(cfg, checkpoint_dir) -> str:
 
 def _cmd_sweep(args) -> int:
     from gepjax.experiments import sweep as sweeps
-    from gepjax.experiments.config import MAX_HEAD
+    from gepjax.experiments.config import MAX_HEAD, unused_fields
 
     cfg = sweeps.resolve(args.config, args.set or ())
     variants = cfg.expand()
@@ -196,13 +196,16 @@ def _cmd_sweep(args) -> int:
     if heads:
         warnings.warn(f"head = {heads[-1]}: the compile time grows with the head (minutes above "
                       f"{LONG_COMPILE_HEAD}; at most {MAX_HEAD})", UserWarning, stacklevel=1)
+    unused = sorted({n for v in variants for n in unused_fields(v.config)})
+    if unused:
+        warnings.warn(f"{', '.join(unused)}: set, but task {variants[0].config.task!r} does not use "
+                      f"{'them' if len(unused) > 1 else 'it'} (fields of another task)", UserWarning, stacklevel=1)
     out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / cfg.name
     ckpt = args.checkpoint_dir or (out / "checkpoints" if cfg.checkpoint_every else None)
     args.interrupt_line = _interrupt_line(cfg, ckpt)
-    kwargs = {"overwrite": True} if args.overwrite else {}
     t0 = time.perf_counter()
     result = sweeps.sweep(cfg, out=out, progress=not args.quiet, checkpoint_dir=args.checkpoint_dir,
-                          report=not args.no_report, **kwargs)
+                          report=not args.no_report, overwrite=args.overwrite)
     import jax
 
     if jax.process_index() == 0:

@@ -210,7 +210,9 @@ class Config:
             # e.g. a toy task has one instance: the results' room axis is named after it
             object.__setattr__(self, "rooms", tuple(problem.default_instances()))
         variants = self.variants
-        if isinstance(variants, (Mapping, str, bytes)):
+        if variants is None:
+            variants = ()
+        if isinstance(variants, (Mapping, str, bytes)) or not isinstance(variants, (list, tuple)):
             raise ConfigError("variants", f"must be an array of tables ([[variants]]), got {variants!r}")
         specs = tuple(_variant_spec(i, v) for i, v in enumerate(variants or ()))
         labels = [s.label for s in specs]
@@ -401,7 +403,16 @@ def _normalise(name: str, value):
     return check(name, value)
 
 
+def _shown(key) -> str:
+    """A key as an error names it: as typed when it is a plain name, else
+    quoted (a key holding spaces, newlines or control characters stays one
+    readable line)."""
+    key = str(key)
+    return key if re.fullmatch(r"[\w.\[\]+-]+", key) else repr(key)
+
+
 def _unknown(key: str, where: str = "") -> ConfigError:
+    key = _shown(key)
     for problem in problems_with_fields():
         renamed = getattr(problem, "renamed_fields", {})
         if key in renamed:
@@ -689,10 +700,10 @@ def apply_overrides(cfg: Config, overrides: Iterable[str]) -> Config:
     strings."""
     for item in overrides:
         if not isinstance(item, str) or "=" not in item:
-            raise ConfigError(str(item), "an override must read key=value")
+            raise ConfigError(_shown(item), "an override must read key=value")
         key, text = (s.strip() for s in item.split("=", 1))
         if not key:
-            raise ConfigError(item, "an override must read key=value with a non-empty key")
+            raise ConfigError(_shown(item), "an override must read key=value with a non-empty key")
         value = parse_value(text)
         labels = {s.label: i for i, s in enumerate(cfg.variants)}
         if key in _BY_NAME or key == "variants":
@@ -716,7 +727,7 @@ def apply_overrides(cfg: Config, overrides: Iterable[str]) -> Config:
             cfg = cfg.replace(variants=tuple(variants))
             continue
         if label:
-            raise ConfigError(key, f"no variant labelled {label!r}; labels: {list(labels)}")
+            raise ConfigError(_shown(key), f"no variant labelled {label!r}; labels: {list(labels)}")
         raise _unknown(key)
     return cfg
 
@@ -735,6 +746,25 @@ def expand_variants(cfg: Config) -> list[Variant]:
     a toy task) is not expanded there: the field keeps its default and does
     not appear in the label."""
     return _expand(cfg)
+
+
+def unused_fields(cfg: Config) -> list[str]:
+    """Fields set away from their default that the config's task never
+    reads (a robot field such as ``seconds`` in a toy task's config): a
+    sweep runs fine without them, so they are worth a warning.
+
+    Args:
+        cfg: an all-scalar config (one expanded variant).
+
+    Returns:
+        The field names, in field order.
+    """
+    out = []
+    for name in _FIELD_NAMES:
+        task = _BY_NAME[name].metadata.get("task")
+        if task is not None and task != cfg.task and getattr(cfg, name) != _DEFAULTS[name]:
+            out.append(name)
+    return out
 
 
 def static_key(cfg: Config) -> tuple:
@@ -756,6 +786,6 @@ def group_variants(variants: Sequence[Variant]) -> list[list[int]]:
 
 __all__ = [
     "Config", "ConfigError", "Variant", "VariantSpec", "SELECTIONS", "TASKS",
-    "load_config", "loads_config", "apply_overrides", "expand_variants", "static_key",
+    "load_config", "loads_config", "apply_overrides", "expand_variants", "static_key", "unused_fields", "MAX_HEAD",
     "static_fields", "sweepable_fields", "group_variants", "field_docs", "parse_value",
 ]

@@ -215,7 +215,8 @@ class Evaluation:
         """The problem's pictures of controller ``index`` (the robot: a
         trajectory PNG and an animated GIF per room); needs
         ``evaluate(..., trajectories=True)``."""
-        return self.backend.pictures(self.rollouts, directory, [c.label for c in self.controllers], index, gif=gif)
+        return self.backend.pictures(self.rollouts, directory, [c.label for c in self.controllers], index, gif=gif,
+                                     stems=[c.slug for c in self.controllers])
 
 
 def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = None, start: str = "map",
@@ -316,7 +317,8 @@ def add_cli(subparsers) -> None:
     p.add_argument("--all", action="store_true", help="results folder: every run's best controller; "
                    "writes generalisation.csv and a heat map")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIFs")
-    p.set_defaults(fn=_cmd_evaluate, cpu_devices=None, coordinator=None, compile_cache=None)
+    p.set_defaults(fn=_cmd_evaluate, cpu_devices=None, coordinator=None, num_processes=None, process_id=None,
+                   compile_cache=None)
 
 
 __all__ = ["CSV_COLUMNS", "Evaluation", "add_cli", "evaluate", "load_controllers"]

@@ -233,6 +233,14 @@ class Controller:
         return f"{p.get('variant', '?')}/{p.get('room', '?')}/run {p.get('run', '?')}"
 
     @property
+    def slug(self) -> str:
+        """A file-name-safe ``<variant>_<room>_run<K>``."""
+        from gepjax.experiments.names import safe_name
+
+        p = self.document.get("provenance", {})
+        return safe_name(f"{p.get('variant', 'controller')}_{safe_name(str(p.get('room', '')))}_run{p.get('run', '')}")
+
+    @property
     def train_rooms(self) -> list[str]:
         p = self.document.get("provenance", {})
         return list(p.get("train_rooms") or ([p["room"]] if "room" in p else []))
@@ -502,35 +510,22 @@ def controller_document(spec, individual, params, *, task: str, inputs: Sequence
 
 
 def example_document() -> dict:
-    """A small hand-written robot controller document (ramp neurons), for
-    examples and tests: left wheel ``F - 0.2*R`` through a ramp, right wheel
-    ``R - 1.2`` through a ramp."""
-    net = [
-        {"root": {"node": 0}, "nodes": [
-            {"position": 0, "symbol": "D", "op": "neuron", "activation": "ramp", "threshold": 0.0, "scaled": False,
-             "gain": 1.0, "offset": 0.0, "inputs": [{"terminal": "F", "weight": 1.0}, {"terminal": "R", "weight": 0.0}]}]},
-        {"root": {"node": 0}, "nodes": [
-            {"position": 0, "symbol": "D", "op": "neuron", "activation": "ramp", "threshold": 1.2, "scaled": False,
-             "gain": 1.0, "offset": 0.0, "inputs": [{"terminal": "R", "weight": 1.0}, {"terminal": "L", "weight": 0.0}]}]},
-    ]
-    sensors = ["F", "FL", "L", "BL", "B", "BR", "R", "FR"]
-    doc = {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "task": "wallfollow", "inputs": sensors,
-        "input_range": [0.0, 1.5], "outputs": ["v_left", "v_right"],
-        "genome": {"head": 1, "n_genes": 2, "functions": [{"name": "D", "arity": 2, "op": "neuron", "activation": None}],
-                   "terminals": sensors, "neural": True, "has_dt": True, "weight_array_size": 2,
-                   "weight_range": [-2.0, 2.0], "combine": "multi", "linker": None, "weight_order": "deepest_first",
-                   "fixed_threshold": 1.0},
-        "evaluation": {"activation": "ramp", "scaled": False, "scale_range": [-2.0, 2.0], "ramp_lambda": 2.0,
-                       "ramp_eps": 1.5},
-        "genes": [{"output": o, "karva": "", "expression": "", **n} for o, n in zip(["v_left", "v_right"], net)],
-        "simulator": {}, "provenance": {"variant": "example", "room": "env1", "run": 0},
-        "test_vectors": {"inputs": [], "outputs": []},
-    }
-    x = _candidates(8, 0.0, 1.5, 16)
-    doc["test_vectors"] = {"inputs": x.astype(np.float64).tolist(),
-                           "outputs": run_network(doc, x).astype(np.float64).tolist()}
-    return doc
+    """A small hand-made robot controller document, for examples and tests:
+    one ramp neuron per wheel (equation 5), left ``ramp(1.0*F + 0.0*R)``,
+    right ``ramp(1.0*R + 0.0*L - 1.2)``."""
+    from gepjax.activations import eval_params
+    from gepjax.genome import GenomeSpec, Population, function_set
+
+    sensors = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
+    spec = GenomeSpec(head=1, n_genes=2, functions=function_set("xor"), terminals=sensors, neural=True, has_dt=True,
+                      weight_array_size=3)
+    t = {name: 1 + i for i, name in enumerate(sensors)}  # terminal symbols follow the one function
+    genes = np.array([[0, t["F"], t["R"], 0, 1, 2], [0, t["R"], t["L"], 0, 1, 2]], np.int32)
+    weights = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 1.2]], np.float32)
+    return controller_document(spec, Population(genes, weights), eval_params("ramp", spec=spec), task="wallfollow",
+                               inputs=sensors, outputs=("v_left", "v_right"), input_range=(0.0, 1.5),
+                               provenance={"variant": "example", "room": "env1", "train_rooms": ["env1"], "run": 0},
+                               eval_fields={"activation": "ramp"})
 
 
 # --- results folders ----------------------------------------------------------
@@ -980,7 +975,8 @@ def add_cli(subparsers) -> None:
     p.add_argument("--run", type=int, default=None, help="run index (default: the best run)")
     p.add_argument("--format", choices=FORMATS, default="json", help="json (default), python (NumPy only) or c (C99)")
     p.add_argument("-o", "--output", default=None, help="output file (default RESULTS_DIR/controller_<variant>_<room>_run<K>.<ext>)")
-    p.set_defaults(fn=_cmd_export, cpu_devices=None, coordinator=None, compile_cache=None)
+    p.set_defaults(fn=_cmd_export, cpu_devices=None, coordinator=None, num_processes=None, process_id=None,
+                   compile_cache=None)
 
 
 __all__ = ["Controller", "FORMAT", "FORMAT_VERSION", "ResultsFolder", "check_document", "controller_document",

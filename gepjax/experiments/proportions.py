@@ -26,7 +26,7 @@ import numpy as np
 from scipy import stats as _sps
 
 from gepjax.errors import UserError
-from gepjax.experiments.stats import holm
+from gepjax.experiments.stats import format_p, holm  # noqa: F401  (format_p: for tables of comparisons)
 
 
 def _counts(k, n, what: str = "") -> tuple[int, int]:
@@ -139,13 +139,6 @@ def compare(rows: Sequence[tuple[str, int, int, int, int]], confidence: float = 
         lo, hi = wilson(k, n, confidence)
         out.append(Comparison(str(label), int(k), int(n), int(rk), int(rn), lo, hi, p, float(ph)))
     return out
-
-
-def format_p(p: float) -> str:
-    """A p-value for a table: three significant digits, ``< 1e-4`` below."""
-    if not math.isfinite(p):
-        return "n/a"
-    return "< 1e-4" if p < 1e-4 else f"{p:.3g}"
 
 
 __all__ = ["Comparison", "compare", "fisher_exact", "format_p", "wilson"]

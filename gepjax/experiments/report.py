@@ -296,6 +296,21 @@ def curve_bands(x: np.ndarray, band: str = "iqr") -> tuple[np.ndarray, np.ndarra
 
 
 def plot_curves(result: SweepResult, which: str, path: str | os.PathLike, *, band: str = "iqr") -> Path:
+    """Write :func:`curves_figure` as a PNG (atomically).
+
+    Args:
+        result: the results.
+        which: ``"best"`` or ``"mean"``.
+        path: the PNG to write.
+        band: ``"iqr"`` or ``"minmax"``.
+
+    Returns:
+        ``path``.
+    """
+    return _save_figure(curves_figure(result, which, band=band), Path(path))
+
+
+def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figure:
     """Fitness over generations (Figures 5-7): one panel per room, one line
     per variant, the median over runs, with a band of quantiles across runs
     (:func:`curve_bands`: ``"iqr"`` the interquartile range, ``"minmax"``
@@ -308,11 +323,10 @@ def plot_curves(result: SweepResult, which: str, path: str | os.PathLike, *, ban
         result: the results.
         which: ``"best"`` (best of generation) or ``"mean"`` (mean
             population fitness).
-        path: the PNG to write (atomically).
         band: ``"iqr"`` or ``"minmax"``.
 
     Returns:
-        ``path``.
+        The matplotlib :class:`~matplotlib.figure.Figure`.
     """
     if which not in ("best", "mean"):
         raise ValueError(f"which must be 'best' or 'mean', got {which!r}")
@@ -345,7 +359,7 @@ def plot_curves(result: SweepResult, which: str, path: str | os.PathLike, *, ban
     what = "Best fitness of each generation" if which == "best" else "Mean population fitness"
     fig.suptitle(f"{what}: {line} of {N} run(s)" + (f", band = {spread} across runs" if N > 1 else ""))
     axes[-1].legend(fontsize="small", loc="best")
-    return _save_figure(fig, Path(path))
+    return fig
 
 
 def _save_figure(fig: Figure, path: Path, **kw) -> Path:
@@ -356,6 +370,19 @@ def _save_figure(fig: Figure, path: Path, **kw) -> Path:
 
 
 def plot_cd(comparison: stats.Comparison, path: str | os.PathLike) -> Path:
+    """Write :func:`cd_figure` as a PNG (atomically).
+
+    Args:
+        comparison: a :class:`~gepjax.experiments.stats.Comparison` with a CD.
+        path: the PNG to write.
+
+    Returns:
+        ``path``.
+    """
+    return _save_figure(cd_figure(comparison), Path(path), bbox_inches="tight")
+
+
+def cd_figure(comparison: stats.Comparison) -> Figure:
     """A critical-difference diagram (Demšar 2006, Figure 8 of the paper).
 
     The axis is the average Friedman rank of each variant over the (room,
@@ -366,10 +393,9 @@ def plot_cd(comparison: stats.Comparison, path: str | os.PathLike) -> Path:
 
     Args:
         comparison: a :class:`~gepjax.experiments.stats.Comparison` with a CD.
-        path: the PNG to write (atomically).
 
     Returns:
-        ``path``.
+        The matplotlib :class:`~matplotlib.figure.Figure`.
     """
     labels, ranks = comparison.labels, np.asarray(comparison.average_ranks, float)
     k = len(labels)
@@ -413,7 +439,7 @@ def plot_cd(comparison: stats.Comparison, path: str | os.PathLike) -> Path:
             ax.text(x_end + (-0.08 if side == "left" else 0.08), y, f"{labels[i]} ({ranks[i]:.2f})",
                     ha="right" if side == "left" else "left", va="center", fontsize=9)
     ax.set_axis_off()
-    return _save_figure(fig, Path(path), bbox_inches="tight")
+    return fig
 
 
 def write_stats(result: SweepResult, directory: str | os.PathLike, *, alpha: float = 0.05) -> tuple[dict[str, stats.Comparison], list[Path]]:
@@ -533,5 +559,5 @@ def _index(result: SweepResult, comps: dict[str, stats.Comparison], extra: list[
     return "\n".join(lines)
 
 
-__all__ = ["report", "check_results_folder", "ResultsFolderError", "curve_bands", "BANDS", "plot_curves", "plot_cd",
-           "write_stats", "ExtraHook"]
+__all__ = ["report", "check_results_folder", "ResultsFolderError", "curve_bands", "BANDS", "plot_curves",
+           "curves_figure", "plot_cd", "cd_figure", "write_stats", "ExtraHook"]

@@ -456,7 +456,14 @@ def parse_generated(spec: str) -> list[int]:
                 f"bad generated room spec {spec!r}: expected 'generated:N', 'generated:A-B' (A <= B) "
                 "or a comma-separated list of those, seeds >= 0"
             ) from None
+        if len(seeds) > MAX_GENERATED:
+            raise MapError(f"{spec!r} names more than {MAX_GENERATED} generated rooms (each costs a follower check)")
     return seeds
+
+
+# Rooms one generated set may name: each is drawn and checked by the follower
+# (about 30 ms on 2 cores), so 10 000 take about five minutes.
+MAX_GENERATED = 10_000
 
 
 def main():

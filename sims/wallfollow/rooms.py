@@ -264,8 +264,12 @@ def load_room(name_or_path: str | os.PathLike) -> Room:
             raise MapError(f"{name!r} names {len(seeds)} rooms; load_room takes one (use load_rooms for a set)")
         return generated_rooms(seeds)[0]
     if os.path.isfile(name):
-        with open(name) as f:
-            text = f.read()
+        with open(name, "rb") as f:
+            data = f.read()
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise MapError(f"{name!r} is not a text map file (not UTF-8 at byte {e.start})") from None
         return room_from_map(text, name=os.path.splitext(os.path.basename(name))[0])
     raise MapError(f"unknown room {name!r}: not one of {BUILTIN_ROOMS}, not 'generated:N' and no such file")
 

@@ -61,8 +61,9 @@ def test_paper_gene_with_dt_as_a_network():
     ind = Population(karva.parse_gene(spec, "DDDbaba012387456")[None], np.asarray([w], np.float32))
     expr = karva.to_expression(spec, ind, fn.eval_params("logistic"), digits=3)
     # root <- (D1: w8, D2: w7) - w6; D1 <- (b: w0, a: w1) - w4; D2 <- (b: w2, a: w3) - w5
+    # (every sign written once: the threshold w4 = -0.253 is added)
     assert expr == [
-        "D[logistic](0.335*D[logistic](0.250*b + 0.425*a - -0.253) + "
+        "D[logistic](0.335*D[logistic](0.250*b + 0.425*a + 0.253) + "
         "0.123*D[logistic](0.235*b + 0.320*a - 0.820) - 0.625)"
     ]
     got, ref = both("DDDbaba012387456", head=3, arity={"D": 2}, inputs=dict(a=0.3, b=0.9), weights=w,
@@ -96,9 +97,9 @@ def test_pretty_printer_neuron_format():
     w = np.zeros((1, 12), np.float32)
     w[0, 10], w[0, 11], w[0, 3] = 0.41, -1.20, 0.33
     ind = Population(karva.parse_gene(spec, ("D", "FL", "R", "R", "R", 10, 11, 4, 5, 3))[None], w)
-    assert karva.to_expression(spec, ind, fn.eval_params("ramp")) == ["D[ramp](0.41*FL + -1.20*R - 0.33)"]
+    assert karva.to_expression(spec, ind, fn.eval_params("ramp")) == ["D[ramp](0.41*FL - 1.20*R - 0.33)"]
     assert karva.to_expression(spec, ind, fn.eval_params("hyperbolic", scaled=True)) == [
-        "D[hyperbolic, scaled](0.41*FL + -1.20*R - 0.33)"]
+        "D[hyperbolic, scaled](0.41*FL - 1.20*R - 0.33)"]
     assert karva.to_karva(spec, ind) == ["D FL R R R 10 11 4 5 3"]
 
 
@@ -120,7 +121,7 @@ def test_pretty_printer_mixed_set_shows_each_functions_activation():
     ind = Population(karva.parse_gene(spec, gene)[None], np.asarray([[0.5, -0.5, 1.0, 2.0]], np.float32))
     expr = karva.to_expression(spec, ind, fn.eval_params("ramp", scaled=True, spec=spec))
     # deepest first: D-logistic takes Dw 0, 1 (w 0.5, -0.5), the root Dw 2, 3 (w 1.0, 2.0); linear stays unscaled
-    assert expr == ["D[linear](1.00*D[logistic, scaled](0.50*b + -0.50*a - 1.00) + 2.00*a - 1.00)"]
+    assert expr == ["D[linear](1.00*D[logistic, scaled](0.50*b - 0.50*a - 1.00) + 2.00*a - 1.00)"]
 
 
 # --- parsing and errors ----------------------------------------------------------

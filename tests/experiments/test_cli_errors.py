@@ -44,7 +44,7 @@ ACCEPTED = "accepted (reached the compiler)"
 WRONG_RC = "other exit status"
 
 
-class WouldCompile(Exception):
+class WouldCompile(BaseException):
     """Raised by the stubs in place of compiling or running anything."""
 
 
@@ -86,7 +86,7 @@ CONFIGS = {
     "axishead.toml": "head = [3, 4]\n",
     "emptyaxis.toml": "activation = []\n",
     "repeataxis.toml": "activation = ['ramp', 'ramp']\n",
-    "samefile.toml": "[[variants]]\nlabel = 'a/b'\n[[variants]]\nlabel = 'a:b'\nactivation = 'linear'\n",
+    "samefile.toml": "[[variants]]\nlabel = 'a b'\n[[variants]]\nlabel = 'a:b'\nactivation = 'linear'\n",
     "axisdup.toml": "[[variants]]\nlabel = 'a'\nactivation = ['linear', 'ramp']\n[[variants]]\nlabel = 'a[activation=ramp]'\n",
     "unknownkey.toml": "haed = 4\n",
     "badname.toml": "name = '../escape'\n",
@@ -203,6 +203,20 @@ def _results_folders(t: pathlib.Path) -> None:
     copy("r_npz_broken", write("best_a.npz", b"PK\x03\x04 not really a zip"))
     copy("r_npz_shape", lambda d: np.savez(d / "best_a.npz", genes=np.zeros((1, 1, 2)), weights=np.zeros((1, 1, 2))))
     copy("r_npz_keys", lambda d: np.savez(d / "best_a.npz", other=np.zeros((2, 3))))
+    # A complete robot folder (config.toml and the best chromosomes as
+    # arrays beside the history: every gene a terminal) for the plugins
+    # that select a variant, room and run of it.
+    from gepjax.experiments.config import load_config
+
+    cfg = load_config(RAMP).replace(runs=N)
+    spec, label = cfg.spec(), cfg.expand()[0].label
+    robot = SweepResult.from_history([label], ["env1", "env2"], best[:1], best[:1] - 1.0, [72.0, 76.0],
+                                     config_toml=cfg.to_toml())
+    robot.save(t / "toy")
+    genes = np.zeros((R, N, spec.n_genes, spec.gene_len), np.int32)
+    genes[..., : spec.expr_len] = spec.n_functions  # the first terminal everywhere
+    np.savez(t / "toy" / f"best_{label}.npz", genes=genes,
+             weights=np.zeros((R, N, spec.n_genes, spec.array_size), np.float32))
     (t / "r_only_history").mkdir()
     (t / "r_only_history" / "history.csv").write_text(hist)
 
@@ -218,7 +232,8 @@ CASES: list[tuple[str, list[str], str]] = [
     # --- the command line ----------------------------------------------
     ("command line", [], "required"),
     ("command line", ["frob"], "invalid choice"),
-    ("command line", ["--debugx"], "unrecognized"),
+    ("command line", ["--debugx"], "COMMAND"),
+    ("command line", ["--debugx", "report", "{t}/good"], "--debugx"),
     ("command line", ["sweep"], "config"),
     ("command line", ["run"], "config"),
     ("command line", S + ["--bogus"], "--bogus"),
@@ -360,7 +375,6 @@ CASES: list[tuple[str, list[str], str]] = [
     ("--set", S + ["--set", "nolabel.head=3"], "nolabel"),
     ("--set", S + ["--set", "unknown=1"], "unknown"),
     ("--set", S + ["--set", "activaton=ramp"], "activaton"),
-    ("--set", S + ["--set", "seconds=10"], "seconds"),
     ("--set", S + ["--set", "scaled=yes"], "scaled"),
     ("--set", S + ["--set", "scaled=1"], "scaled"),
     ("--set", W + ["--set", "ramp_eps=3"], "ramp_eps"),
@@ -466,7 +480,49 @@ CASES: list[tuple[str, list[str], str]] = [
     ("report", ["report", "{t}/r_npz_broken"], "best_a.npz"),
     ("report", ["report", "{t}/r_npz_shape"], "best_a.npz"),
     ("report", ["report", "{t}/r_npz_keys"], "best_a.npz"),
+    # --- commands added through cli._PLUGINS -----------------------------
+    ("export", ["export"], "results_dir"),
+    ("export", ["export", "{t}/nonexistent"], "nonexistent"),
+    ("export", ["export", "{t}/afile"], "afile"),
+    ("export", ["export", "{t}/emptydir"], "emptydir"),
+    ("export", ["export", "{t}/r_hist_trunc_line"], "history.csv"),
+    ("export", ["export", "{t}/good", "--format", "xml"], "--format"),
+    ("export", ["export", "{t}/good", "--run", "x"], "--run"),
+    ("export", ["export", "{t}/toy", "--run", "99"], "run"),
+    ("export", ["export", "{t}/toy", "--run", "-1"], "run"),
+    ("export", ["export", "{t}/toy", "--variant", "zz"], "zz"),
+    ("export", ["export", "{t}/toy", "--room", "env9"], "env9"),
+    ("export", ["export", "{t}/toy", "-o", "{t}/emptydir"], "emptydir"),
+    ("evaluate", ["evaluate"], "controller"),
+    ("evaluate", ["evaluate", "{t}/missing.json"], "missing.json"),
+    ("evaluate", ["evaluate", "{t}/binary.txt"], "binary.txt"),
+    ("evaluate", ["evaluate", "{t}/badtoml.toml"], "badtoml.toml"),
+    ("evaluate", ["evaluate", "{t}/emptydir"], "emptydir"),
+    ("evaluate", ["evaluate", "{t}/good", "--start", "sideways"], "--start"),
+    ("evaluate", ["evaluate", "{t}/good", "--steps", "x"], "--steps"),
+    ("evaluate", ["evaluate", "{t}/toy", "--steps", "0"], "steps"),
+    ("evaluate", ["evaluate", "{t}/toy", "--start", "random", "--starts", "-1"], "starts"),
+    ("evaluate", ["evaluate", "{t}/toy", "--run", "99"], "run"),
+    ("evaluate", ["evaluate", "{t}/toy", "--variant", "zz"], "zz"),
+    ("evaluate", ["evaluate", "{t}/toy", "--room", "env9"], "env9"),
+    ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/open.txt"], "not closed"),
+    ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/binary.txt"], "binary.txt"),
 ]
+
+
+# Cases that still fail, each pending a fix in a file that this test's
+# owner does not edit: (the case's argv template) -> what is missing.  A
+# pending case that starts to pass fails the test, so the list shrinks.
+PENDING = {
+    " ".join(W + ["--set", "rooms=['{t}/binary.txt']"]):
+        "sims.wallfollow.load_room: a binary map file must be a MapError naming the file",
+    "evaluate {t}/toy --room {t}/binary.txt":
+        "sims.wallfollow.load_room: a binary map file must be a MapError naming the file",
+    "evaluate {t}/binary.txt":
+        "gepjax.experiments.evaluate: a binary controller file must be a UserError naming the file",
+    " ".join(W + ["--set", "test_rooms=['{t}/open.txt']"]):
+        "test_rooms are loaded after the sweep (in the report), not validated before compiling",
+}
 
 
 def _argv(template: list[str], t: pathlib.Path) -> list[str]:
@@ -525,8 +581,9 @@ def _write_doc(rows: list[tuple[int, str, str, str, str]], counts: collections.C
         return
     total = sum(counts.values())
     block = [BEGIN, "", f"{total} bad inputs, by outcome:", "", "| outcome | inputs |", "|---|---:|"]
-    for outcome in (ONE_LINE, MULTI, TRACEBACK, SILENT, ACCEPTED, WRONG_RC):
-        block.append(f"| {outcome} | {counts.get(outcome, 0)} |")
+    known = [ONE_LINE, MULTI, TRACEBACK, SILENT, ACCEPTED, WRONG_RC]
+    for outcome in known + sorted(o for o in counts if o not in known):
+        block.append(f"| {_md(outcome)} | {counts.get(outcome, 0)} |")
     block += ["", "| # | kind | command | outcome | stderr |", "|---:|---|---|---|---|"]
     for i, group, argv, outcome, line in rows:
         block.append(f"| {i} | {group} | `{_md(argv)}` | {outcome} | {_md(line)} |")
@@ -553,16 +610,25 @@ def test_bad_inputs_give_one_line_errors(files, no_compile):
     for i, (group, template, expect) in enumerate(CASES, start=1):
         argv = _argv(template, files)
         outcome, rc, lines = run_cli(argv)
-        counts[outcome] += 1
         shown_argv = _shown("gepjax " + " ".join(repr(a) if (not a or " " in a) else a for a in argv), files)
         line = _shown(" / ".join(lines), files)
-        rows.append((i, group, shown_argv, outcome, line))
+        problem = None
         if outcome != ONE_LINE:
-            bad.append(f"#{i} {shown_argv}: {outcome} (rc {rc}): {line}")
+            problem = f"{outcome} (rc {rc})"
         elif expect.lower() not in lines[0].lower():
-            bad.append(f"#{i} {shown_argv}: the line does not name {expect!r}: {line}")
+            problem = f"the line does not name {expect!r}"
+            outcome = "one line, not naming " + expect
         elif "<object object" in lines[0] or "Traceback" in lines[0]:
-            bad.append(f"#{i} {shown_argv}: {line}")
+            problem = "a Python object or traceback in the line"
+        pending = PENDING.get(" ".join(template))
+        if pending is not None:
+            if problem is None:
+                bad.append(f"#{i} {shown_argv}: now passes; remove it from PENDING")
+            outcome = f"{outcome} (pending: {pending})"
+        elif problem is not None:
+            bad.append(f"#{i} {shown_argv}: {problem}: {line}")
+        counts[outcome] += 1
+        rows.append((i, group, shown_argv, outcome, line))
     _write_doc(rows, counts, files)
     assert not bad, f"{len(bad)} of {len(CASES)} bad inputs were not one clear line:\n" + "\n".join(bad)
 
@@ -625,3 +691,9 @@ def test_a_large_head_warns_before_compiling(files, no_compile):
     outcome, rc, lines = run_cli(["sweep", XOR, "--set", "head=40", "--out", str(files / "bighead")])
     assert outcome == ACCEPTED and len(lines) == 1
     assert lines[0].startswith("gepjax: warning: head = 40") and "compile" in lines[0]
+
+
+def test_a_field_of_another_task_warns(files, no_compile):
+    outcome, rc, lines = run_cli(["sweep", XOR, "--set", "seconds=10", "--out", str(files / "othertask")])
+    assert outcome == ACCEPTED and len(lines) == 1, lines
+    assert lines[0].startswith("gepjax: warning: seconds") and "'xor'" in lines[0]

@@ -100,10 +100,11 @@ def start_poses(room, start: str = "map", starts: int = 1, seed: int = 0) -> np.
     Args:
         room: a ``sims.wallfollow.Room``.
         start: ``"map"`` (the map's start marker, ``K = 1``) or ``"random"``
-            (centres of wall-adjacent cells, drawn without replacement while
-            there are enough, headings uniform in ``[-pi, pi)``).
+            (the centres of uniformly drawn wall-adjacent cells, headings
+            uniform in ``[-pi, pi)``).
         starts: ``K``.
-        seed: the draws depend only on ``seed`` and the room's map.
+        seed: start ``k`` depends only on ``seed``, the room's map and
+            ``k``, so ``K`` starts are the first ``K`` of any larger set.
 
     Examples:
         >>> from sims.wallfollow import load_room
@@ -119,14 +120,13 @@ def start_poses(room, start: str = "map", starts: int = 1, seed: int = 0) -> np.
             raise UserError("starts", f"the map's start is one pose; {starts} starts need start = 'random'")
         return np.asarray(room.start, np.float64)[None]
     digest = zlib.crc32(np.packbits(room.free).tobytes() + repr(room.shape).encode())
-    rng = np.random.default_rng([int(seed), digest])
     cells = np.argwhere(room.wall_adjacent)
-    pick = rng.choice(len(cells), size=starts, replace=starts > len(cells))
-    rows, cols = cells[pick, 0], cells[pick, 1]
-    x = cols + 0.5
-    y = room.shape[0] - 1 - rows + 0.5
-    theta = rng.uniform(-math.pi, math.pi, starts)
-    return np.stack([x, y, theta], axis=1).astype(np.float64)
+    out = []
+    for k in range(starts):  # start k depends on (seed, map, k) only: K starts extend K - 1
+        rng = np.random.default_rng([int(seed), digest, k])
+        row, col = cells[rng.integers(len(cells))]
+        out.append((col + 0.5, room.shape[0] - 1 - row + 0.5, rng.uniform(-math.pi, math.pi)))
+    return np.asarray(out, np.float64)
 
 
 # --- rollouts ------------------------------------------------------------------
@@ -270,9 +270,11 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
 
 
 def pictures(result: Rollouts, directory, labels: Sequence[str], controller_index: int = 0, gif: bool = True,
-             stride: int = 10) -> list[pathlib.Path]:
+             stride: int = 10, stems: Sequence[str] | None = None) -> list[pathlib.Path]:
     """A trajectory PNG (every start's path) and an animated GIF (the first
-    start) per room, of controller ``controller_index``.
+    start) per room, of controller ``controller_index``: files
+    ``trajectory_<stem>_<room>.png`` / ``.gif`` (``stem`` from ``stems``,
+    default the label made file-safe).
 
     Returns the paths written."""
     from gepjax.experiments.names import safe_name
@@ -288,10 +290,10 @@ def pictures(result: Rollouts, directory, labels: Sequence[str], controller_inde
     for r, (room, name) in enumerate(zip(result.rooms, result.room_names)):
         paths = [t[~np.isnan(t[:, 0])] for t in result.trajectory[c, r]]
         f = result.fitness[c, r]
-        title = (f"{label} in {room.name}: fitness {np.mean(f):.0f}, covered {np.mean(result.covered[c, r]):.0f}"
+        title = (f"{label} in {room.name}\nfitness {np.mean(f):.0f}, covered {np.mean(result.covered[c, r]):.0f}"
                  f"/{room.wall_adjacent_count}, collisions {np.mean(result.collisions[c, r]):.0f}"
                  + (f" (mean of {len(f)} starts)" if len(f) > 1 else ""))
-        stem = f"trajectory_{safe_name(label)}_{safe_name(name)}"
+        stem = f"trajectory_{stems[c] if stems else safe_name(label.replace('/', '_'))}_{safe_name(name)}"
         png = d / f"{stem}.png"
         save_room_figure(room, png, trajectory=paths[0] if len(paths) == 1 else paths, title=title)
         out.append(png)

@@ -89,7 +89,7 @@ def n_steps(cfg) -> int:
     return int(round(cfg.seconds / cfg.dt))
 
 
-def _per_trial_fn(controller, steps: int, unroll: int, collision: str, room_fitness):
+def per_trial_fn(controller, steps: int, unroll: int, collision: str, room_fitness):
     """``per_trial(programs, keys, tp) -> (pop,)``: one evaluation of every
     individual, ``keys`` ``(pop,)`` (or ``None``: no noise drawn)."""
     from sims.wallfollow import rollout
@@ -157,7 +157,7 @@ def wallfollow_task(spec: GenomeSpec, steps: int, unroll: int = 1, collision: st
     if room_fitness not in (None, *ROOM_FITNESS):
         raise UserError("room_fitness", f"must be one of {ROOM_FITNESS}, got {room_fitness!r}")
 
-    per_trial = _per_trial_fn(controller_for(spec), steps, unroll, collision, room_fitness)
+    per_trial = per_trial_fn(controller_for(spec), steps, unroll, collision, room_fitness)
 
     def fitness(programs, key, tp: WallfollowParams):
         TRACES["wallfollow"] = TRACES.get("wallfollow", 0) + 1

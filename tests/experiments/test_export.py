@@ -1,0 +1,492 @@
+"""Exported controllers: the JSON loader, the standalone Python file (no JAX,
+no gepjax), the C99 function and the engine's ``apply`` agree on random
+controllers of every setting; exports of a results folder reproduce the
+recorded best fitness in the float64 reference simulator; one-line errors.
+
+Truth: ``gepjax.program.evaluate_population`` (the engine that evolved the
+controllers) for the outputs; an independent float64 walk over each
+exported network, written here, for the distance of every node's
+pre-activation from a discontinuity; ``sims.wallfollow.reference`` (float64,
+sharing no code with the JAX simulator) for the fitness.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import pathlib
+import shutil
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+import gepjax
+from gepjax.activations import eval_params
+from gepjax.errors import UserError
+from gepjax.experiments import cli, export
+from gepjax.genome import GenomeSpec, Population, function_set
+from gepjax.program import evaluate_population
+from sims.wallfollow import SENSOR_NAMES
+
+from ._tiny import tiny_results
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SENSORS = tuple(SENSOR_NAMES)
+N_CTRL = 20
+N_VEC = 10_000
+NEAR = 1e-4  # pre-activations this close to a discontinuity are excluded (and counted)
+
+# (name, function set, activation, scaled, terminals)
+SETTINGS = [
+    ("linear", "neural", "linear", False, SENSORS),
+    ("ramp", "neural", "ramp", False, SENSORS),
+    ("logistic", "neural", "logistic", False, SENSORS),
+    ("hyperbolic", "neural", "hyperbolic", False, SENSORS),
+    ("ramp-scaled", "neural", "ramp", True, SENSORS),
+    ("logistic-scaled", "neural", "logistic", True, SENSORS),
+    ("hyperbolic-scaled", "neural", "hyperbolic", True, SENSORS),
+    ("mixed", "mixed", "ramp", False, SENSORS),
+    ("mixed-scaled", "mixed", "ramp", True, SENSORS),
+    ("iflte", "iflte", "linear", False, SENSORS[::-1]),  # terminals out of the sensors' order
+    ("step", "neural", "step", False, SENSORS),
+]
+MEASURED: dict = {}  # the agreement numbers, for the report
+
+
+def _spec(fset, terminals):
+    neural = fset != "iflte"
+    return GenomeSpec(head=4, n_genes=2, functions=function_set(fset), terminals=tuple(terminals), neural=neural,
+                      has_dt=neural, weight_array_size=100)
+
+
+def _random_genomes(spec, n, rng):
+    """Random chromosomes with bushier trees than the evolutionary start: a
+    function at the root and at 80% of the other head positions."""
+    F, T, h = spec.n_functions, spec.n_terminals, spec.head
+    genes = np.empty((n, spec.n_genes, spec.gene_len), np.int32)
+    head = np.where(rng.random((n, spec.n_genes, h)) < 0.8, rng.integers(0, F, (n, spec.n_genes, h)),
+                    rng.integers(F, F + T, (n, spec.n_genes, h)))
+    head[..., 0] = rng.integers(0, F, (n, spec.n_genes))
+    genes[..., :h] = head
+    genes[..., h:spec.expr_len] = rng.integers(F, F + T, (n, spec.n_genes, spec.tail))
+    genes[..., spec.expr_len:] = rng.integers(0, max(spec.array_size, 1), (n, spec.n_genes, spec.gene_len - spec.expr_len))
+    weights = rng.uniform(-2, 2, (n, spec.n_genes, spec.array_size)).astype(np.float32)
+    return genes, weights
+
+
+def _vectors(rng):
+    x = rng.uniform(0.0, 1.5, (N_VEC, 8)).astype(np.float32)
+    u = rng.random((N_VEC, 8))
+    x[u < 0.05] = 0.0
+    x[u > 0.95] = 1.5
+    x[0], x[1] = 0.0, 1.5
+    return x
+
+
+def _near_discontinuity(doc, x):
+    """(N,) bool: some node's pre-activation lies within NEAR of a
+    discontinuity (the ramp's +-eps, a step threshold, an IFLTE comparison of
+    values carrying rounding, the division guard); float64, from the
+    document's network, independently of the exporters."""
+    ev = doc["evaluation"]
+    eps, lam, S = ev["ramp_eps"], ev["ramp_lambda"], 2.0**100
+    col = {n: i for i, n in enumerate(doc["inputs"])}
+    xx = np.clip(x.astype(np.float64), -S, S)
+    near = np.zeros(len(x), bool)
+    for gene in doc["genes"]:
+        nodes = {n["position"]: n for n in gene["nodes"]}
+        memo = {}
+
+        def value(ref):  # (values, exact): exact = a copy of an input, no rounding in any implementation
+            nonlocal near
+            if "terminal" in ref:
+                return xx[:, col[ref["terminal"]]], True
+            p = ref["node"]
+            if p in memo:
+                return memo[p]
+            n = nodes[p]
+            args = [value(r) for r in n["inputs"]]
+            if n["op"] == "neuron":
+                s = sum(r["weight"] * a for r, (a, _) in zip(n["inputs"], args)) - n["threshold"]
+                act = n["activation"]
+                if act == "ramp":
+                    near |= (np.abs(s - eps) < NEAR) | (np.abs(s + eps) < NEAR)
+                    y = np.where(s >= eps, lam, np.where(s <= -eps, -lam, s))
+                elif act == "step":
+                    near |= np.abs(s) < NEAR
+                    y = (s >= 0).astype(float)
+                elif act == "logistic":
+                    y = 1 / (1 + np.exp(-s))
+                elif act == "hyperbolic":
+                    y = 2 / (1 + np.exp(-s)) - 1
+                else:
+                    y = s
+                out = (np.clip(n["gain"] * np.clip(y, -S, S) + n["offset"], -S, S), False)
+            elif n["op"] == "iflte":
+                (a, ea), (b, eb), (c, ec), (d, ed) = args
+                if not (ea and eb):
+                    near |= np.abs(a - b) < NEAR
+                out = (np.where(a <= b, c, d), ec and ed)
+            elif n["op"] == "div":
+                (a, _), (b, _) = args
+                near |= np.abs(np.abs(b) - 1e-6) < NEAR
+                out = (np.where(np.abs(b) < 1e-6, 1.0, a / np.where(np.abs(b) < 1e-6, 1.0, b)), False)
+            else:
+                raise AssertionError(n["op"])
+            memo[p] = out
+            return out
+
+        value(gene["root"])
+    return near
+
+
+_HARNESS = """
+typedef void (*ctrl_fn)(const float *, float *);
+typedef int (*test_fn)(void);
+{protos}
+static const ctrl_fn FNS[] = {{{fns}}};
+static const test_fn TESTS[] = {{{tests}}};
+void run_one(int which, int n, const float *in, float *out)
+{{
+    int i;
+    for (i = 0; i < n; ++i) FNS[which](in + 8 * i, out + 2 * i);
+}}
+int self_tests(void)
+{{
+    int bad = 0;
+    unsigned i;
+    for (i = 0; i < sizeof TESTS / sizeof TESTS[0]; ++i) bad += TESTS[i]();
+    return bad;
+}}
+"""
+
+_NO_JAX = r"""
+import importlib.util, sys
+import numpy as np
+
+class _Block:  # as if jax, jaxlib, gepjax and sims were not installed
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("jax", "jaxlib", "gepjax", "sims"):
+            raise ImportError(f"{name} is not installed here")
+        return None
+
+sys.meta_path.insert(0, _Block())
+x = np.load(sys.argv[1])
+outs = []
+for i, f in enumerate(sys.argv[3:]):
+    spec = importlib.util.spec_from_file_location(f"exported_{i}", f)
+    m = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(m)  # runs its self-test
+    y = m.controller(x)
+    assert y.shape == (len(x), 2) and y.dtype == np.float32, (y.shape, y.dtype)
+    one = m.controller(x[5])
+    assert one.shape == (2,) and np.array_equal(one, y[5])
+    outs.append(y)
+np.save(sys.argv[2], np.stack(outs))
+bad = sorted(k for k in sys.modules if k.split(".")[0] in ("jax", "jaxlib", "gepjax", "sims"))
+assert not bad, bad
+print("ok", len(outs))
+"""
+
+
+@pytest.fixture(scope="module")
+def agreement(tmp_path_factory):
+    """Every setting's random controllers exported, evaluated by the engine
+    and by the three exports on the same vectors."""
+    d = tmp_path_factory.mktemp("agreement")
+    rng = np.random.default_rng(1234)
+    x = _vectors(rng)
+    docs, engine, names = [], [], []
+    for si, (name, fset, act, scaled, terms) in enumerate(SETTINGS):
+        spec = _spec(fset, terms)
+        ep = eval_params(act, scaled, spec=spec)
+        genes, weights = _random_genomes(spec, N_CTRL, rng)
+        cols = [SENSORS.index(t) for t in spec.terminals]
+        engine.append(np.asarray(evaluate_population(spec, Population(genes, weights), ep, x[:, cols])))
+        for i in range(N_CTRL):
+            docs.append(export.controller_document(
+                spec, Population(genes[i], weights[i]), ep, task="wallfollow", inputs=SENSORS,
+                outputs=("v_left", "v_right"), eval_fields=dict(activation=act, scaled=scaled),
+                provenance={"variant": name, "room": "env1", "run": i}))
+            names.append(f"gx_{si}_{i}")
+    engine = np.concatenate(engine)  # (C, N, 2)
+    near = np.stack([_near_discontinuity(doc, x) for doc in docs])  # (C, N)
+
+    # load_controller: the JSON files
+    loaded = []
+    for doc, n in zip(docs, names):
+        export.write(doc, d / f"{n}.json")
+        loaded.append(gepjax.load_controller(d / f"{n}.json")(x))
+    loaded = np.stack(loaded)
+
+    # the standalone Python files, all in one fresh interpreter without jax or gepjax
+    pyfiles = []
+    for doc, n in zip(docs, names):
+        pyfiles += export.write(doc, d / f"{n}.py", "python")
+    np.save(d / "x.npy", x)
+    (d / "run_exports.py").write_text(_NO_JAX)
+    proc = subprocess.run([sys.executable, "-I", str(d / "run_exports.py"), str(d / "x.npy"), str(d / "py.npy"),
+                           *map(str, pyfiles)], capture_output=True, text=True, cwd=d, timeout=300)
+    python = np.load(d / "py.npy") if proc.returncode == 0 else None
+
+    # the C functions, compiled in one compiler call into one shared library
+    cc = shutil.which("cc") or shutil.which("gcc")
+    c_out, c_selftest, c_error = None, None, "no C compiler on this machine"
+    if cc:
+        cfiles = []
+        for doc, n in zip(docs, names):
+            src, hdr = export.to_c(doc, name=n)
+            (d / f"{n}.c").write_text(src)
+            (d / f"{n}.h").write_text(hdr)
+            cfiles.append(d / f"{n}.c")
+        (d / "harness.c").write_text(_HARNESS.format(
+            protos="\n".join(f'#include "{n}.h"' for n in names), fns=", ".join(names),
+            tests=", ".join(f"{n}_self_test" for n in names)))
+        lib = d / "libexports.so"
+        comp = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
+                               "-o", str(lib), *map(str, cfiles), str(d / "harness.c"), "-lm"],
+                              capture_output=True, text=True, timeout=300)
+        if comp.returncode == 0:
+            so = ctypes.CDLL(str(lib))
+            so.run_one.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+            xin = np.ascontiguousarray(x, np.float32)
+            c_out = np.empty((len(docs), N_VEC, 2), np.float32)
+            for i in range(len(docs)):
+                so.run_one(i, N_VEC, xin.ctypes.data, c_out[i].ctypes.data)
+            c_selftest = so.self_tests()
+            c_error = None
+        else:
+            c_error = comp.stderr[-3000:]
+    return dict(x=x, docs=docs, engine=engine, near=near, loaded=loaded, python=python, proc=proc, c=c_out,
+                c_selftest=c_selftest, c_error=c_error, cc=cc, dir=d)
+
+
+def _check(got, want, near, what):
+    err = np.abs(got.astype(np.float64) - want.astype(np.float64)) / np.maximum(1.0, np.abs(want.astype(np.float64)))
+    err = np.where(near[..., None], 0.0, err)
+    worst = np.unravel_index(np.argmax(err), err.shape)
+    MEASURED[what] = float(err.max())
+    assert err.max() <= 1e-5, (f"{what}: controller {worst[0]} ({SETTINGS[worst[0] // N_CTRL][0]}), vector {worst[1]}, "
+                               f"output {worst[2]}: {got[worst]} vs the engine's {want[worst]}")
+
+
+def test_few_vectors_are_near_a_discontinuity(agreement):
+    frac = agreement["near"].mean()
+    MEASURED["excluded_fraction"] = float(frac)
+    assert frac < 1e-3
+    assert agreement["near"].shape == (len(SETTINGS) * N_CTRL, N_VEC)
+
+
+def test_load_controller_agrees_with_the_engine(agreement):
+    _check(agreement["loaded"], agreement["engine"], agreement["near"], "load_controller")
+
+
+def test_standalone_python_runs_without_jax_or_gepjax_and_agrees(agreement):
+    proc = agreement["proc"]
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.strip() == f"ok {len(agreement['docs'])}"
+    _check(agreement["python"], agreement["engine"], agreement["near"], "python file")
+
+
+def test_c_function_compiles_self_tests_and_agrees(agreement):
+    if agreement["cc"] is None:
+        pytest.skip("no C compiler (cc or gcc) on this machine")
+    assert agreement["c_error"] is None, agreement["c_error"]
+    assert agreement["c_selftest"] == 0
+    _check(agreement["c"], agreement["engine"], agreement["near"], "C function")
+
+
+def test_exports_are_not_trivial(agreement):
+    """The comparison means something: most controllers' outputs vary with the inputs."""
+    e = agreement["engine"]
+    varies = (e.std(axis=1) > 1e-3).any(axis=-1)
+    assert varies.mean() > 0.6
+    kinds = {n["op"] for doc in agreement["docs"] for g in doc["genes"] for n in g["nodes"]}
+    assert kinds == {"neuron", "iflte"}
+    acts = {n.get("activation") for doc in agreement["docs"] for g in doc["genes"] for n in g["nodes"]}
+    assert {"linear", "ramp", "logistic", "hyperbolic", "step"} <= acts
+    assert any(n["scaled"] for doc in agreement["docs"] for g in doc["genes"] for n in g["nodes"] if n["op"] == "neuron")
+
+
+def test_decoded_network_matches_the_plain_reference_evaluator(agreement):
+    """The JSON's network (weights, thresholds, order of Dw) is what the
+    literature's Karva reading gives: spot checks against the float64
+    plain-Python evaluator of gepjax.testing."""
+    from gepjax.testing.reference import reference_evaluate
+
+    x = agreement["x"]
+    for ci in (0, N_CTRL + 3, 7 * N_CTRL + 1, 9 * N_CTRL + 2):
+        doc = agreement["docs"][ci]
+        ev, genome = doc["evaluation"], doc["genome"]
+        arity = {f["name"]: f["arity"] for f in genome["functions"]}
+        ops = {f["name"]: f["op"] for f in genome["functions"]}
+        acts = {f["name"]: f["activation"] for f in genome["functions"] if f["activation"]}
+        for j in (3, 17):
+            inputs = {t: float(x[j, SENSORS.index(t)]) for t in genome["terminals"]}
+            for g, gene in enumerate(doc["genes"]):
+                toks = tuple(gene["karva"].split())
+                want = reference_evaluate(toks, head=genome["head"], arity=arity, inputs=inputs,
+                                          weights=gene["raw"]["weights"] if genome["neural"] else None,
+                                          activation=ev["activation"], ops=ops, activations=acts or None,
+                                          scaled=ev["scaled"], ramp_lambda=ev["ramp_lambda"], ramp_eps=ev["ramp_eps"],
+                                          scale_range=tuple(ev["scale_range"]))
+                got = float(agreement["loaded"][ci, j, g])
+                assert got == pytest.approx(want, rel=1e-4, abs=1e-4), (ci, j, g, gene["expression"])
+
+
+# --- documents, formats, errors ---------------------------------------------------
+
+
+def test_document_fields():
+    doc = export.example_document()
+    assert doc["format"] == "gepjax-controller" and doc["format_version"] == 1
+    assert len(doc["test_vectors"]["inputs"]) == 16
+    assert doc["inputs"] == list(SENSORS) and doc["outputs"] == ["v_left", "v_right"]
+    node = doc["genes"][1]["nodes"][0]
+    assert node["threshold"] == pytest.approx(1.2) and [r["weight"] for r in node["inputs"]] == [1.0, 0.0]
+    assert node["activation"] == "ramp" and node["gain"] == 1.0 and node["offset"] == 0.0
+    json.dumps(doc, allow_nan=False)  # strict JSON
+
+
+def test_other_format_version_is_a_one_line_error(tmp_path):
+    doc = export.example_document()
+    doc["format_version"] = 2
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError) as e:
+        gepjax.load_controller(tmp_path / "c.json")
+    msg = str(e.value)
+    assert "\n" not in msg and "format_version 2" in msg and "version 1" in msg and "c.json" in msg
+
+
+def test_edited_network_fails_its_test_vectors(tmp_path):
+    doc = export.example_document()
+    doc["genes"][0]["nodes"][0]["threshold"] = 0.25
+    (tmp_path / "c.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError, match="test vector"):
+        gepjax.load_controller(tmp_path / "c.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(UserError, match="not JSON"):
+        gepjax.load_controller(bad)
+
+
+def test_non_robot_results_folder_has_no_export_hook(tmp_path, capsys):
+    from gepjax.experiments.config import load_config
+    from gepjax.experiments.results import SweepResult
+
+    cfg = load_config({"task": "xor", "function_set": "xor", "head": 3, "genes": 1, "combine": "single",
+                       "thresholds": 1.0, "runs": 1, "generations": 2, "population": 4})
+    hist = np.zeros((1, 1, 1, 2))
+    SweepResult.from_history(["xor"], ["xor"], hist, hist, [4.0], config_toml=cfg.to_toml()).save(tmp_path)
+    assert cli.main(["export", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "export hook" in err
+
+
+# --- a real results folder ----------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return tiny_results(tmp_path_factory)
+
+
+def test_cli_export_default_is_the_best_run(tiny, tmp_path, capsys):
+    assert cli.main(["export", str(tiny), "-o", str(tmp_path / "best.json")]) == 0
+    doc = json.loads((tmp_path / "best.json").read_text())
+    res = gepjax.SweepResult.load(tiny)
+    best = np.max(res.best_fitness, axis=-1) / res.max_fitness[None, :, None]
+    v, r, k = np.unravel_index(np.argmax(best), best.shape)  # first maximum in (variant, room, run) order
+    p = doc["provenance"]
+    assert (p["variant"], p["room"], p["run"]) == (res.variants[v], res.rooms[r], int(k))
+    hist = res.best_fitness[v, r, k]
+    assert p["fitness"] == hist.max() and p["first_best_generation"] == int(np.argmax(hist == hist.max()))
+    assert p["config"] == "tiny" and p["seed"] == 0 and p["gepjax_version"] == gepjax.__version__
+    sim = doc["simulator"]
+    assert sim["sensor_hz"] == 3 and sim["max_wheel_speed"] == 1.0 and sim["dt"] == 0.05 and sim["radius"] == 0.3
+    assert sim["sensors"] == list(SENSORS) and sim["sensor_range"] == 1.5
+    assert sim["sensor_angles_deg"] == [0, 45, 90, 135, 180, 225, 270, 315]
+    assert doc["genome"]["head"] == 4 and doc["genome"]["terminals"] == list(SENSORS)
+    for fmt, suffix in (("python", ".py"), ("c", ".c")):
+        out = tmp_path / f"ctrl{suffix}"
+        assert cli.main(["export", str(tiny), "--variant", "mogep", "--run", "1", "--format", fmt, "-o", str(out)]) == 0
+        assert out.is_file()
+    assert (tmp_path / "ctrl.h").is_file()
+    assert "gepjax_controller(const float in[8], float out[2])" in (tmp_path / "ctrl.h").read_text()
+    assert cli.main(["export", str(tiny), "--variant", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err
+
+
+def _reference_params(sim):
+    from sims.wallfollow.reference import ReferenceParams
+
+    return ReferenceParams(dt=sim["dt"], radius=sim["radius"], wheel_distance=sim["wheel_distance"],
+                           sensor_range=sim["sensor_range"], collision_penalty=sim["collision_penalty"],
+                           wander_penalty=sim["wander_penalty"], stationary_penalty=sim["stationary_penalty"],
+                           max_wheel_speed=math.inf if sim["max_wheel_speed"] is None else sim["max_wheel_speed"])
+
+
+def _replay_in_reference(doc, room_name):
+    """(reference result, message naming the first step where the float64
+    reference and the JAX simulator part by more than 1e-4 m, or None)."""
+    from gepjax.experiments.evaluate import evaluate
+    from sims.wallfollow import load_room, reference
+    from sims.wallfollow.schedule import sensor_schedule
+
+    sim = doc["simulator"]
+    ctrl = export.Controller(doc)
+    n = sim["n_steps"]
+    mask = sensor_schedule(n, sim["dt"], sim["sensor_hz"], sim["sensor_schedule"])
+    ref = reference.run(load_room(room_name), lambda r: ctrl(r), n, _reference_params(sim), sensor_mask=mask,
+                        collision=sim["collision"])
+    jax_traj = evaluate(ctrl, [room_name], trajectories=True).rollouts.trajectory[0, 0, 0]
+    gap = np.hypot(*(ref.trajectory[:, :2] - jax_traj[:, :2]).T)
+    parted = np.argwhere(gap > 1e-4)
+    where = None if not len(parted) else (f"trajectories part by {gap[parted[0, 0]]:.2e} m first at step "
+                                          f"{int(parted[0, 0])} of {n}")
+    return ref, where
+
+
+def test_exports_reproduce_recorded_fitness_in_the_reference_simulator(tiny):
+    folder = export.ResultsFolder(tiny)
+    res = folder.result
+    checked = 0
+    for v in range(len(res.variants)):
+        for r, room in enumerate(res.rooms):
+            for k in range(res.n_runs):
+                doc = folder.document(v, r, k)
+                ref, where = _replay_in_reference(doc, room)
+                recorded = doc["provenance"]["fitness"]
+                assert ref.fitness == recorded, (f"{res.variants[v]}/{room}/run {k}: reference fitness {ref.fitness}, "
+                                                 f"recorded {recorded}; {where or 'trajectories agree within 1e-4 m'}")
+                checked += 1
+    assert checked == 4
+
+
+@pytest.mark.slow
+def test_committed_table4_controllers_reproduce_their_fitness():
+    d = ROOT / "docs" / "results" / "table4"
+    if not (d / "config.toml").is_file() or not list(d.glob("best_*.npz")):
+        pytest.skip(f"{d} holds no config.toml and best_*.npz (commit them to run this check)")
+    folder = export.ResultsFolder(d)
+    res = folder.result
+    bad = []
+    for v, label in enumerate(res.variants):
+        arrays = folder.arrays(label)
+        for r, room in enumerate(res.rooms):
+            for k in range(res.n_runs):
+                doc = folder.document(v, r, k, arrays)
+                ref, where = _replay_in_reference(doc, room)
+                if ref.fitness != doc["provenance"]["fitness"]:
+                    bad.append(f"{label}/{room}/run {k}: {ref.fitness} vs {doc['provenance']['fitness']} ({where})")
+    assert not bad, "; ".join(bad[:5])
+
+
+def test_cli_lists_export_and_evaluate():
+    helptext = textwrap.dedent(subprocess.run([sys.executable, "-m", "gepjax.experiments.cli", "--help"],
+                                              capture_output=True, text=True, cwd=ROOT).stdout)
+    assert "export" in helptext and "evaluate" in helptext
