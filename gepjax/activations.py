@@ -2,8 +2,7 @@
 of the paper, Ferreira's Heaviside step, and protected arithmetic.
 
 Everything here is elementwise and traceable, so that one compiled evaluator
-serves every activation of a sweep (DESIGN.md section 3; STYLE.md "static
-configuration apart from traced parameters").
+serves every activation of a sweep (docs/design.md).
 
 Conventions fixed here (README "Reproduction notes" should repeat them):
 
@@ -17,7 +16,7 @@ Conventions fixed here (README "Reproduction notes" should repeat them):
   else ``x``; lambda = 2, eps = 1.5 by default, both traced parameters.
 - Step (Ferreira's GEP-NN units): 1 when the weighted sum reaches the
   threshold, i.e. ``x = s - theta >= 0``, else 0.
-- Min-max scaling (equation 9 as corrected in DESIGN.md section 3): the
+- Min-max scaling (equation 9 as corrected in docs/design.md): the
   printed ``+ 1`` is a typo for ``+ v_min'``:
   ``(v - v_min)/(v_max - v_min) * (v_max' - v_min') + v_min'`` with the
   natural ranges ramp ``[-lambda, lambda]``, logistic ``[0, 1]``, hyperbolic
@@ -140,7 +139,7 @@ def eval_params(
     :class:`EvalParams`.
 
     Raises :class:`~gepjax.genome.SpecError` naming the field: unknown
-    ``activation``; ``scaled`` with a linear activation (DESIGN.md section 3)
+    ``activation``; ``scaled`` with a linear activation (docs/design.md)
     unless ``spec``'s function set fixes its own activations (the mixed set,
     where linear nodes stay unscaled); ``ramp_lambda`` not positive or
     ``ramp_eps`` outside ``[0, ramp_lambda]`` (the ramp's natural range

@@ -2,7 +2,7 @@
 
 Paper section II, equation (1) (tail length; the paper prints ``t = h(n-1)``,
 its own example and all of Ferreira's work use ``t = h(n-1) + 1``, see
-DESIGN.md section 2) and section III, equation (3) (``Dw`` of length ``h*n``,
+docs/design.md) and section III, equation (3) (``Dw`` of length ``h*n``,
 ``Dt`` of length ``h``).
 
 Abbreviations: ``h`` head length, ``t`` tail length, ``n`` the largest arity

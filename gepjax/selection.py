@@ -8,7 +8,7 @@ int id (``TRANSFORMS[id]``), so the transform can be a sweep axis:
 - ``clamp_zero`` (default, Ferreira's practice): negative fitness gets
   weight 0.
 - ``shift_min``: ``f - min f``; one wanderer at -20000 makes it nearly
-  uniform (DESIGN.md section 4), hence not the default.
+  uniform (docs/design.md), hence not the default.
 - ``rank``: linear ranking, weight = rank (1 for the worst finite fitness),
   ties share their average rank.
 

@@ -1,5 +1,5 @@
 """Experiment configuration: flat TOML files loaded into a frozen, validated
-:class:`Config` (issue 4 item 1; the defaults are the paper's GEP-NN setting
+:class:`Config` (the defaults are the paper's GEP-NN setting
 of Table III, section IV-B, with the ramp activation of equation 5).
 
 A config file is flat: every field is a top-level key with a globally unique
@@ -356,8 +356,7 @@ _LIST_FIELDS = ("terminals", "rooms", "weight_range", "scale_range", "is_lengths
 
 def sweepable_fields() -> tuple[str, ...]:
     """Fields that may hold a list (a sweep axis): those that change no array
-    shape and become traced parameters of one compiled program (issue 4
-    item 2): activation, scaling, ramp and scaling parameters, every operator
+    shape and become traced parameters of one compiled program: activation, scaling, ramp and scaling parameters, every operator
     rate, selection, penalties, max_wheel_speed, seed."""
     return _SWEEPABLE
 

@@ -1,5 +1,5 @@
 """The wall-following robot of the paper (section IV, equation 8, Tables I-II),
-simulated in pure JAX after simbad (DESIGN.md section 4).
+simulated in pure JAX after simbad (docs/design.md).
 
 Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
 

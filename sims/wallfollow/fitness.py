@@ -1,6 +1,6 @@
 """The paper's fitness, equation (8), over packed visited-cell bit sets.
 
-Equation (8) with DESIGN.md section 4's reading: a cell is visited when it
+Equation (8) with docs/design.md's reading: a cell is visited when it
 holds the robot's centre at the start or at the end of a step; +1 per
 wall-adjacent cell visited (the start cell counts), ``-C`` per blocked step,
 ``-Wp`` per visited free cell that is not wall-adjacent, and ``-Wp`` (the

@@ -1,6 +1,6 @@
 """A hand-written right-wall follower: proof that the rooms are solvable.
 
-Issue 3 / DESIGN.md section 4: a few lines of sensor logic, wheel speeds
+docs/design.md: a few lines of sensor logic, wheel speeds
 within +-2 m/s (the range of the paper's ramp networks, equation (5)), that
 reaches the maximum fitness of Table I (72, 76) in both built-in rooms within
 50 virtual seconds.  The same logic runs on ``jax.numpy`` (a traceable

@@ -1,7 +1,7 @@
 """Ray casting for the IR sensors and the swept-disc collision test, in JAX.
 
 Paper section IV-A and Table II (eight IR sensors, readings 0 to 1.5 m);
-DESIGN.md section 4 (sensors on the perimeter at ``k*pi/4`` counter-clockwise
+docs/design.md (sensors on the perimeter at ``k*pi/4`` counter-clockwise
 from the heading, range measured from the perimeter; a step is blocked when
 the disc swept along the straight chord from the current to the predicted
 centre touches a wall).
@@ -44,7 +44,7 @@ import jax.numpy as jnp
 from jax import custom_batching
 
 # Sensor order F, FL, L, BL, B, BR, R, FR: angle k*pi/4 counter-clockwise from
-# the heading (DESIGN.md section 4 replaces Table II's inconsistent angles).
+# the heading (docs/design.md replaces Table II's inconsistent angles).
 SENSOR_NAMES = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
 N_SENSORS = 8
 # Directions of the four lines F/B, FL/BR, L/R, BL/FR relative to the heading.
@@ -268,7 +268,7 @@ def _disc_hits_vmap(axis_size, in_batched, *args):
 
 def readings_from_distances(t, radius, sensor_range):
     """Centre distances -> IR readings: from the perimeter, clamped to
-    ``[0, sensor_range]`` (DESIGN.md section 4)."""
+    ``[0, sensor_range]`` (docs/design.md)."""
     return jnp.clip(t - radius, 0.0, sensor_range)
 
 

@@ -3,7 +3,7 @@
 The independent truth for the tests and the baseline of the benchmark:
 written for clarity, not speed, sharing no code with the JAX simulator.
 Implements paper section IV-A / Table II (sensors), equation (8) (fitness)
-and DESIGN.md section 4 (simbad's drive in stable form, swept-disc
+and docs/design.md (simbad's drive in stable form, swept-disc
 collision, visited cells) exactly as ``simulate.py`` documents them,
 including its order within a step (refresh, control, move), the sensor
 refresh mask, the three collision tests and the noise model (the standard
@@ -28,7 +28,7 @@ SENSOR_ANGLES = [k * math.pi / 4 for k in range(8)]  # F, FL, L, BL, B, BR, R, F
 
 @dataclasses.dataclass
 class ReferenceParams:
-    """DESIGN.md section 4's figures (see ``robot.SimParams`` for meanings)."""
+    """docs/design.md's figures (see ``robot.SimParams`` for meanings)."""
 
     dt: float = 0.05
     radius: float = 0.3
@@ -128,7 +128,7 @@ def disc_clear(room: Room, x, y, radius) -> bool:
 
 
 def predict(pose, v_left, v_right, params: ReferenceParams):
-    """simbad's differential drive (DESIGN.md section 4), body-frame
+    """simbad's differential drive (docs/design.md), body-frame
     displacement ``dx = v dt sin(phi)/phi``, ``dy = v dt (1 - cos phi)/phi``."""
     x, y, theta = pose
     v = (v_left + v_right) / 2.0
@@ -207,7 +207,7 @@ def run(
     motor_normals[k]``; move unless blocked (``collision``, see ``step``).
     The normals are ``(n_steps, 8)`` and ``(n_steps, 2)`` arrays, or None
     for no noise.  Fitness per equation (8) from the set of visited cells
-    (DESIGN.md section 4)."""
+    (docs/design.md)."""
     p = params or ReferenceParams()
     if sensor_mask is not None and len(sensor_mask) < n_steps:
         raise ValueError(f"sensor_mask has {len(sensor_mask)} entries, fewer than n_steps={n_steps}")

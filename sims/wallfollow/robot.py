@@ -1,6 +1,6 @@
 """The robot: simulation parameters and simbad's differential drive, in JAX.
 
-DESIGN.md section 4 (figures from simbad 1.4: step ``dt = 0.05`` s, radius
+docs/design.md (figures from simbad 1.4: step ``dt = 0.05`` s, radius
 0.3 m, sensor range 1.5 m, wheel distance = radius by default; the drive in
 its numerically stable form); paper section IV-A (differential drive) and
 equation (8) (collision penalty ``C`` = 5, wandering penalty ``Wp`` = 1000).
@@ -38,7 +38,7 @@ class SimParams(NamedTuple):
       wander_penalty: ``Wp`` of equation (8), per newly visited free cell
         that is not wall-adjacent.
       stationary_penalty: charged once when the robot never leaves its start
-        cell (equation (8)'s "remaining stationary"; DESIGN.md: ``Wp``).
+        cell (equation (8)'s "remaining stationary"; docs/design.md: ``Wp``).
       max_wheel_speed: wheel speeds are clipped to ``[-max, max]`` m/s;
         ``inf`` (default) clips nothing, as in the paper.
       sensor_noise: standard deviation (metres) of the Gaussian noise added
@@ -97,7 +97,7 @@ _BOUNDS = dict(
 
 
 def sim_params(**overrides) -> SimParams:
-    """``SimParams`` with DESIGN.md section 4's defaults and the given overrides.
+    """``SimParams`` with docs/design.md's defaults and the given overrides.
 
     ``stationary_penalty`` follows ``wander_penalty`` unless given itself.
     Raises ``SimParamsError`` naming the field for unknown names, non-numbers,
@@ -149,7 +149,7 @@ def wrap_angle(theta):
 def drive(x, y, theta, v_left, v_right, dt, wheel_distance, sin_cos_theta=None):
     """Predicted pose after one step of simbad's differential drive.
 
-    DESIGN.md section 4: ``phi = omega dt`` with ``omega = (vr - vl) / l``,
+    docs/design.md: ``phi = omega dt`` with ``omega = (vr - vl) / l``,
     ``v = (vl + vr) / 2``; body-frame displacement
     ``dx = v dt sin(phi)/phi``, ``dy = v dt (1 - cos phi)/phi``,
     ``dtheta = phi``.  With ``h = phi / 2`` both are

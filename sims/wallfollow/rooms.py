@@ -1,7 +1,7 @@
 """Rooms as text maps of 1 m cells, their wall segments and wall-adjacent cells.
 
 Paper section IV-A and Table I (the success predicate: 72 wall-adjacent cells
-in Environment 1, 76 in Environment 2); DESIGN.md section 4 (maps as in
+in Environment 1, 76 in Environment 2); docs/design.md (maps as in
 simbad's ``addMap``, wall geometry as merged boundary edges, wall-adjacent =
 a wall among the 8 neighbours).
 
@@ -49,7 +49,7 @@ class MapError(ValueError):
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Room:
-    """One room, unpadded NumPy arrays (DESIGN.md section 4).
+    """One room, unpadded NumPy arrays (docs/design.md).
 
     Attributes:
       name: the room's name (``"env1"``, a file stem, or ``"map"``).
@@ -178,7 +178,7 @@ class RoomArrays(NamedTuple):
 
 
 def room_from_map(text: str, name: str = "map") -> Room:
-    """Parse and validate a text map (DESIGN.md section 4).
+    """Parse and validate a text map (docs/design.md).
 
     Trailing whitespace on each line and blank lines at either end are
     ignored.  Raises ``MapError`` naming the row and column for: unknown

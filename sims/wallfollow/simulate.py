@@ -2,7 +2,7 @@
 
 Paper section IV-B-7 ("each controller ... was allowed to control the robot
 for 50 virtual seconds"), equation (8) (fitness, see ``fitness.py``);
-DESIGN.md section 4 (sense, drive, swept-disc collision, visited cells).
+docs/design.md (sense, drive, swept-disc collision, visited cells).
 
 A controller is a static callable ``controller(ctrl_state, readings) ->
 (2,)``: ``readings`` (8,) f32 in the order F, FL, L, BL, B, BR, R, FR
@@ -159,7 +159,7 @@ def sense(room, pose, params: SimParams | None = None):
     """The eight IR readings (8,) f32 for ``pose = (x, y, theta)``.
 
     ``room``: a ``Room`` or ``RoomArrays``; ``params`` supplies the radius
-    and range (defaults: 0.3 m, 1.5 m).  Paper Table II / DESIGN.md section 4.
+    and range (defaults: 0.3 m, 1.5 m).  Paper Table II / docs/design.md.
     """
     room = _as_arrays(room)
     radius = 0.3 if params is None else params.radius

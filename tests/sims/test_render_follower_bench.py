@@ -39,7 +39,7 @@ def test_follower_speeds_within_two_and_numpy_twin():
 
 
 def test_steps_to_max():
-    # The numbers reported for issue 3: 698 and 739 steps (34.9 s, 36.95 s).
+    # The follower reaches the maximum after 698 and 739 steps (34.9 s, 36.95 s).
     assert steps_to_max(builtin("env1")) == (698, 72.0)
     assert steps_to_max(builtin("env2")) == (739, 76.0)
     assert len(DEFAULT_GAINS) == 7

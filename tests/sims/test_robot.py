@@ -1,4 +1,4 @@
-"""Kinematics (simbad's differential drive, DESIGN.md section 4), the
+"""Kinematics (simbad's differential drive, docs/design.md), the
 swept-disc collision rule, non-finite speeds, and SimParams validation."""
 
 import math

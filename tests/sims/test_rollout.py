@@ -53,7 +53,7 @@ def test_follower_reaches_the_maximum_and_matches_reference_exactly(follower_run
     assert got.trajectory.shape == (1001, 3)
     np.testing.assert_allclose(got.trajectory, ref.trajectory, atol=1e-3)
     np.testing.assert_allclose(got.final_pose, ref.trajectory[-1], atol=1e-3)
-    # Within 50 virtual seconds (1000 steps), as issue 3 asks.
+    # Within 50 virtual seconds (1000 steps), the paper's evaluation time.
     assert np.argmax(got.fitness_trace >= best) < 1000
 
 

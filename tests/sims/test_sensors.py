@@ -1,4 +1,4 @@
-"""IR sensors (paper Table II, DESIGN.md section 4): hand-computed geometry and
+"""IR sensors (paper Table II, docs/design.md): hand-computed geometry and
 agreement with the float64 NumPy reference to 1e-4 m."""
 
 import math

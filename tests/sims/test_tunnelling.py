@@ -1,5 +1,5 @@
 """No tunnelling: a step whose end pose is free but whose chord crosses a
-one-cell protrusion is blocked (DESIGN.md section 4: the swept disc, not just
+one-cell protrusion is blocked (docs/design.md: the swept disc, not just
 the predicted pose, is tested; simbad's predicted-pose test would let these
 through)."""
 
