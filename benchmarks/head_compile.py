@@ -40,7 +40,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--heads", type=int, nargs="+", default=[4, 8, 16, 32])
     ap.add_argument("--population", type=int, default=100)
+    ap.add_argument("--cpu-devices", type=int, default=min(2, os.cpu_count() or 1),
+                    help="host devices (as the CLI)")
     args = ap.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", args.cpu_devices)
     print(f"{'head':>4s} {'first s':>8s} {'second s':>9s} {'compile s':>9s} {'Msteps/s':>9s}")
     for h in args.heads:
         r = measure(h, args.population)

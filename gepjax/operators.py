@@ -339,16 +339,36 @@ def uniform(key, shape) -> jax.Array:
     the whole output, which writes and reads the arrays once per iteration;
     the unrolled hash fuses into one pass (measured 5-7x faster for the
     ``(30, 95)`` draws per run of the XOR sweep, whose generation it
-    dominated).  ``key``: a typed key or a legacy ``uint32[2]`` key;
+    dominated), and the result is materialised once.  ``key``: a typed key or a legacy ``uint32[2]`` key;
     ``shape``: a static tuple."""
     shape = tuple(int(d) for d in shape)
     if not _fast_uniform_ok(key, shape):
         return jax.random.uniform(key, shape)
     data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
-    count = jax.lax.iota(jnp.uint32, math.prod(shape)).reshape(shape)
-    a, b = _threefry2x32(data[0], data[1], jnp.zeros(shape, jnp.uint32), count)
-    mantissa = ((a ^ b) >> jnp.uint32(9)) | jnp.uint32(0x3F800000)
-    return jax.lax.bitcast_convert_type(mantissa, jnp.float32) - jnp.float32(1.0)
+    n = math.prod(shape)
+
+    def draw(_):
+        count = jax.lax.iota(jnp.uint32, n)  # flat: one long vectorisable loop
+        a, b = _threefry2x32(data[0], data[1], jnp.zeros_like(count), count)
+        mantissa = ((a ^ b) >> jnp.uint32(9)) | jnp.uint32(0x3F800000)
+        return jax.lax.bitcast_convert_type(mantissa, jnp.float32) - jnp.float32(1.0)
+
+    # Fenced: without it XLA fuses the hash (about 100 integer ops an
+    # element) into every consumer and recomputes it for each element that
+    # reads a draw.
+    return _fence(draw, jnp.zeros((n,), jnp.float32), data[0]).reshape(shape)
+
+
+def _fence(fn, x, tag):
+    """``fn(x)``, computed inside a loop of exactly one iteration whose trip
+    count XLA cannot see (it starts from the traced ``tag``).  A loop is a
+    fusion boundary: ``fn``'s inputs and result are materialised, so XLA
+    neither recomputes an expensive ``fn`` in every consumer nor fuses a
+    chain of gathers into one exponentially re-evaluated expression.  (An
+    ``optimization_barrier`` does not stop that fusion on XLA:CPU.)  ``tag``:
+    any traced uint32 scalar."""
+    tag = jnp.asarray(tag, jnp.uint32)
+    return jax.lax.while_loop(lambda c: c[0] == tag, lambda c: (c[0] + jnp.uint32(1), fn(c[1])), (tag, x))[1]
 
 
 def _draw(key, n) -> jax.Array:

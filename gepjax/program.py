@@ -126,6 +126,7 @@ class LoopKernel(NamedTuple):
 # code, and XLA's compile time, grow with h**2 (measured in the module
 # docstring).
 LOOP_HEAD = 8
+_LOOP_READ = "gather"
 
 
 def uses_loop(spec: GenomeSpec) -> bool:
@@ -441,7 +442,10 @@ def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
     def node(r, u):
         i = h - 1 - r
         idx = kr.child_idx[i]  # (G, n)
-        c = jnp.take_along_axis(u, idx, axis=1, mode="clip")  # (G, n)
+        if _LOOP_READ == "gather":
+            c = jnp.take_along_axis(u, idx, axis=1, mode="clip")  # (G, n)
+        else:  # one-hot
+            c = jnp.sum(jnp.where(idx[:, :, None] == jnp.arange(T + h), u[:, None, :], 0.0), axis=2)
         if neural:
             w = kr.child_w[i]
             s = w[:, 0] * c[:, 0]

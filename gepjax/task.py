@@ -153,6 +153,11 @@ class Problem:
         """One :class:`Instance` per entry of ``cfg.rooms``."""
         raise NotImplementedError
 
+    def program_key(self, cfg) -> tuple:
+        """Values besides the static fields that split variants into separate
+        compiled programs (default none)."""
+        return ()
+
     def work(self, cfg) -> int:
         """Simulator steps per evaluation of one individual (0: no simulator)."""
         return 0

@@ -53,7 +53,7 @@ FILE = "checkpoint.npz"
 _META = "__meta__"
 # Config fields that may differ between the run that wrote a checkpoint and
 # the one that resumes it.
-RESUMABLE_FIELDS = ("generations", "checkpoint_every")
+RESUMABLE_FIELDS = ("generations", "checkpoint_every", "test_rooms", "test_starts")  # report-only fields too
 
 
 class CorruptCheckpoint(Exception):

@@ -775,11 +775,14 @@ def static_key(cfg: Config) -> tuple:
 
 
 def group_variants(variants: Sequence[Variant]) -> list[list[int]]:
-    """Indices of ``variants`` grouped by :func:`static_key`, groups in order
-    of first appearance (one group per compiled program)."""
+    """Indices of ``variants`` grouped by :func:`static_key` and by the
+    problem's own ``program_key`` (a traced value that still changes the code
+    worth compiling: the robot draws noise only in programs that need it),
+    groups in order of first appearance (one group per compiled program)."""
     groups: dict[tuple, list[int]] = {}
     for i, v in enumerate(variants):
-        groups.setdefault(static_key(v.config), []).append(i)
+        key = static_key(v.config) + tuple(v.config.problem.program_key(v.config))
+        groups.setdefault(key, []).append(i)
     return list(groups.values())
 
 

@@ -66,16 +66,16 @@ def _is_network(gene: dict) -> bool:
 
 
 def _layout_network(gene: dict, order: list[str]):
-    """Neuron positions ``{position: (x, y)}`` (tidy tree over the neurons;
-    sensors excluded), sensor positions ``{name: (x, 0)}`` along the
-    bottom, the wheel's height and the panel width."""
+    """Neuron positions ``{position: (x, y)}`` (a tidy tree in which every
+    sensor input takes a slot), sensor positions ``{name: (x, 0)}`` along the
+    bottom (each under the middle of the slots that read it, kept apart by
+    one unit), the wheel's height and the panel width."""
     nodes = _children(gene)
     depth, slots = {}, [0]
     xs: dict[int, float] = {}
+    reads: dict[str, list[int]] = {}
 
     def visit(p, d):
-        # tidy layout over every input (a sensor input takes a slot of its
-        # own), so a neuron sits above the middle of what it reads
         depth[p] = d
         at = []
         for r in nodes[p]["inputs"]:
@@ -83,6 +83,7 @@ def _layout_network(gene: dict, order: list[str]):
                 visit(r["node"], d + 1)
                 at.append(xs[r["node"]])
             else:
+                reads.setdefault(r["terminal"], []).append(slots[0])
                 at.append(slots[0])
                 slots[0] += 1
         xs[p] = sum(at) / len(at)
@@ -90,15 +91,22 @@ def _layout_network(gene: dict, order: list[str]):
     root = gene["root"]
     if "node" in root:
         visit(root["node"], 0)
-    used = {r["terminal"] for n in gene["nodes"] for r in n["inputs"] if "terminal" in r}
-    if "terminal" in root:
-        used.add(root["terminal"])
-    sensors = [t for t in order if t in used] + sorted(used - set(order))
-    width = max(slots[0], len(sensors), 1)
+    else:
+        reads[root["terminal"]] = [0]
+        slots[0] = 1
+    rank = {t: i for i, t in enumerate(order)}
+    sensors = sorted(reads, key=lambda t: (sum(reads[t]) / len(reads[t]), rank.get(t, len(rank))))
+    sx = []
+    for t in sensors:  # in slot order, at least one unit apart
+        x = sum(reads[t]) / len(reads[t])
+        sx.append(x if not sx else max(x, sx[-1] + 1.0))
+    shift = max(0.0, (sx[-1] - (slots[0] - 1)) / 2) if sx else 0.0  # re-centre what spilled to the right
+    sx = [x - shift for x in sx]
+    lo = min([0.0] + sx)
+    width = max(slots[0], (max(sx) - lo + 1) if sx else 1, 1)
     max_depth = max(depth.values(), default=-1)
-    n_slots = max(slots[0], 1)
-    pos = {p: ((x + 0.5) * width / n_slots, 1 + (max_depth - depth[p]) * 1.3) for p, x in xs.items()}
-    spos = {s: ((i + 0.5) * width / max(len(sensors), 1), 0.0) for i, s in enumerate(sensors)}
+    pos = {p: (x - lo + 0.5, 1 + (max_depth - depth[p]) * 1.3) for p, x in xs.items()}
+    spos = {t: (x - lo + 0.5, 0.0) for t, x in zip(sensors, sx)}
     top = 1 + (max_depth + 1) * 1.3 if depth else 1.3
     return pos, spos, top, width
 

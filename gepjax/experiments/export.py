@@ -617,9 +617,10 @@ class ResultsFolder:
         best = float(_run_best(hist[None])[0])
         first = int(np.argmax(hist >= best)) if math.isfinite(best) else -1
         seed = cfg.seed
-        fields = self.problem.hook("export")(cfg)
+        fields = self.problem.hook("export")(cfg, room)
         prov = {
-            "config": self.config.name, "variant": label, "room": room, "train_rooms": [room], "run": k,
+            "config": self.config.name, "variant": label, "room": room,
+            "train_rooms": list(fields.get("train_rooms", [room])), "run": k,
             "seed": seed, "run_stream": f"run {k} uses the stream of (seed {seed}, run {k})",
             "fitness": best, "max_fitness": float(res.max_fitness[r]),
             "first_best_generation": first, "generations": res.n_generations,
@@ -700,11 +701,24 @@ def _pyf(v: float) -> str:
     return f"np.float32({float(np.float32(v))!r})"
 
 
+def _weighted_sum(node: dict, args: list[str], literal) -> str:
+    """``w0 * a0 + w1 * a1 - theta`` with each sign written once (``a - w *
+    b`` for a negative weight, ``+ theta`` for a negative threshold: the same
+    IEEE result, as negation is exact)."""
+    terms = [(r["weight"], f" * {a}") for r, a in zip(node["inputs"], args)] + [(-node["threshold"], "")]
+    out = []
+    for i, (w, rest) in enumerate(terms):
+        w = float(np.float32(w))
+        neg = math.copysign(1.0, w) < 0 and w != 0.0
+        mag = f"{literal(abs(w))}{rest}"
+        out.append(("-" + mag if neg else mag) if i == 0 else (f" - {mag}" if neg else f" + {mag}"))
+    return "".join(out)
+
+
 def _py_node(node: dict, ref) -> str:
     op, a = node["op"], [ref(r) for r in node["inputs"]]
     if op == "neuron":
-        s = " + ".join(f"{_pyf(r['weight'])} * {x}" for r, x in zip(node["inputs"], a))
-        e = f"_{node['activation']}({s} - {_pyf(node['threshold'])})"
+        e = f"_{node['activation']}({_weighted_sum(node, a, _pyf)})"
         e = f"_sat({e})"
         if node["scaled"]:
             e = f"_sat({_pyf(node['gain'])} * {e} + {_pyf(node['offset'])})"
@@ -831,22 +845,49 @@ def _cf(v: float) -> str:
     return s + "f"
 
 
-def _c_node(node: dict, ref) -> str:
+def _c_node(node: dict, ref, ev: dict) -> str:
     op, a = node["op"], [ref(r) for r in node["inputs"]]
     if op == "neuron":
-        s = " + ".join(f"{_cf(r['weight'])} * {x}" for r, x in zip(node["inputs"], a))
-        e = f"sat(act_{node['activation']}({s} - {_cf(node['threshold'])}))"
+        s = _weighted_sum(node, a, _cf)
+        act = node["activation"]
+        if act == "linear":
+            e = f"gepjax_sat({s})"
+        elif act == "ramp":
+            e = f"gepjax_sat(gepjax_ramp({s}, {_cf(ev['ramp_lambda'])}, {_cf(ev['ramp_eps'])}))"
+        else:
+            e = f"gepjax_sat(gepjax_{act}({s}))"
         if node["scaled"]:
-            e = f"sat({_cf(node['gain'])} * {e} + {_cf(node['offset'])})"
+            e = f"gepjax_sat({_cf(node['gain'])} * {e} + {_cf(node['offset'])})"
         return e
     if op == "iflte":
         return f"(({a[0]}) <= ({a[1]}) ? ({a[2]}) : ({a[3]}))"
     if op == "div":
-        return f"pdiv({a[0]}, {a[1]})"
+        return f"gepjax_div({a[0]}, {a[1]})"
     if op == "sqrt":
         return f"sqrtf(fabsf({a[0]}))"
     sym = {"add": "+", "sub": "-", "mul": "*"}[op]
-    return f"sat({a[0]} {sym} {a[1]})"
+    return f"gepjax_sat({a[0]} {sym} {a[1]})"
+
+
+# The C helpers, guarded so that several exported controllers can share one
+# translation unit (#include the .c files one after the other).
+_C_HELPERS = f"""#ifndef GEPJAX_CONTROLLER_HELPERS
+#define GEPJAX_CONTROLLER_HELPERS
+/* Saturation (2^100), the activations of equations (4)-(7) and the step,
+   protected division: as gepjax.activations computes them, in float. */
+#define GEPJAX_SATURATION {_cf(SATURATION)}
+#define GEPJAX_DIV_EPS {_cf(PROTECTED_DIV_EPS)}
+static inline float gepjax_sat(float v)
+{{
+    return v > GEPJAX_SATURATION ? GEPJAX_SATURATION : (v < -GEPJAX_SATURATION ? -GEPJAX_SATURATION : v);
+}}
+static inline float gepjax_ramp(float x, float lam, float eps) {{ return x >= eps ? lam : (x <= -eps ? -lam : x); }}
+static inline float gepjax_logistic(float x) {{ return 1.0f / (1.0f + expf(-x)); }}
+static inline float gepjax_hyperbolic(float x) {{ return 2.0f * gepjax_logistic(x) - 1.0f; }}
+static inline float gepjax_step(float x) {{ return x >= 0.0f ? 1.0f : 0.0f; }}
+static inline float gepjax_div(float a, float b) {{ return fabsf(b) < GEPJAX_DIV_EPS ? 1.0f : gepjax_sat(a / b); }}
+#endif
+"""
 
 
 def _refs(gene: dict) -> list[dict]:
@@ -876,7 +917,7 @@ def to_c(doc: dict, name: str = "gepjax_controller", header_name: str | None = N
     ev = doc["evaluation"]
     T, G = len(doc["inputs"]), len(doc["genes"])
     col = {n: i for i, n in enumerate(doc["inputs"])}
-    comment = "\n".join(" * " + line for line in _describe(doc))
+    comment = "\n".join(" * " + line.replace("*/", "* /") for line in _describe(doc))
     guard = "".join(c if c.isalnum() else "_" for c in header_name.upper())
     header = "\n".join([
         "/*", comment, " */", f"#ifndef {guard}", f"#define {guard}", "",
@@ -885,37 +926,12 @@ def to_c(doc: dict, name: str = "gepjax_controller", header_name: str | None = N
         f"/* Evaluates the {len(doc['test_vectors']['inputs'])} recorded test vectors; returns how many are not",
         f"   reproduced within {RTOL:g} * max(1, |expected|) (0: the build agrees with gepjax). */",
         f"int {name}_self_test(void);", "", f"#endif /* {guard} */", ""])
-    out = ["/*", comment, " *", " * Generated by `gepjax export --format c`: C99, only <math.h>; float arithmetic", " */",
-           "#include <math.h>", f'#include "{header_name}"', "",
-           f"#define SATURATION {_cf(SATURATION)} /* 2^100 */",
-           f"#define RAMP_LAMBDA {_cf(ev['ramp_lambda'])}", f"#define RAMP_EPS {_cf(ev['ramp_eps'])}",
-           f"#define DIV_EPS {_cf(PROTECTED_DIV_EPS)}", "",
-           "static float sat(float v) { return v > SATURATION ? SATURATION : (v < -SATURATION ? -SATURATION : v); }",
-           "static float act_linear(float x) { return x; }",
-           "static float act_ramp(float x) { return x >= RAMP_EPS ? RAMP_LAMBDA : (x <= -RAMP_EPS ? -RAMP_LAMBDA : x); }",
-           "static float act_logistic(float x) { return 1.0f / (1.0f + expf(-x)); }",
-           "static float act_hyperbolic(float x) { return 2.0f * act_logistic(x) - 1.0f; }",
-           "static float act_step(float x) { return x >= 0.0f ? 1.0f : 0.0f; }",
-           "static float pdiv(float a, float b) { return fabsf(b) < DIV_EPS ? 1.0f : sat(a / b); }",
-           ""]
-    used = set()
-    for gene in doc["genes"]:
-        used |= {n["activation"] for n in gene["nodes"] if n["op"] == "neuron"}
-        used |= {n["op"] for n in gene["nodes"]}
-    keep = []
-    for line in out:  # drop unused static helpers (-Wunused-function)
-        for act in ACTIVATIONS:
-            if line.startswith(f"static float act_{act}(") and act not in used and not (act == "logistic" and "hyperbolic" in used):
-                line = None
-                break
-        if line is not None and line.startswith("static float pdiv(") and "div" not in used:
-            line = None
-        if line is not None:
-            keep.append(line)
-    out = keep
+    out = ["/*", comment, " *", " * Generated by `gepjax export --format c`: C99, only <math.h>; float arithmetic.",
+           " * Several exported controllers may share one translation unit (the helpers are guarded).", " */",
+           "#include <math.h>", f'#include "{header_name}"', "", _C_HELPERS]
     out += [f"void {name}(const float in[{T}], float out[{G}])", "{"]
     read = {col[r["terminal"]] for gene in doc["genes"] for r in _refs(gene)}
-    out += [f"    const float x{i} = sat(in[{i}]); /* {n} */" for i, n in enumerate(doc["inputs"]) if i in read]
+    out += [f"    const float x{i} = gepjax_sat(in[{i}]); /* {n} */" for i, n in enumerate(doc["inputs"]) if i in read]
     if not read:
         out.append("    (void)in;")
     for g, gene in enumerate(doc["genes"]):
@@ -926,19 +942,19 @@ def to_c(doc: dict, name: str = "gepjax_controller", header_name: str | None = N
         text = f"{gene['output']}: {gene.get('expression', '')}".replace("*/", "* /").replace("/*", "/ *")
         out.append(f"    /* {text} */")
         for node in sorted(gene["nodes"], key=lambda n: -n["position"]):
-            out.append(f"    const float g{g}_v{node['position']} = {_c_node(node, ref)};")
+            out.append(f"    const float g{g}_v{node['position']} = {_c_node(node, ref, ev)};")
         out.append(f"    out[{g}] = {ref(gene['root'])};")
     out += ["}", ""]
     tv = doc["test_vectors"]
     n = len(tv["inputs"])
     rows_in = ",\n".join("    {" + ", ".join(_cf(v) for v in row) + "}" for row in tv["inputs"])
     rows_out = ",\n".join("    {" + ", ".join(_cf(v) for v in row) + "}" for row in tv["outputs"])
-    out += [f"static const float TEST_IN[{n}][{T}] = {{", rows_in, "};",
-            f"static const float TEST_OUT[{n}][{G}] = {{", rows_out, "};", "",
+    out += [f"static const float {name}_test_in[{n}][{T}] = {{", rows_in, "};",
+            f"static const float {name}_test_out[{n}][{G}] = {{", rows_out, "};", "",
             f"int {name}_self_test(void)", "{", "    int bad = 0, i, k;", f"    float y[{G}];",
-            f"    for (i = 0; i < {n}; ++i) {{", f"        {name}(TEST_IN[i], y);",
+            f"    for (i = 0; i < {n}; ++i) {{", f"        {name}({name}_test_in[i], y);",
             f"        for (k = 0; k < {G}; ++k) {{",
-            "            const float e = TEST_OUT[i][k];",
+            f"            const float e = {name}_test_out[i][k];",
             f"            if (!(fabsf(y[k] - e) <= {_cf(RTOL)} * fmaxf(1.0f, fabsf(e)))) {{ ++bad; break; }}",
             "        }", "    }", "    return bad;", "}", ""]
     return "\n".join(out), header

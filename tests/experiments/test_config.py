@@ -16,7 +16,7 @@ from gepjax.experiments.config import Config, ConfigError, tomllib, apply_overri
 CONFIGS = pathlib.Path(__file__).resolve().parents[2] / "configs"
 SHIPPED = (
     "gepnn-linear", "gepnn-ramp", "gepnn-logistic", "gepnn-hyperbolic", "mogep",
-    "table4", "scaled", "mixed", "quick", "xor", "symreg",
+    "table4", "scaled", "mixed", "quick", "xor", "symreg", "fidelity", "generalisation",
 )
 
 # Table III of the paper (GEP-NN column) and section IV-B, field by field.

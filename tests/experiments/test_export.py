@@ -19,7 +19,6 @@ import pathlib
 import shutil
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
@@ -145,9 +144,10 @@ def _near_discontinuity(doc, x):
 
 
 _HARNESS = """
+/* every exported controller in one translation unit: their helpers are guarded */
+{includes}
 typedef void (*ctrl_fn)(const float *, float *);
 typedef int (*test_fn)(void);
-{protos}
 static const ctrl_fn FNS[] = {{{fns}}};
 static const test_fn TESTS[] = {{{tests}}};
 void run_one(int which, int n, const float *in, float *out)
@@ -237,19 +237,17 @@ def agreement(tmp_path_factory):
     cc = shutil.which("cc") or shutil.which("gcc")
     c_out, c_selftest, c_error = None, None, "no C compiler on this machine"
     if cc:
-        cfiles = []
         for doc, n in zip(docs, names):
             src, hdr = export.to_c(doc, name=n)
             (d / f"{n}.c").write_text(src)
             (d / f"{n}.h").write_text(hdr)
-            cfiles.append(d / f"{n}.c")
         (d / "harness.c").write_text(_HARNESS.format(
-            protos="\n".join(f'#include "{n}.h"' for n in names), fns=", ".join(names),
+            includes="\n".join(f'#include "{n}.c"' for n in names), fns=", ".join(names),
             tests=", ".join(f"{n}_self_test" for n in names)))
         lib = d / "libexports.so"
         comp = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
-                               "-o", str(lib), *map(str, cfiles), str(d / "harness.c"), "-lm"],
-                              capture_output=True, text=True, timeout=300)
+                               "-o", str(lib), str(d / "harness.c"), "-lm"], capture_output=True, text=True,
+                              timeout=300)
         if comp.returncode == 0:
             so = ctypes.CDLL(str(lib))
             so.run_one.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
@@ -417,6 +415,20 @@ def test_cli_export_default_is_the_best_run(tiny, tmp_path, capsys):
         assert out.is_file()
     assert (tmp_path / "ctrl.h").is_file()
     assert "gepjax_controller(const float in[8], float out[2])" in (tmp_path / "ctrl.h").read_text()
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc:  # the exported file on its own: C99, warnings as errors, only <math.h>
+        (tmp_path / "main.c").write_text(
+            '#include <stdio.h>\n#include "ctrl.h"\nint main(void) {\n'
+            '    const float in[8] = {1.5f, 0.25f, 0.5f, 1.5f, 1.0f, 0.0f, 0.75f, 1.25f};\n    float out[2];\n'
+            '    gepjax_controller(in, out);\n    printf("%d %.9g %.9g\\n", gepjax_controller_self_test(), out[0], out[1]);\n'
+            '    return 0;\n}\n')
+        exe = tmp_path / "ctrl"
+        subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-o", str(exe),
+                        str(tmp_path / "ctrl.c"), str(tmp_path / "main.c"), "-lm"], check=True, timeout=120)
+        bad, left, right = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+        want = export.Controller(export.export_document(tiny, variant="mogep", run=1))(
+            np.array([1.5, 0.25, 0.5, 1.5, 1.0, 0.0, 0.75, 1.25]))
+        assert bad == "0" and [float(left), float(right)] == want.tolist()
     assert cli.main(["export", str(tiny), "--variant", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
 
@@ -486,7 +498,7 @@ def test_committed_table4_controllers_reproduce_their_fitness():
     assert not bad, "; ".join(bad[:5])
 
 
-def test_cli_lists_export_and_evaluate():
-    helptext = textwrap.dedent(subprocess.run([sys.executable, "-m", "gepjax.experiments.cli", "--help"],
-                                              capture_output=True, text=True, cwd=ROOT).stdout)
+def test_cli_lists_export_and_evaluate(capsys):
+    assert cli.main(["--help"]) == 0
+    helptext = capsys.readouterr().out
     assert "export" in helptext and "evaluate" in helptext

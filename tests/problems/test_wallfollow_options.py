@@ -31,7 +31,7 @@ def _population(cfg, seed=3):
 def _task_fitness(cfg, pop, key):
     task = build.build_task(cfg)
     ep = build.evolve_params(cfg, build.instances(cfg)[0].params)
-    return np.asarray(evolve.evaluate_fitness(cfg.spec(), task, pop, ep, key))
+    return np.asarray(jax.jit(lambda p, e, k: evolve.evaluate_fitness(cfg.spec(), task, p, e, k))(pop, ep, key))
 
 
 def _direct(cfg, pop, keys=None):
@@ -146,3 +146,29 @@ def test_robustness_trials_come_from_their_own_stream(noisy_sweep):
     want = rollout(wt.controller_for(spec), prog, load_room("env1").arrays(None),
                    sim_params(sensor_noise=0.05, motor_noise=0.05), wt.n_steps(cfg), key=k).fitness
     assert float(fit[2, 1]) == float(want)
+
+
+def test_generalisation_of_every_run_through_the_evaluation(noisy_sweep):
+    cfg, out, res = noisy_sweep
+    before = {f: (out / f).read_bytes() for f in ("summary.json", "success.md")}
+    text = (out / "config.toml").read_text()
+    assert "\ntest_rooms = []\n" in text and "\ntest_starts = 10\n" in text
+    (out / "config.toml").write_text(text.replace("\ntest_rooms = []\n", '\ntest_rooms = ["env2"]\n')
+                                     .replace("\ntest_starts = 10\n", "\ntest_starts = 1\n"))
+    try:
+        paths = studies.generalisation(res, out)
+    finally:
+        (out / "config.toml").write_text(text)
+    assert [p.name for p in paths] == ["generalisation.csv", "generalisation.md"]
+    import csv
+
+    with open(out / "generalisation.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == res.n_runs * (1 + 1)  # per run: the map's start, then one random start
+    assert [r["start"] for r in rows[:2]] == ["map", "random:0"]
+    assert {r["test_room"] for r in rows} == {"env2"} and {r["wall_adjacent"] for r in rows} == {"76"}
+    md = (out / "generalisation.md").read_text()
+    for kind, n in (("map", res.n_runs), ("random", res.n_runs)):
+        cov = [int(r["covered"]) / 76 for r in rows if (r["start"] == "map") == (kind == "map")]
+        assert f"| env2 | {kind} | {n} | {np.mean(cov):.3f} |" in md
+    assert {f: (out / f).read_bytes() for f in before} == before

@@ -8,8 +8,10 @@ file), the robot's config fields with their defaults taken from
 ``sims.wallfollow``'s own parameters, their checks, and hooks for the
 trajectory figures, single-controller rollouts and the bench.
 
-Modules: :mod:`.task` (controller, fitness, task parameters),
-:mod:`.figures` (trajectory pictures of a results folder), :mod:`.bench`
+Modules: :mod:`.task` (controller, fitness, task parameters, rooms and
+joint training sets), :mod:`.figures` (trajectory pictures of a results
+folder), :mod:`.studies` (noise robustness, generalisation to held-out
+rooms, the fidelity and generalisation studies' summaries), :mod:`.bench`
 (the simulator's share of a generation, the NumPy reference baseline).
 """
 
@@ -122,6 +124,11 @@ class WallFollow(Problem):
                                        "sensor_schedule ('simbad' | 'even'); sensor_period = P is sensor_hz = 1/(P dt), "
                                        "sensor_schedule = 'even'"}
 
+    def program_key(self, cfg) -> tuple:
+        """Noise-free variants compile apart from noisy ones: drawing noise
+        costs about 3.5x per robot-step even at level 0."""
+        return (cfg.sensor_noise > 0 or cfg.motor_noise > 0,)
+
     def task(self, cfg, unroll: int = 1, group=None, **options):
         """The static task; ``group``: every config sharing the compiled
         program (noise is drawn when any of them has a noise level)."""
@@ -168,12 +175,13 @@ class WallFollow(Problem):
 
         return bench
 
-    def hook_export(self, cfg):
+    def hook_export(self, cfg, room=None):
         """What an exported controller records about the robot: inputs,
-        outputs and every simulator field (:func:`.controllers.export_fields`)."""
+        outputs, every simulator field and the training rooms of the
+        results' room entry ``room`` (:func:`.controllers.export_fields`)."""
         from .controllers import export_fields
 
-        return export_fields(cfg)
+        return export_fields(cfg, room)
 
     def hook_evaluate(self):
         """The controller-evaluation backend: rollouts of any controller in

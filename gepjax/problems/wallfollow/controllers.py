@@ -32,25 +32,28 @@ from . import task as _task
 START_MODES = ("map", "random")
 
 
-def export_fields(cfg) -> dict:
+def export_fields(cfg, room: str | None = None) -> dict:
     """What a controller file records about the robot (the ``export`` hook).
 
     Args:
         cfg: a scalar wallfollow config.
+        room: the results' room-axis entry the controller was trained on
+            (``env1``, or a joint set ``env1+env2``).
 
     Returns:
-        ``{"inputs", "input_range", "outputs", "output_units", "simulator"}``;
-        ``simulator`` holds every field of the problem (dt, seconds,
-        wheel_distance, max_wheel_speed, sensor_hz, sensor_schedule,
-        collision, noise, penalties) plus the robot's radius, the sensor
-        names, angles and range and the steps per evaluation.
+        ``{"inputs", "input_range", "outputs", "output_units", "simulator",
+        "train_rooms"}``; ``simulator`` holds every field of the problem
+        (dt, seconds, wheel_distance, max_wheel_speed, sensor_hz,
+        sensor_schedule, collision, noise, penalties, ...) plus the robot's
+        radius, the sensor names, angles and range and the steps per
+        evaluation; ``train_rooms`` the room selectors of ``room``.
     """
     from sims.wallfollow import SENSOR_NAMES
     from sims.wallfollow.robot import DEFAULTS
 
     from . import FIELDS
 
-    sim = {f.name: getattr(cfg, f.name) for f in FIELDS}
+    sim = {f.name: _jsonable(getattr(cfg, f.name)) for f in FIELDS}
     rng = DEFAULTS["sensor_range"]
     sim.update(
         n_steps=_task.n_steps(cfg),
@@ -64,34 +67,48 @@ def export_fields(cfg) -> dict:
         max_wheel_speed_note="outputs are raw wheel speeds in m/s; the caller clips them to max_wheel_speed "
                              "(none: no clip, as in the paper)",
     )
-    return {"inputs": list(SENSOR_NAMES), "input_range": [0.0, float(rng)], "outputs": ["v_left", "v_right"],
-            "output_units": "m/s", "simulator": sim}
+    out = {"inputs": list(SENSOR_NAMES), "input_range": [0.0, float(rng)], "outputs": ["v_left", "v_right"],
+           "output_units": "m/s", "simulator": sim}
+    if room is not None:
+        out["train_rooms"] = str(room).split(_task.JOIN) if _task.JOIN in str(room) else [str(room)]
+    return out
+
+
+def _jsonable(v):
+    return list(v) if isinstance(v, tuple) else v
 
 
 # --- rooms and starts ------------------------------------------------------------
 
 
-def load_rooms(rooms) -> list:
-    """``sims.wallfollow.Room`` objects of built-in names, ``generated:N``
-    names, map files or ``Room`` objects; a one-line :class:`UserError`
-    naming the room otherwise."""
-    from sims.wallfollow import BUILTIN_ROOMS, MapError, Room, load_room
+def load_rooms(rooms) -> tuple[list[str], list]:
+    """``(names, rooms)``: ``sims.wallfollow.Room`` objects of built-in
+    names, generated sets (``generated:0-3``: one room each, named
+    ``generated:N``), map files, folders of map files or ``Room`` objects; a
+    one-line :class:`UserError` naming the room otherwise."""
+    from sims.wallfollow import BUILTIN_ROOMS, MapError, Room, load_rooms as load
 
-    out = []
+    names, out = [], []
     for r in rooms:
         if isinstance(r, Room):
+            names.append(r.name)
             out.append(r)
             continue
         try:
-            out.append(load_room(r))
+            got = load([str(r)])
         except MapError as e:
             raise UserError("room", f"{r}: {e}") from None
         except OSError as e:
             raise UserError("room", f"{r!r} is neither a built-in room {list(BUILTIN_ROOMS)} nor a readable map file "
                             f"({e.strerror or e})") from None
+        if len(got) == 1:
+            names.append(str(r))
+        else:
+            names += [g.name if g.name.startswith("generated:") else f"{r}/{g.name}" for g in got]
+        out += got
     if not out:
         raise UserError("room", "give at least one room")
-    return out
+    return names, out
 
 
 def start_poses(room, start: str = "map", starts: int = 1, seed: int = 0) -> np.ndarray:
@@ -222,8 +239,7 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
     """
     from sims.wallfollow import stack_rooms
 
-    room_objs = load_rooms(list(rooms))
-    names = [r if isinstance(r, str) else r.name for r in rooms]
+    names, room_objs = load_rooms(list(rooms))
     poses = np.stack([start_poses(r, start, starts, seed) for r in room_objs])  # (R, K, 3)
     grid = (max(r.shape[0] for r in room_objs), max(r.shape[1] for r in room_objs))
     stacked = stack_rooms(room_objs, None, grid)

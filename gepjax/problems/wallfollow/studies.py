@@ -43,7 +43,6 @@ import csv
 import functools
 import io
 import json
-import math
 import os
 import pathlib
 import sys
@@ -278,10 +277,18 @@ def _format_rows(rows):
 
 
 def generalisation(result, directory) -> list[pathlib.Path]:
-    """``generalisation.csv``/``.md`` (and the evaluation's heat map
-    ``generalisation.png``) of a results folder whose config sets
-    ``test_rooms``: every run's best controller evaluated there from the
-    map's start and from ``test_starts`` random starts (seed: the config's)."""
+    """``generalisation.csv`` and ``generalisation.md`` of a results folder
+    whose config sets ``test_rooms`` (nothing otherwise): every run's best
+    controller evaluated there from the map's start and from ``test_starts``
+    random starts (drawn from the config's seed, the same for every
+    controller), through :func:`gepjax.experiments.evaluate.evaluate`.
+
+    Args:
+        result: the folder's :class:`~gepjax.experiments.results.SweepResult`.
+        directory: the results folder.
+
+    Returns:
+        The paths written."""
     from gepjax.experiments.evaluate import CSV_COLUMNS, evaluate, load_controllers
 
     if not _is_wallfollow(result):
@@ -295,7 +302,7 @@ def generalisation(result, directory) -> list[pathlib.Path]:
             settings.setdefault((c.test_rooms, c.test_starts, c.seed), []).append(label)
     if not settings:
         return []
-    records, heat = [], None
+    records = []
     groups: dict[str, str] = {}
     for (test_rooms, starts, seed), labels in settings.items():
         named = test_room_names(test_rooms)
@@ -309,7 +316,6 @@ def generalisation(result, directory) -> list[pathlib.Path]:
         for c in range(len(ctrls)):  # controller-major: its map start, then its random starts, room by room
             for e, n in zip(evs, per):
                 records += e.records[c * n:(c + 1) * n]
-        heat = heat or evs[0]
     buf = io.StringIO()
     w = csv.DictWriter(buf, CSV_COLUMNS, lineterminator="\n", extrasaction="ignore")
     w.writeheader()
@@ -321,8 +327,7 @@ def generalisation(result, directory) -> list[pathlib.Path]:
           "config's seed, the same for every controller). Coverage: wall-adjacent cells visited over the room's "
           "count (Table I); fully covered: all of them. Quartiles over runs, rooms and starts.", "",
           _md_table(GENERALISATION_HEAD, _format_rows(coverage_rows(records, groups)), "---|---|---|---|" + "---:|" * 6)]
-    out = [_write(d / "generalisation.csv", buf.getvalue()), _write(d / "generalisation.md", "\n".join(md))]
-    return out
+    return [_write(d / "generalisation.csv", buf.getvalue()), _write(d / "generalisation.md", "\n".join(md))]
 
 
 # --- the fidelity study --------------------------------------------------------------
@@ -503,7 +508,7 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_ylabel("coverage (wall-adjacent cells visited / count)")
-    fig.suptitle("Coverage of held-out rooms per training regime (every run, room and start)", fontsize=10)
+    fig.suptitle("Coverage of the test rooms per training regime (every run, room and start)", fontsize=10)
     png = out / "generalisation_coverage.png"
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=110)

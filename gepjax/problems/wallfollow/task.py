@@ -224,12 +224,14 @@ def _load(selector: str) -> list:
 def _expanded(selector: str) -> list[tuple[str, Any]]:
     """``(name, room)`` of every room a selector names; a name loads its
     room again (``generated:3``, ``folder/file.txt``)."""
+    from sims.wallfollow import BUILTIN_ROOMS
+
     rooms = _load(selector)
-    if len(rooms) == 1:
-        return [(selector, rooms[0])]
-    if os.path.isdir(selector):
+    if selector not in BUILTIN_ROOMS and not selector.startswith("generated:") and os.path.isdir(selector):
         files = sorted(f for f in os.listdir(selector) if f.endswith(".txt") and os.path.isfile(os.path.join(selector, f)))
         return [(os.path.join(selector, f), r) for f, r in zip(files, rooms)]
+    if len(rooms) == 1:
+        return [(selector, rooms[0])]
     return [(r.name, r) for r in rooms]
 
 

@@ -1,0 +1,120 @@
+"""Drawings: ``gepjax.plot_network`` (GEP-NN genes as networks, IFLTE genes
+as expression trees, the wheels named) and the trajectory pictures of
+``sims.wallfollow.render`` (metres, a legend), all with matplotlib's object
+API and without touching the user's backend."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+import gepjax
+from gepjax.activations import eval_params
+from gepjax.experiments import export
+from gepjax.experiments.drawing import save_network
+from gepjax.genome import GenomeSpec, Population, function_set
+from gepjax import karva
+from sims.wallfollow import SENSOR_NAMES, load_room
+
+SENSORS = tuple(SENSOR_NAMES)
+
+
+def _texts(fig):
+    return [t.get_text() for ax in fig.axes for t in ax.texts]
+
+
+@pytest.fixture(scope="module")
+def network_doc():
+    """A two-level GEP-NN controller: left wheel T(D(F, FL), R, L), right Q(F, FR, B, BR)."""
+    spec = GenomeSpec(head=2, n_genes=2, functions=function_set("neural"), terminals=SENSORS, neural=True,
+                      has_dt=True, weight_array_size=10)
+    genes = np.stack([karva.parse_gene(spec, "T D R L F FL F F F 0 1 2 3 4 5 6 7 8 9"),
+                      karva.parse_gene(spec, "Q F FR B BR F F F F 0 1 2 3 4 5 6 7 8 9")])
+    weights = np.linspace(-1.5, 1.8, 20, dtype=np.float32).reshape(2, 10)
+    return export.controller_document(spec, Population(genes, weights), eval_params("ramp", spec=spec),
+                                      task="wallfollow", inputs=SENSORS, outputs=("v_left", "v_right"),
+                                      provenance={"variant": "v", "room": "env1", "run": 0, "fitness": 1.0,
+                                                  "max_fitness": 72.0})
+
+
+@pytest.fixture(scope="module")
+def iflte_doc():
+    spec = GenomeSpec(head=2, n_genes=2, functions=function_set("iflte"), terminals=SENSORS)
+    genes = np.stack([karva.parse_gene(spec, "IFLTE IFLTE F R L BL B BR FR"),
+                      karva.parse_gene(spec, "L F F F F F F F F")])
+    return export.controller_document(spec, Population(genes, np.zeros((2, 0), np.float32)),
+                                      eval_params("linear"), task="wallfollow", inputs=SENSORS,
+                                      outputs=("v_left", "v_right"))
+
+
+def test_network_drawing_names_functions_weights_thresholds_sensors_and_wheels(network_doc, tmp_path):
+    fig = gepjax.plot_network(export.Controller(network_doc))
+    assert isinstance(fig, Figure)
+    assert [ax.get_title() for ax in fig.axes] == ["gene 1: left wheel", "gene 2: right wheel"]
+    texts = _texts(fig)
+    for gene in network_doc["genes"]:
+        for node in gene["nodes"]:
+            label = [t for t in texts if t.startswith(node["symbol"] + "  ramp\n")]
+            assert any(f"θ = {node['threshold']:.2f}" in t for t in label), node
+            for r in node["inputs"]:
+                assert f"{r['weight']:.2f}" in texts
+    for name in ("F", "FL", "R", "L", "FR", "B", "BR", "left wheel", "right wheel"):
+        assert name in texts
+    # sensors sit at the bottom, the wheels at the top
+    ax = fig.axes[0]
+    y = {t.get_text(): t.get_position()[1] for t in ax.texts}
+    assert y["F"] == y["R"] < y["D  ramp\nθ = " + f"{network_doc['genes'][0]['nodes'][1]['threshold']:.2f}"] < y["left wheel"]
+    p = save_network(network_doc, tmp_path / "net.png")
+    assert p.stat().st_size > 5000
+
+
+def test_iflte_gene_is_an_expression_tree(iflte_doc, tmp_path):
+    fig = gepjax.plot_network(iflte_doc)
+    texts = _texts(fig)
+    assert texts.count("IFLTE") == 2
+    assert all(texts.count(a) == 2 for a in "abcd")  # argument names on both IFLTE nodes' edges
+    for leaf in ("F", "R", "L", "BL", "B", "BR", "FR"):
+        assert leaf in texts
+    assert fig.axes[1].get_title() == "gene 2: right wheel" and "L" in [t.get_text() for t in fig.axes[1].texts]
+    fig.savefig(tmp_path / "tree.png")
+    one = gepjax.plot_network(iflte_doc["genes"][0])
+    assert len(one.axes) == 1
+
+
+def test_plot_network_rejects_other_objects():
+    with pytest.raises(gepjax.UserError, match="plot_network"):
+        gepjax.plot_network(42)
+
+
+def test_trajectory_picture_has_metres_and_a_legend(tmp_path):
+    from sims.wallfollow.render import draw_room, save_room_figure
+
+    room = load_room("env1")
+    traj = np.stack([np.linspace(1.5, 9.0, 50), np.full(50, 1.5), np.zeros(50)], axis=1)
+    ax = draw_room(room, trajectory=traj)
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels == ["start", "path", "end", "wall-adjacent cell"]
+    assert isinstance(ax.figure, Figure)
+    save_room_figure(room, tmp_path / "t.png", trajectory=[traj, traj + [0, 1, 0]])
+    assert (tmp_path / "t.png").stat().st_size > 5000
+
+
+def test_importing_and_drawing_keep_the_users_backend(network_doc, tmp_path):
+    export.write(network_doc, tmp_path / "c.json")
+    code = (
+        "import matplotlib; matplotlib.use('pdf')\n"
+        "import sims.wallfollow.render as r, gepjax\n"
+        "from sims.wallfollow import load_room\n"
+        f"r.save_room_figure(load_room('env1'), {str(tmp_path / 'a.png')!r})\n"
+        f"gepjax.plot_network({str(tmp_path / 'c.json')!r}).savefig({str(tmp_path / 'b.png')!r})\n"
+        "import sys; assert matplotlib.get_backend() == 'pdf', matplotlib.get_backend()\n"
+        "print('ok')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]
+    assert (tmp_path / "a.png").is_file() and (tmp_path / "b.png").is_file()
