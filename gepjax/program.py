@@ -111,6 +111,9 @@ class LoopKernel(NamedTuple):
     ``ramp_eps``: equation (5)."""
 
     child_idx: jax.Array
+    win_first: jax.Array | tuple = ()
+    win_term: jax.Array | tuple = ()
+    win_write: jax.Array | tuple = ()
     child_w: jax.Array | tuple = ()
     theta: jax.Array | tuple = ()
     activation: jax.Array | tuple = ()
@@ -256,9 +259,14 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     op_of_fun = jnp.array([ops.index(f.op) for f in spec.functions], jnp.int32)
     node_op = jnp.where(node_fun, op_of_fun[fsym[:h]], len(ops) - 1).astype(jnp.int32)
 
+    # The loop evaluator's window: node i reads positions first .. first+n-1
+    # of a value array indexed by position (terminal values, then node values).
+    out_win = dict(_win_first=jnp.where(node_fun, first_child[:h], 0).astype(jnp.int32),
+                   _win_term=jnp.where(is_fun, -1, sym - F).astype(jnp.int32), _win_write=node_fun)
     out = dict(symbols=sym.astype(jnp.int32), in_orf=in_orf, orf_len=orf_len, depth=depth.astype(jnp.int32),
                first_child=jnp.where(in_orf & is_fun, first_child, -1).astype(jnp.int32),
                child_pos=child_pos.astype(jnp.int32), child_idx=child_idx.astype(jnp.int32), node_op=node_op)
+    out.update(out_win)
     if not neural:
         out.update(child_widx=jnp.full((h, n), -1, jnp.int32), child_w=jnp.zeros((h, n), jnp.float32),
                    theta_idx=jnp.full((h,), -1, jnp.int32), theta=jnp.zeros((h,), jnp.float32),
@@ -340,10 +348,11 @@ def _loop_kernel(spec: GenomeSpec, g: dict, params: fn.EvalParams) -> LoopKernel
     lam = jnp.asarray(params.ramp_lambda, jnp.float32)
     eps = jnp.asarray(params.ramp_eps, jnp.float32)
     head_major = lambda a: jnp.swapaxes(a, 0, 1)  # noqa: E731  (G, h, ...) -> (h, G, ...)
+    win = dict(win_first=head_major(g["_win_first"]), win_term=g["_win_term"], win_write=head_major(g["_win_write"]))
     if not _is_neural_set(spec):
         return LoopKernel(child_idx=head_major(g["child_idx"]), node_op=head_major(g["node_op"]),
-                          ramp_lambda=lam, ramp_eps=eps)
-    return LoopKernel(child_idx=head_major(g["child_idx"]), child_w=head_major(g["_w_loop"]),
+                          ramp_lambda=lam, ramp_eps=eps, **win)
+    return LoopKernel(child_idx=head_major(g["child_idx"]), child_w=head_major(g["_w_loop"]), **win,
                       theta=head_major(g["_theta_loop"]), activation=head_major(g["activation"]),
                       out_gain=g["gain"][:, 0], out_offset=g["offset"][:, 0], ramp_lambda=lam, ramp_eps=eps)
 
@@ -462,8 +471,49 @@ def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
                 v = fn.saturate(v)
         return jax.lax.dynamic_update_slice_in_dim(u, v[:, None], T + i, axis=1)
 
+    if _LOOP_READ == "window":
+        return _apply_window(spec, kr, x)
     u = jax.lax.fori_loop(0, h, node, u0)
     v0 = u[:, T]
+    if neural:
+        v0 = fn.saturate(kr.out_gain * v0 + kr.out_offset)
+    return [v0[g] for g in range(G)]
+
+
+def _apply_window(spec: GenomeSpec, kr: LoopKernel, x):
+    G, h, T, n, E = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity, spec.expr_len
+    neural = _is_neural_set(spec)
+    cands = activation_candidates(spec)
+    ops = node_ops(spec)
+    needs_clamp = any(o not in ("iflte", "pass") for o in ops)
+    vpos = jnp.zeros((G, E + n), jnp.float32)
+    term = jnp.concatenate([kr.win_term, jnp.full((G, n), -1, jnp.int32)], axis=1)
+    for t in range(T):
+        vpos = jnp.where(term == t, x[t], vpos)
+
+    def node(r, carry):
+        vpos, _ = carry
+        i = h - 1 - r
+        c = jax.vmap(lambda row, s0: jax.lax.dynamic_slice_in_dim(row, s0, n))(vpos, kr.win_first[i])  # (G, n)
+        if neural:
+            w = kr.child_w[i]
+            s = w[:, 0] * c[:, 0]
+            for k in range(1, n):
+                s = s + w[:, k] * c[:, k]
+            s = s - kr.theta[i]
+            v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
+        else:
+            args = [c[:, k] for k in range(n)]
+            v = args[0]
+            for o in reversed(range(len(ops) - 1)):
+                v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], args[: fn.OP_ARITY[ops[o]]]), v)
+            if needs_clamp:
+                v = fn.saturate(v)
+        col = jax.lax.dynamic_slice_in_dim(vpos, i, 1, axis=1)[:, 0]
+        vpos = jax.lax.dynamic_update_slice_in_dim(vpos, jnp.where(kr.win_write[i], v, col)[:, None], i, axis=1)
+        return vpos, v
+
+    _, v0 = jax.lax.fori_loop(0, h, node, (vpos, jnp.zeros((G,), jnp.float32)))
     if neural:
         v0 = fn.saturate(kr.out_gain * v0 + kr.out_offset)
     return [v0[g] for g in range(G)]

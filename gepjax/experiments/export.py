@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import pathlib
 from typing import Any, Sequence
 
@@ -356,6 +355,8 @@ def load_controller(path) -> Controller:
         doc = json.loads(p.read_text(encoding="utf-8"))
     except OSError as e:
         raise UserError(str(p), f"cannot read the controller file ({e.strerror or e})") from None
+    except UnicodeDecodeError as e:
+        raise UserError(str(p), f"not a controller file: not UTF-8 text (byte {e.start})") from None
     except json.JSONDecodeError as e:
         raise UserError(str(p), f"not JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
     return Controller(doc, source=str(p))

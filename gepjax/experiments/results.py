@@ -55,16 +55,28 @@ HISTORY_COLUMNS = ("variant", "room", "run", "generation", "best_fitness", "mean
 TABLE_I_MAX = {"env1": 72.0, "env2": 76.0}
 
 
-def success_from_history(best_fitness: np.ndarray, max_fitness: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-    """The success predicate of Table I on a history.
+def success_from_history(best_fitness: np.ndarray, max_fitness: np.ndarray, level=None) -> tuple[np.ndarray, np.ndarray]:
+    """The success predicate on a history (the one rule of
+    :func:`gepjax.task.success_level`).
 
-    ``best_fitness``: ``(V, R, runs, G)`` best fitness of each generation;
-    ``max_fitness``: ``(R,)`` the rooms' maxima.  Returns ``success (V, R,
-    runs)`` bool (the run reached its room's maximum at some generation) and
-    ``first_success (V, R, runs)`` int (the first such generation, -1 if
-    never).  ``tol`` absorbs float32 sums."""
+    Args:
+        best_fitness: ``(V, R, runs, G)`` best fitness of each generation.
+        max_fitness: ``(R,)`` the rooms' maxima.
+        level: ``(R,)`` or ``(V, R)`` fitness a run must reach; default
+            ``max_fitness - gepjax.task.SUCCESS_TOL`` (what
+            ``success_level`` gives a task without a level of its own).
+
+    Returns:
+        ``success (V, R, runs)`` bool (the run reached the level at some
+        generation) and ``first_success (V, R, runs)`` int (the first such
+        generation, -1 if never)."""
+    from gepjax.task import SUCCESS_TOL
+
     best = np.asarray(best_fitness, np.float64)
-    target = np.asarray(max_fitness, np.float64)[None, :, None, None] - tol
+    if level is None:
+        level = np.asarray(max_fitness, np.float64) - SUCCESS_TOL
+    level = np.asarray(level, np.float64)
+    target = level[None, :, None, None] if level.ndim == 1 else level[:, :, None, None]
     hit = best >= target  # NaN compares False: never a success
     success = hit.any(axis=-1)
     first = np.where(success, hit.argmax(axis=-1), -1)
@@ -155,10 +167,11 @@ class SweepResult:
         best_expression=None,
         config_toml: str = "",
         meta: dict | None = None,
+        level=None,
     ) -> "SweepResult":
         """A result with ``success`` and ``first_success`` computed from the
-        history (a run succeeds when it reaches its room's maximum)."""
-        success, first = success_from_history(best_fitness, max_fitness)
+        history (:func:`success_from_history`; ``level`` as there)."""
+        success, first = success_from_history(best_fitness, max_fitness, level)
         return cls(list(variants), list(rooms), best_fitness, mean_fitness, max_fitness, success, first,
                    best_karva, best_expression, config_toml, dict(meta or {}))
 

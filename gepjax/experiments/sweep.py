@@ -57,6 +57,7 @@ from gepjax.experiments.names import safe_name
 from gepjax.experiments.results import SweepResult
 from gepjax.genome import Population
 from gepjax.operators import DEFAULT_LENGTHS
+from gepjax.experiments.results import success_from_history
 from gepjax.task import success_level
 
 AXIS = "batch"
@@ -468,10 +469,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     wall = time.perf_counter() - t0
     task0 = build.build_task(c_first)
     level = np.array([[success_level(task0, m) for m in max_fit] for v in variants])  # (V, R)
-    so_far = np.maximum.accumulate(best, axis=-1)
-    success = so_far[..., -1] >= level[:, :, None]
-    hit = so_far >= level[:, :, None, None]
-    first = np.where(success, np.argmax(hit, axis=-1), -1)
+    success, first = success_from_history(best, max_fit, level)
     import gepjax
 
     meta = {

@@ -56,8 +56,10 @@ def _legend(ax, n_paths: int) -> None:
         handles += [Line2D([], [], color=color, lw=1.2, label="path" if n_paths == 1 else f"paths ({n_paths})"),
                     Line2D([], [], color=color, marker="o", mfc="none", ls="", ms=9, label="end")]
     handles.append(Patch(color=ADJACENT_COLOR, label="wall-adjacent cell"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(handles), fontsize=8,
-              frameon=False, handletextpad=0.4, columnspacing=1.2)
+    # below the x label whatever the room's aspect: anchored at the axes' bottom edge, pushed down by
+    # borderaxespad (in font sizes) past the tick labels and the label
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.0, ncol=len(handles),
+              fontsize=8, frameon=False, handletextpad=0.4, columnspacing=1.2)
 
 
 def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, legend: bool = True):

@@ -513,16 +513,7 @@ CASES: list[tuple[str, list[str], str]] = [
 # Cases that still fail, each pending a fix in a file that this test's
 # owner does not edit: (the case's argv template) -> what is missing.  A
 # pending case that starts to pass fails the test, so the list shrinks.
-PENDING = {
-    " ".join(W + ["--set", "rooms=['{t}/binary.txt']"]):
-        "sims.wallfollow.load_room: a binary map file must be a MapError naming the file",
-    "evaluate {t}/toy --room {t}/binary.txt":
-        "sims.wallfollow.load_room: a binary map file must be a MapError naming the file",
-    "evaluate {t}/binary.txt":
-        "gepjax.experiments.evaluate: a binary controller file must be a UserError naming the file",
-    " ".join(W + ["--set", "test_rooms=['{t}/open.txt']"]):
-        "test_rooms are loaded after the sweep (in the report), not validated before compiling",
-}
+PENDING: dict = {}
 
 
 def _argv(template: list[str], t: pathlib.Path) -> list[str]:

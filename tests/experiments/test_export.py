@@ -268,6 +268,7 @@ def _check(got, want, near, what):
     err = np.where(near[..., None], 0.0, err)
     worst = np.unravel_index(np.argmax(err), err.shape)
     MEASURED[what] = float(err.max())
+    print(f"{what}: max |a - b| / max(1, |b|) = {err.max():.2e} over {err.size} outputs")
     assert err.max() <= 1e-5, (f"{what}: controller {worst[0]} ({SETTINGS[worst[0] // N_CTRL][0]}), vector {worst[1]}, "
                                f"output {worst[2]}: {got[worst]} vs the engine's {want[worst]}")
 
@@ -275,6 +276,7 @@ def _check(got, want, near, what):
 def test_few_vectors_are_near_a_discontinuity(agreement):
     frac = agreement["near"].mean()
     MEASURED["excluded_fraction"] = float(frac)
+    print(f"vectors near a discontinuity (excluded): {agreement['near'].sum()} of {agreement['near'].size} = {frac:.2e}")
     assert frac < 1e-3
     assert agreement["near"].shape == (len(SETTINGS) * N_CTRL, N_VEC)
 
@@ -336,6 +338,42 @@ def test_decoded_network_matches_the_plain_reference_evaluator(agreement):
                 assert got == pytest.approx(want, rel=1e-4, abs=1e-4), (ci, j, g, gene["expression"])
 
 
+def test_expressions_write_each_sign_once(agreement):
+    exprs = [g["expression"] for doc in agreement["docs"] for g in doc["genes"]]
+    assert not [e for e in exprs if "+ -" in e or "- -" in e]
+    assert any(" - " in e for e in exprs)
+    spec = GenomeSpec(head=1, n_genes=1, functions=function_set("xor"), terminals=("L", "R"), neural=True,
+                      has_dt=True, weight_array_size=3)
+    from gepjax import karva
+
+    ind = Population(karva.parse_gene(spec, "DLR012")[None], np.array([[1.35, -1.2, -1.6]], np.float32))
+    assert karva.to_expression(spec, ind, eval_params("hyperbolic")) == ["D[hyperbolic](1.35*L - 1.20*R + 1.60)"]
+    ind = Population(karva.parse_gene(spec, "DLR012")[None], np.array([[-0.5, 0.25, 0.0]], np.float32))
+    assert karva.to_expression(spec, ind, eval_params("ramp")) == ["D[ramp](-0.50*L + 0.25*R + 0.00)"]
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(threshold=float("nan")), "threshold"),
+    (dict(threshold=float("inf")), "threshold"),
+    (dict(threshold=1e39), "threshold"),
+    (dict(weights=[0.5, 1e39, 0.1]), "weights"),
+    (dict(weights=[0.5, float("-inf"), 0.1]), "weights"),
+    (dict(inputs={"a": float("nan"), "b": 0.0}), "inputs['a']"),
+    (dict(inputs={"a": 1.0, "b": float("inf")}), "inputs['b']"),
+])
+def test_karva_evaluate_rejects_non_finite_and_out_of_range_values(kw, field):
+    from gepjax import karva
+    from gepjax.errors import SpecError
+
+    args = dict(head=1, arity={"D": 2}, inputs={"a": 1.0, "b": 0.0}, weights=[0.5, -0.5, 0.1])
+    args.update(kw)
+    with pytest.raises(SpecError) as e:
+        karva.evaluate("Dab01", **args)
+    assert e.value.field == field and "\n" not in str(e.value)
+    assert karva.evaluate("Dab01", head=1, arity={"D": 2}, inputs={"a": 1.0, "b": 0.0}, weights=[0.5, -0.5],
+                          threshold=0.25) == 1.0  # finite values still work: 0.5 - 0.25 >= 0
+
+
 # --- documents, formats, errors ---------------------------------------------------
 
 
@@ -370,6 +408,12 @@ def test_edited_network_fails_its_test_vectors(tmp_path):
     bad.write_text("{not json")
     with pytest.raises(UserError, match="not JSON"):
         gepjax.load_controller(bad)
+    binary = tmp_path / "binary.json"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe")
+    with pytest.raises(UserError, match="binary.json: not a controller file"):
+        gepjax.load_controller(binary)
+    with pytest.raises(UserError, match="cannot read"):
+        gepjax.load_controller(tmp_path / "missing.json")
 
 
 def test_non_robot_results_folder_has_no_export_hook(tmp_path, capsys):
@@ -443,8 +487,9 @@ def _reference_params(sim):
 
 
 def _replay_in_reference(doc, room_name):
-    """(reference result, message naming the first step where the float64
-    reference and the JAX simulator part by more than 1e-4 m, or None)."""
+    """(reference result, a function giving the message that names the first
+    step where the float64 reference and the JAX simulator part by more than
+    1e-4 m, or None; called only on a mismatch)."""
     from gepjax.experiments.evaluate import evaluate
     from sims.wallfollow import load_room, reference
     from sims.wallfollow.schedule import sensor_schedule
@@ -455,11 +500,14 @@ def _replay_in_reference(doc, room_name):
     mask = sensor_schedule(n, sim["dt"], sim["sensor_hz"], sim["sensor_schedule"])
     ref = reference.run(load_room(room_name), lambda r: ctrl(r), n, _reference_params(sim), sensor_mask=mask,
                         collision=sim["collision"])
-    jax_traj = evaluate(ctrl, [room_name], trajectories=True).rollouts.trajectory[0, 0, 0]
-    gap = np.hypot(*(ref.trajectory[:, :2] - jax_traj[:, :2]).T)
-    parted = np.argwhere(gap > 1e-4)
-    where = None if not len(parted) else (f"trajectories part by {gap[parted[0, 0]]:.2e} m first at step "
-                                          f"{int(parted[0, 0])} of {n}")
+
+    def where():
+        jax_traj = evaluate(ctrl, [room_name], trajectories=True).rollouts.trajectory[0, 0, 0]
+        gap = np.hypot(*(ref.trajectory[:, :2] - jax_traj[:, :2]).T)
+        parted = np.argwhere(gap > 1e-4)
+        return None if not len(parted) else (f"trajectories part by {gap[parted[0, 0]]:.2e} m first at step "
+                                             f"{int(parted[0, 0])} of {n}")
+
     return ref, where
 
 
@@ -473,8 +521,9 @@ def test_exports_reproduce_recorded_fitness_in_the_reference_simulator(tiny):
                 doc = folder.document(v, r, k)
                 ref, where = _replay_in_reference(doc, room)
                 recorded = doc["provenance"]["fitness"]
-                assert ref.fitness == recorded, (f"{res.variants[v]}/{room}/run {k}: reference fitness {ref.fitness}, "
-                                                 f"recorded {recorded}; {where or 'trajectories agree within 1e-4 m'}")
+                if ref.fitness != recorded:
+                    pytest.fail(f"{res.variants[v]}/{room}/run {k}: reference fitness {ref.fitness}, recorded "
+                                f"{recorded}; {where() or 'trajectories agree within 1e-4 m'}")
                 checked += 1
     assert checked == 4
 
@@ -494,7 +543,7 @@ def test_committed_table4_controllers_reproduce_their_fitness():
                 doc = folder.document(v, r, k, arrays)
                 ref, where = _replay_in_reference(doc, room)
                 if ref.fitness != doc["provenance"]["fitness"]:
-                    bad.append(f"{label}/{room}/run {k}: {ref.fitness} vs {doc['provenance']['fitness']} ({where})")
+                    bad.append(f"{label}/{room}/run {k}: {ref.fitness} vs {doc['provenance']['fitness']} ({where()})")
     assert not bad, "; ".join(bad[:5])
 
 

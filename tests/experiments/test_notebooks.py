@@ -6,7 +6,6 @@ error outputs and no machine paths."""
 from __future__ import annotations
 
 import json
-import os
 import pathlib
 import re
 import time

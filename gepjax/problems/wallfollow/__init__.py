@@ -143,6 +143,10 @@ class WallFollow(Problem):
                                      cfg.noise_trials if noisy else 1, room_fitness, level)
 
     def instances(self, cfg):
+        if cfg.test_rooms:  # held-out rooms load (and fail) before anything compiles
+            from .studies import test_room_names
+
+            test_room_names(cfg.test_rooms)
         return _task.instances(cfg)
 
     def work(self, cfg) -> int:
