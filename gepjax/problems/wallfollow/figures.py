@@ -82,4 +82,20 @@ def trajectory_figures(result, directory) -> list[pathlib.Path]:
                 p = d / f"trajectory_{safe_name(label)}_{safe_name(stem)}.png"
                 save_room_figure(r, p, trajectory=np.asarray(res.trajectory), title=title)
                 written.append(p)
+            written.append(network_figure(d, label, room, k))
     return written
+
+
+def network_figure(directory, label: str, room: str, run: int) -> pathlib.Path:
+    """The drawn network of one run's best controller (the paper's Figures
+    1-3 for GEP-NN, an expression tree for IFLTE), ``network_<variant>_<room>.png``."""
+    from gepjax.experiments.drawing import plot_network
+    from gepjax.experiments.export import export_document
+    from gepjax.experiments.safeio import atomic_path
+
+    d = pathlib.Path(directory)
+    fig = plot_network(export_document(d, label, room, run))
+    p = d / f"network_{safe_name(label)}_{safe_name(room)}.png"
+    with atomic_path(p) as tmp:
+        fig.savefig(tmp, dpi=110)
+    return p
