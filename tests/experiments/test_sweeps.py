@@ -34,7 +34,17 @@ def _tiny(cfg):
     return sweeps.resolve(cfg, over)
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+# The two studies compile 8 programs each (2-3 minutes); their code paths
+# (sensing schedules, collision rules, noise, joint rooms, held-out rooms)
+# have fast tests of their own in tests/problems.
+_STUDIES = ("fidelity", "generalisation")
+
+
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=pytest.mark.slow) if p.stem in _STUDIES else p for p in CONFIGS],
+    ids=[p.stem for p in CONFIGS],
+)
 def test_shipped_config_runs_and_writes_results(path, tmp_path):
     cfg = _tiny(load_config(path))
     res = sweeps.sweep(cfg, out=tmp_path, progress=False)
