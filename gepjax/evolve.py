@@ -1,9 +1,9 @@
 """The generational loop (paper section IV-B-7: generational replacement,
-roulette-wheel selection, the best organism replicated unchanged; DESIGN.md
-section 1: a generation is one jitted pure function, generations run in
+roulette-wheel selection, the best organism replicated unchanged; see docs/design.md:
+a generation is one jitted pure function, generations run in
 ``lax.scan``, independent runs are a vmapped axis).
 
-API in the style of optax/evosax (STYLE.md): ``init(key, ...) -> State``,
+API in the style of optax/evosax: ``init(key, ...) -> State``,
 ``step(state, ...) -> (State, Metrics)``, ``run(state, ...) -> (State,
 Metrics[G])``.  Static arguments (they fix shapes or code): ``spec``
 (:class:`GenomeSpec`), ``task`` (:class:`Task`), ``pop_size``,

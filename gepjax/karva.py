@@ -315,7 +315,7 @@ def evaluate(
     with ``activation`` (a name of ``genome.ACTIVATIONS``), and the gene is
     head, tail, Dw digits, then Dt digits when present (detected by length);
     without Dt every threshold is ``threshold`` (``None``: 1.0, Ferreira's).
-    Weights are consumed deepest level first (DESIGN.md section 2).  Without
+    Weights are consumed deepest level first (docs/design.md).  Without
     ``weights`` the symbols mean ``+ - * /`` (protected division), ``Q`` =
     square root (``sqrt(|x|)``) and ``IFLTE``.
     """

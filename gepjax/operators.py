@@ -4,7 +4,7 @@ Using Gene Expression Programming", 2006).
 
 Every operator is a pure function of ONE individual (a :class:`Population`
 with ``genes (G, L)`` and ``weights (G, A)``), or of a pair, and a PRNG key;
-:func:`vary` vmaps them over a population in Ferreira's order (DESIGN.md
+:func:`vary` vmaps them over a population in Ferreira's order (docs/design.md
 section 1: "write for one, vmap for many").  Rates are traced floats in
 :class:`OperatorRates`, so a sweep over rates is a vmapped axis; what fixes
 shapes (the spec, the transposon length sets) is static.
@@ -66,7 +66,7 @@ class TransposonLengths:
     """Static sets of transposon lengths, each drawn uniformly.
 
     Ferreira's defaults: IS and RIS elements of length 1, 2 or 3; Dw/Dt
-    elements of length 2, 3 or 5 (clipped to the domain length, DESIGN.md
+    elements of length 2, 3 or 5 (clipped to the domain length, docs/design.md
     section 2).  Her XOR experiment uses IS/RIS length 1 only."""
 
     is_lengths: tuple[int, ...] = (1, 2, 3)
@@ -579,7 +579,7 @@ def _const(n):
     return lambda spec: n
 
 
-# Ferreira's order after replication (paper II; issue 2 item 5).  Tests are
+# Ferreira's order after replication (paper section II).  Tests are
 # parametrised over this registry.
 OPERATORS: dict[str, Operator] = {
     "point_mutation": Operator(point_mutation, False, "mutation", lambda s: 2 * s.chromosome_len),

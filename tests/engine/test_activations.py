@@ -1,5 +1,5 @@
 """Activations (equations 4-7, step), min-max scaling (equation 9 as corrected
-in DESIGN.md section 3), protected arithmetic, IFLTE, saturation."""
+in docs/design.md), protected arithmetic, IFLTE, saturation."""
 
 import math
 

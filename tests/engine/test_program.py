@@ -1,4 +1,4 @@
-"""Decoding and batched evaluation (paper sections II-III, DESIGN.md sections
+"""Decoding and batched evaluation (paper sections II-III, docs/design.md sections
 2-3): the literature's worked decodings, and agreement with the independent
 plain-Python evaluator (``gepjax.testing.reference_evaluate``) on thousands of random
 genomes, inputs and weights for every function set, both weight orders, every

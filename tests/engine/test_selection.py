@@ -49,7 +49,7 @@ def test_all_zero_weights_select_uniformly_over_finite(weights):
 
 
 def test_shift_min_is_flattened_by_a_wanderer(weights):
-    """DESIGN.md section 4: one wanderer at -20000 makes shift_min nearly
+    """docs/design.md: one wanderer at -20000 makes shift_min nearly
     uniform, which is why clamp_zero is the default."""
     f = jnp.array([-20000.0, 10.0, 50.0, 70.0])
     w = np.asarray(weights(f, 1))

@@ -1,4 +1,4 @@
-"""Sweeps end to end (issue 4 checks, issue 5 device checks): shipped
+"""Sweeps end to end (configs, devices): shipped
 configs run and write their results folder; an activation sweep is one
 compiled program whose slices equal separate runs; results do not depend on
 the device count; checkpoints resume bit-exactly; two processes equal one."""

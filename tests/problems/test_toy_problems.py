@@ -1,4 +1,4 @@
-"""Evolution works end to end (issue 2): GEP-NN with step units solves XOR,
+"""Evolution works end to end: GEP-NN with step units solves XOR,
 the 6-multiplexer is solved in most seeds of a small run (slow), and
 symbolic regression with arithmetic functions recovers a polynomial.
 
@@ -56,7 +56,7 @@ def test_truth_tables():
 
 
 def test_ferreira_xor_network_scores_four():
-    """DESIGN.md section 2: ``DDDabab`` with Dw ``752393`` and Ferreira's
+    """docs/design.md: ``DDDabab`` with Dw ``752393`` and Ferreira's
     weight array computes XOR with step units (threshold 1)."""
     spec = GenomeSpec(
         head=3, n_genes=1, functions=function_set("xor"), terminals=("a", "b"), neural=True,

@@ -1,0 +1,92 @@
+"""The loop evaluator of long heads (``gepjax.program.LoopKernel``): the
+switch on the head length, agreement with the float64 reference evaluator on
+random genomes of every function set, and with the unrolled evaluator on the
+same genomes."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gepjax import activations as fn
+from gepjax import karva
+from gepjax import program as ev
+from gepjax.genome import Population
+from tests.engine.test_program import SPECS, _random_genomes, _random_inputs, _random_params, _reference
+
+LONG = ev.LOOP_HEAD + 1  # a head the loop evaluator takes
+
+
+def _evaluator(spec, loop: bool):
+    def f(pop, params, X):
+        progs = jax.vmap(lambda ind, p: ev._decode(spec, ind, p, loop))(pop, params)
+        return jax.vmap(lambda prog: jax.vmap(lambda x: ev.apply(spec, prog, x))(X))(progs)
+
+    return jax.jit(f)
+
+
+def test_the_head_length_picks_the_evaluator():
+    spec = SPECS["iflte"]
+    short = ev.decode_population(spec, _random_genomes(np.random.default_rng(0), spec, 3), fn.eval_params())
+    assert isinstance(short.kernel, ev.Kernel) and not ev.uses_loop(spec)
+    long_spec = dataclasses.replace(spec, head=LONG)
+    long = ev.decode_population(long_spec, _random_genomes(np.random.default_rng(0), long_spec, 3), fn.eval_params())
+    assert isinstance(long.kernel, ev.LoopKernel) and ev.uses_loop(long_spec)
+    assert all(leaf.shape[0] == 3 for leaf in jax.tree_util.tree_leaves(long.kernel))
+
+
+@pytest.mark.parametrize("name", list(SPECS))
+def test_loop_evaluator_agrees_with_reference(name):
+    spec = dataclasses.replace(SPECS[name], head=LONG)
+    rng = np.random.default_rng(7)
+    n = 150
+    pop = _random_genomes(rng, spec, n)
+    params = _random_params(rng, spec, n)
+    X = _random_inputs(rng, spec)
+    got = np.asarray(_evaluator(spec, True)(pop, params, jnp.asarray(X)))
+    assert got.shape == (n, X.shape[0], spec.n_outputs) and not np.isnan(got).any()
+    genes, warr = np.asarray(pop.genes), np.asarray(pop.weights).astype(np.float64)
+    params_np = jax.tree_util.tree_map(np.asarray, params)
+    checked = skipped = 0
+    bad = []
+    for p in range(n):
+        pp = jax.tree_util.tree_map(lambda a: a[p], params_np)
+        for b in range(X.shape[0]):
+            for o, (val, err, amb) in enumerate(_reference(spec, genes[p], warr[p], X[b], pp)):
+                if amb:
+                    skipped += 1
+                    continue
+                checked += 1
+                g = float(got[p, b, o])
+                if not abs(g - val) <= 4 * err + 1e-5 * abs(val) + 1e-6:
+                    bad.append((p, b, o, g, val, err, karva.to_karva(spec, genes[p])))
+    assert not bad, f"{len(bad)} mismatches of {checked}, first {bad[:3]}"
+    assert skipped <= 0.05 * (checked + skipped)
+
+
+@pytest.mark.parametrize("name", ["neural-deepest-dt", "mixed-breadth", "iflte", "arithmetic_sqrt"])
+def test_loop_and_unrolled_evaluators_agree(name):
+    spec = SPECS[name]
+    rng = np.random.default_rng(3)
+    pop = _random_genomes(rng, spec, 400)
+    params = _random_params(rng, spec, 400)
+    X = jnp.asarray(_random_inputs(rng, spec))
+    loop = np.asarray(_evaluator(spec, True)(pop, params, X))
+    unrolled = np.asarray(_evaluator(spec, False)(pop, params, X))
+    np.testing.assert_allclose(loop, unrolled, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["xor-deepest", "iflte"])
+def test_loop_terminal_root_outputs_its_terminal(name):
+    spec = dataclasses.replace(SPECS[name], head=LONG)
+    rng = np.random.default_rng(0)
+    pop = _random_genomes(rng, spec, 20)
+    genes = np.array(pop.genes)
+    genes[:, :, 0] = spec.n_functions + np.arange(20)[:, None] % spec.n_terminals
+    X = _random_inputs(rng, spec)
+    got = np.asarray(_evaluator(spec, True)(Population(jnp.asarray(genes), pop.weights), _random_params(rng, spec, 20),
+                                            jnp.asarray(X)))
+    want = X[:, np.arange(20) % spec.n_terminals].T[..., None]
+    np.testing.assert_allclose(got, np.broadcast_to(want, got.shape), rtol=1e-6)
