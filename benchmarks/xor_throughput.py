@@ -32,13 +32,9 @@ CONFIG = os.path.join(ROOT, "configs", "xor.toml")
 
 
 def _best_time(fn, *args, repeat: int = 3) -> float:
-    jax.block_until_ready(fn(*args))
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t)
-    return best
+    from gepjax.experiments.bench import _best
+
+    return _best(fn, *args, repeat=repeat)
 
 
 def end_to_end(runs: int) -> dict:

@@ -147,7 +147,14 @@ def _init(key, spec: GenomeSpec, pop_size: int) -> State:
     )
 
 
-def _step(state: State, spec, task, params, elitism, lengths) -> tuple[State, Metrics]:
+def _step(state: State, spec, task, params, elitism, lengths, pop_sharding=None) -> tuple[State, Metrics]:
+    """One generation (module docstring).  ``pop_sharding``: ``None``, or a
+    pair of shardings ``(split, whole)`` for one big run over several
+    devices: the new population is laid out by ``split`` (its axis 0 over
+    the devices) for its evaluation, the only per-individual work worth
+    splitting, and the fitness comes back as ``whole`` (replicated), so that
+    selection, variation and the statistics see the whole population and
+    compute exactly what one device computes (no reduction is split)."""
     pop, fitness = state.population, state.fitness
     P = fitness.shape[0]
     if not 0 <= elitism <= P:
@@ -164,7 +171,13 @@ def _step(state: State, spec, task, params, elitism, lengths) -> tuple[State, Me
         children = jax.tree.map(lambda c, x: c.at[:elitism].set(x[elite]), children, pop)
     # An unevaluated population (init_population) is evaluated as it is.
     children = jax.tree.map(lambda a, b: jnp.where(fresh, a, b), pop, children)
-    new_fitness = evaluate_fitness(spec, task, children, params, k_fit)
+    if pop_sharding is None:
+        new_fitness = evaluate_fitness(spec, task, children, params, k_fit)
+    else:
+        split, whole = pop_sharding
+        children = jax.lax.with_sharding_constraint(children, whole)  # bred whole, as on one device
+        shards = jax.lax.with_sharding_constraint(children, split)
+        new_fitness = jax.lax.with_sharding_constraint(evaluate_fitness(spec, task, shards, params, k_fit), whole)
     best_genes, best_weights, best_fitness = _update_best(
         (state.best_genes, state.best_weights, state.best_fitness), children, new_fitness
     )

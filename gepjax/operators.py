@@ -23,6 +23,11 @@ Randomness: an operator's ``key`` is a PRNG key, or a vector of
 uses the latter, handing each operator its slice of two draws for the whole
 population, because every random-number call site costs XLA compile time
 (about 5 s against 1.3 s for ``vary`` of the paper's GEP-NN on this CPU).
+The draws are :func:`uniform`, bit for bit ``jax.random.uniform`` with the
+hash unrolled (faster on XLA:CPU).  In :func:`vary` each operator runs behind
+a fusion fence (``_fence``) on its own materialised input, and operators that
+are the identity for the spec are skipped (their draws still consumed):
+together 3x faster for the XOR sweep, the same results.
 
 Each deterministic core (``move_segment``, ``is_transpose_at``, ...) takes
 every choice as an argument so that worked examples are tested exactly.
@@ -154,6 +159,23 @@ def zero_rates() -> OperatorRates:
 # --------------------------------------------------------------------------
 
 
+# Gathers of a traced index from axes up to this long are written as one-hot
+# selects: under ``vmap`` XLA:CPU turns ``x[idx]`` into a batched gather,
+# a scalar loop over index vectors, while the selects vectorise (measured
+# on the XOR sweep; benchmarks/xor_throughput.py).
+_ONE_HOT_MAX = 64
+
+
+def _take(x: jax.Array, idx) -> jax.Array:
+    """``x[idx]`` for a 1-D integer ``x`` and an integer ``idx`` (any
+    shape, values already inside ``[0, len(x))``)."""
+    D = x.shape[0]
+    if D > _ONE_HOT_MAX:
+        return x[idx]
+    hit = jnp.asarray(idx)[..., None] == jnp.arange(D)
+    return jnp.sum(jnp.where(hit, x, jnp.zeros_like(x)), axis=-1).astype(x.dtype)
+
+
 def _row(x: jax.Array, i) -> jax.Array:
     """``x[i]`` for a traced ``i`` as a masked sum: under ``vmap`` this stays
     an elementwise op instead of a batched gather (cheaper to compile)."""
@@ -184,9 +206,9 @@ def move_segment(domain: jax.Array, src_start, length, dst) -> jax.Array:
     p = jnp.arange(D)
 
     def remainder(q):  # the domain with the transposon cut out, read at q
-        return domain[jnp.clip(jnp.where(q < src_start, q, q + length), 0, D - 1)]
+        return _take(domain, jnp.clip(jnp.where(q < src_start, q, q + length), 0, D - 1))
 
-    moved = domain[jnp.clip(src_start + p - dst, 0, D - 1)]
+    moved = _take(domain, jnp.clip(src_start + p - dst, 0, D - 1))
     return jnp.where(p < dst, remainder(p), jnp.where(p < dst + length, moved, remainder(p - length)))
 
 
@@ -201,8 +223,8 @@ def is_transpose_at(genes: jax.Array, spec: GenomeSpec, src_gene, src_start, len
     src = _row(genes, src_gene)
     head = _row(genes, dst_gene)[:h]
     p = jnp.arange(h)
-    trans = src[jnp.clip(src_start + p - site, 0, spec.expr_len - 1)]
-    shifted = head[jnp.clip(p - length, 0, h - 1)]
+    trans = _take(src, jnp.clip(src_start + p - site, 0, spec.expr_len - 1))
+    shifted = _take(head, jnp.clip(p - length, 0, h - 1))
     new_head = jnp.where(p < site, head, jnp.where(p < site + length, trans, shifted))
     return _put(genes, dst_gene, 0, new_head)
 
@@ -223,8 +245,8 @@ def ris_transpose_at(genes: jax.Array, spec: GenomeSpec, gene, point, length) ->
     found = jnp.any(candidates)
     start = jnp.argmax(candidates)
     length = jnp.minimum(length, spec.expr_len - start)
-    trans = g[jnp.clip(start + p, 0, spec.expr_len - 1)]
-    shifted = head[jnp.clip(p - length, 0, h - 1)]
+    trans = _take(g, jnp.clip(start + p, 0, spec.expr_len - 1))
+    shifted = _take(head, jnp.clip(p - length, 0, h - 1))
     new_head = jnp.where(found, jnp.where(p < length, trans, shifted), head)
     return _put(genes, gene, 0, new_head)
 
@@ -236,7 +258,7 @@ def invert_at(genes: jax.Array, spec: GenomeSpec, gene, start, end) -> jax.Array
     p = jnp.arange(h)
     head = _row(genes, gene)[:h]
     inside = (p >= start) & (p <= end)
-    new_head = jnp.where(inside, head[jnp.clip(start + end - p, 0, h - 1)], head)
+    new_head = jnp.where(inside, _take(head, jnp.clip(start + end - p, 0, h - 1)), head)
     return _put(genes, gene, 0, new_head)
 
 
@@ -247,7 +269,14 @@ def gene_transpose_at(ind: Population, gene) -> Population:
     G = ind.genes.shape[0]
     i = jnp.arange(G)
     perm = jnp.where(i == 0, gene, jnp.where(i <= gene, i - 1, i))
-    return Population(ind.genes[perm], ind.weights[perm])
+
+    def rows(x):  # x[perm] as selects (see _take)
+        out = jnp.broadcast_to(x[0], x.shape)
+        for j in range(1, G):
+            out = jnp.where((perm == j)[:, None], x[j], out)
+        return out
+
+    return Population(rows(ind.genes), rows(ind.weights))
 
 
 def one_point_at(a: Population, b: Population, cut) -> tuple[Population, Population]:
@@ -347,7 +376,7 @@ def uniform(key, shape) -> jax.Array:
     data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
     n = math.prod(shape)
 
-    def draw(_):
+    def draw(data):
         count = jax.lax.iota(jnp.uint32, n)  # flat: one long vectorisable loop
         a, b = _threefry2x32(data[0], data[1], jnp.zeros_like(count), count)
         mantissa = ((a ^ b) >> jnp.uint32(9)) | jnp.uint32(0x3F800000)
@@ -356,19 +385,39 @@ def uniform(key, shape) -> jax.Array:
     # Fenced: without it XLA fuses the hash (about 100 integer ops an
     # element) into every consumer and recomputes it for each element that
     # reads a draw.
-    return _fence(draw, jnp.zeros((n,), jnp.float32), data[0]).reshape(shape)
+    return _fence(draw, data, data[0]).reshape(shape)
 
 
 def _fence(fn, x, tag):
-    """``fn(x)``, computed inside a loop of exactly one iteration whose trip
-    count XLA cannot see (it starts from the traced ``tag``).  A loop is a
-    fusion boundary: ``fn``'s inputs and result are materialised, so XLA
-    neither recomputes an expensive ``fn`` in every consumer nor fuses a
-    chain of gathers into one exponentially re-evaluated expression.  (An
-    ``optimization_barrier`` does not stop that fusion on XLA:CPU.)  ``tag``:
-    any traced uint32 scalar."""
-    tag = jnp.asarray(tag, jnp.uint32)
-    return jax.lax.while_loop(lambda c: c[0] == tag, lambda c: (c[0] + jnp.uint32(1), fn(c[1])), (tag, x))[1]
+    """``fn(x)`` behind a fusion boundary: computed in a branch of a
+    ``lax.cond`` whose predicate (from the traced uint32 scalar ``tag``) is
+    always true but opaque to XLA.  ``fn``'s input and result are then
+    materialised, so XLA neither recomputes an expensive ``fn`` (a hash) in
+    every consumer of its result, nor fuses a chain of operators, each
+    reading its input at several positions, into one expression that
+    re-evaluates the whole chain per element read.  (An
+    ``optimization_barrier`` does not stop that fusion on XLA:CPU.)  Under
+    ``vmap`` the branch is batched inside (``custom_vmap``), so the predicate
+    stays one scalar: a batched predicate would turn the ``cond`` into a
+    select of both branches.  Other backends get ``fn(x)`` as is (a GPU
+    ``cond`` reads its predicate on the host)."""
+    if jax.default_backend() != "cpu":
+        return fn(x)
+
+    @jax.custom_batching.custom_vmap
+    def fenced(x, tag):
+        out = jax.eval_shape(fn, x)
+        return jax.lax.cond((tag | jnp.uint32(1)) != jnp.uint32(0), fn,
+                            lambda _: jax.tree.map(lambda o: jnp.zeros(o.shape, o.dtype), out), x)
+
+    @fenced.def_vmap
+    def _batched(axis_size, in_batched, x, tag):
+        x_batched, tag_batched = in_batched
+        x = jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (axis_size,) + a.shape), x, x_batched)
+        out = _fence(jax.vmap(fn), x, tag[0] if tag_batched else tag)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return fenced(x, jnp.asarray(tag, jnp.uint32))
 
 
 def _draw(key, n) -> jax.Array:
@@ -391,7 +440,11 @@ def _int(u, low, high) -> jax.Array:
 
 def _pick(u, choices: tuple[int, ...]) -> jax.Array:
     """A uniform draw from a static tuple of ints (traced result)."""
-    return jnp.asarray(choices, jnp.int32)[_int(u, 0, len(choices))]
+    i = _int(u, 0, len(choices))
+    out = jnp.asarray(choices[0], jnp.int32)
+    for j in range(1, len(choices)):
+        out = jnp.where(i == j, jnp.int32(choices[j]), out)
+    return out
 
 
 def _keep_unless(flag, new: Population, old: Population) -> Population:
@@ -413,7 +466,11 @@ def point_mutation(key, ind: Population, spec: GenomeSpec, rate, lengths=DEFAULT
     u = _draw(key, (2,) + ind.genes.shape)
     hit = (u[0] < rate) & (n > 1)
     offset = _int(u[1], 0, n - 1)
-    new = low + (ind.genes - low + 1 + offset) % jnp.maximum(n, 1)
+    # (genes - low + 1 + offset) % n, as a subtraction: a valid gene is in
+    # [low, high), so the sum lies in [1, 2n - 1) (vector integer division
+    # is slow on CPUs); the same values.
+    shifted = ind.genes - low + 1 + offset
+    new = low + jnp.where(shifted >= n, shifted - n, shifted)
     return Population(jnp.where(hit, new, ind.genes).astype(jnp.int32), ind.weights)
 
 
@@ -653,11 +710,39 @@ def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates, lengths: 
     n_pair = sum(sizes[n] for n in names if OPERATORS[n].pair)
     u_single = uniform(k_single, (P, n_single))
     u_pair = uniform(k_pair, (P // 2, n_pair))
+    tag = jax.random.key_data(k_single)[0]
     offsets = {False: 0, True: 0}
+    pairs = None
     for name in names:
         op = OPERATORS[name]
         o = offsets[op.pair]
         u = (u_pair if op.pair else u_single)[:, o : o + sizes[name]]
         offsets[op.pair] = o + sizes[name]
-        pop = _apply_drawn(name, u, pop, spec, getattr(rates, op.rate), lengths)
-    return pop
+        if _is_noop(name, spec):  # its draws are still consumed: the stream is unchanged
+            continue
+        # Each operator behind a fence (_fence): it reads its input from
+        # memory instead of re-evaluating the operators before it.  Every
+        # traced value it reads is an argument of the fence (its rate too).
+        fn = functools.partial(op.fn, spec=spec, lengths=lengths)
+        rate = getattr(rates, op.rate)
+        if not op.pair:
+            if pairs is not None:
+                pop, pairs = _unpair(*pairs, pop), None
+            pop = _fence(lambda a, fn=fn: jax.vmap(lambda u, p: fn(u, p, rate=a[2]))(a[1], a[0]), (pop, u, rate), tag)
+        elif P >= 2:  # the pair operators act back to back on the same pairs
+            pairs = _pairs(pop) if pairs is None else pairs
+            pairs = _fence(lambda a, fn=fn: jax.vmap(lambda u, x, y: fn(u, x, y, rate=a[2]))(a[1], *a[0]),
+                           (pairs, u, rate), tag)
+    return pop if pairs is None else _unpair(*pairs, pop)
+
+
+def _is_noop(name: str, spec: GenomeSpec) -> bool:
+    """Operators that are the identity for every individual of ``spec``
+    (statically: their early ``return`` above), skipped by :func:`vary`."""
+    if name in ("inversion", "is_transposition"):
+        return spec.head < 2
+    if name in ("gene_transposition", "gene_recombination"):
+        return spec.n_genes < 2
+    if name == "dw_transposition":
+        return spec.dw_len == 0
+    return False

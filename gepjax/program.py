@@ -50,6 +50,28 @@ for IFLTE).  Consumers should take the per-gene outputs as columns
 (``out[..., g]``); carrying a ``(P, G)`` array through further elementwise
 work makes XLA:CPU loop over the size-``G`` minor axis without vectorising.
 
+Long heads (``h >= LOOP_HEAD``): the unrolled code has ``O(h * (T + h))``
+operations per gene, and XLA's compile time grows with it (GEP-NN, 2 genes,
+in the sweep's generation program on a 2-core CPU: about 4, 19 and 74 s more
+than at h = 4 for h = 8, 16, 32).  There ``decode`` gives a
+:class:`LoopKernel` and ``apply`` evaluates the head nodes in a
+``lax.fori_loop`` over positions, all genes at once, so the program's size
+does not depend on ``h``.  Nothing is gathered (a batched gather is a scalar
+loop on XLA:CPU): each node *pushes* its value into its parent.  Neurons
+carry ``acc`` (G, h), started at ``A x - theta``; node ``i`` reads
+``acc[i]`` (its children, at positions ``> i``, have pushed already),
+applies its activation and adds ``edge_w * v_i`` to ``acc[parent_i]``
+through a one-hot mask over ``h``; other sets carry every node's ``n``
+arguments, the terminals' filled in first, and a node writes its value into
+its parent's argument slot.  The work per evaluation is ``h`` node updates
+plus an ``O(h)`` vectorised mask per node.  Measured (``python -m
+benchmarks.bench_eval --both``, GEP-NN, 2000 programs, ns per head position
+at h = 4, 8, 16, 32): loop 15, 19, 30, 49; unroll 5, 7, 12, 18, and the
+unroll's compile 0.4, 1.5, 2.3, 12 s against the loop's 0.3-1 s.  So the
+loop trades run time (2.5-3x) for compile time: a long run with a long head
+may set ``LOOP_HEAD`` higher before anything is decoded.  The two
+evaluators agree to float32 rounding (the sums are taken in another order).
+
 Non-finite values: inputs and node values saturate at
 ``functions.SATURATION`` (2**100), so unused zero weights never multiply an
 ``inf`` and protected arithmetic on finite inputs never makes NaN.  A NaN
@@ -60,6 +82,7 @@ every input); the robot's readings are always finite.
 from __future__ import annotations
 
 import functools
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -97,39 +120,57 @@ class Kernel(NamedTuple):
 
 
 class LoopKernel(NamedTuple):
-    """The evaluation tables of one program for heads of :data:`LOOP_HEAD`
-    or more, evaluated by a loop over head positions (module docstring):
-    one array per field, head position leading.
+    """The evaluation tables of one program whose head has :data:`LOOP_HEAD`
+    positions or more, read by a loop over head positions (module
+    docstring).  One array per field; ``h`` (head position) leads where
+    present.
 
-    ``child_idx`` (h, G, n) int32 child slot ``k`` of head node ``i`` as
-    terminal ``t`` or head node ``T+j`` (0 for no child); neuron sets:
-    ``child_w`` (h, G, n) f32 the edge's weight with the child's scaling
-    gain folded in (0 for no child; 1 for a terminal root), ``theta`` (h, G)
-    f32 with the children's scaling offsets folded in, ``activation`` (h, G)
-    int32; other sets: ``node_op`` (h, G) int32.  ``out_gain``,
-    ``out_offset`` (G,) f32 the root's scaling; ``ramp_lambda``,
-    ``ramp_eps``: equation (5)."""
+    Every head node ``i`` pushes its value into its parent: ``parent``
+    (h, G) int32 (-1: none, the root or outside the ORF).  Neuron sets:
+    ``edge_w`` (h, G) f32 the weight of the edge into the parent with the
+    node's scaling gain folded in; ``term_w`` (T, G, h) f32 the weights of
+    each node's terminal children summed per terminal (a terminal root reads
+    its terminal with weight 1); ``theta`` (G, h) f32 with the children's
+    scaling offsets folded in; ``activation`` (h, G) int32; ``out_gain``,
+    ``out_offset`` (G,) f32 the root's scaling.  Other sets: ``slot`` (h, G)
+    int32 the parent's argument slot ``parent * n + k`` (-1: none);
+    ``term_slot`` (G, h, n) int32 the terminal read by argument ``k`` of node
+    ``i`` (-1: a node or no argument); ``node_op`` (h, G) int32.
+    ``ramp_lambda``, ``ramp_eps``: equation (5)."""
 
-    child_idx: jax.Array
-    win_first: jax.Array | tuple = ()
-    win_term: jax.Array | tuple = ()
-    win_write: jax.Array | tuple = ()
-    child_w: jax.Array | tuple = ()
+    parent: jax.Array
+    edge_w: jax.Array | tuple = ()
+    term_w: jax.Array | tuple = ()
     theta: jax.Array | tuple = ()
     activation: jax.Array | tuple = ()
-    node_op: jax.Array | tuple = ()
     out_gain: jax.Array | tuple = ()
     out_offset: jax.Array | tuple = ()
+    slot: jax.Array | tuple = ()
+    term_slot: jax.Array | tuple = ()
+    node_op: jax.Array | tuple = ()
     ramp_lambda: jax.Array | float = 2.0
     ramp_eps: jax.Array | float = 1.5
 
 
 # Heads of this length or more are evaluated by a ``lax.fori_loop`` over head
-# positions (LoopKernel) instead of the static unroll (Kernel): the unroll's
-# code, and XLA's compile time, grow with h**2 (measured in the module
-# docstring).
+# positions (LoopKernel) instead of the static unroll (Kernel), whose code,
+# and XLA's compile time, grow with h**2 (numbers in the module docstring).
 LOOP_HEAD = 8
-_LOOP_READ = "gather"
+
+
+# Heads above this get a warning before their first compile: the decoder's
+# tables (parent links, weight order) grow with h**2, and its compile time
+# with them (about 20 s before the first generation at h = 64 on a 2-core CPU,
+# benchmarks/head_compile.py).
+WARN_HEAD = 64
+_WARNED: set = set()
+
+
+def _warn_long_compile(spec: GenomeSpec) -> None:
+    if spec.head > WARN_HEAD and spec not in _WARNED:
+        _WARNED.add(spec)
+        warnings.warn(f"head {spec.head} > {WARN_HEAD}: the decoder's tables grow with head**2; compiling "
+                      "this genome may take minutes", stacklevel=3)
 
 
 def uses_loop(spec: GenomeSpec) -> bool:
@@ -210,6 +251,34 @@ def activation_candidates(spec: GenomeSpec) -> tuple[int, ...]:
     return tuple(sorted(fixed | {fn.LINEAR}))
 
 
+# Reads at a traced index from arrays up to this long are one-hot selects:
+# under ``vmap`` XLA:CPU turns ``x[idx]`` into a batched gather, a scalar
+# loop over index vectors, while selects vectorise (benchmarks/xor_throughput.py).
+_ONE_HOT_MAX = 128
+
+
+def _take(x: jax.Array, idx) -> jax.Array:
+    """``x[idx]`` for a 1-D ``x`` and an integer ``idx`` of any shape with
+    values inside ``[0, len(x))``: bit-exact (floats are selected as their
+    bit patterns)."""
+    x = jnp.asarray(x)
+    if x.shape[0] > _ONE_HOT_MAX:
+        return x[idx]
+    dtype = x.dtype
+    bits = jax.lax.bitcast_convert_type(x, jnp.int32) if dtype == jnp.float32 else x.astype(jnp.int32)
+    hit = jnp.asarray(idx)[..., None] == jnp.arange(x.shape[0])
+    out = jnp.sum(jnp.where(hit, bits, 0), axis=-1)
+    return jax.lax.bitcast_convert_type(out, jnp.float32) if dtype == jnp.float32 else out.astype(dtype)
+
+
+def _lookup(table, idx) -> jax.Array:
+    """``table[idx]`` for a short static Python tuple of ints (selects)."""
+    out = jnp.full(jnp.shape(idx), table[0], jnp.int32)
+    for j in range(1, len(table)):
+        out = jnp.where(idx == j, jnp.int32(table[j]), out)
+    return out
+
+
 def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     """Per-gene decode (vmapped over the genes by :func:`decode`)."""
     h, n, E = spec.head, spec.max_arity, spec.expr_len
@@ -222,14 +291,15 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     # the tail; reading it as a terminal keeps every child inside the gene).
     is_fun = (sym < F) & (pos < h)
     fsym = jnp.clip(sym, 0, F - 1)
-    arity_tab = jnp.array([f.arity for f in spec.functions], jnp.int32)
-    ar = jnp.where(is_fun, arity_tab[fsym], 0)
+    ar = jnp.where(is_fun, _lookup(tuple(f.arity for f in spec.functions), fsym), 0)
 
-    # Karva: the first child of node i is at 1 + sum of arities before i.
-    first_child = 1 + jnp.cumsum(ar) - ar
+    # Karva: the first child of node i is at 1 + sum of arities before i
+    # (prefix sums as masked sums: XLA:CPU's cumulative sums are slow here).
+    earlier = pos[None, :] < pos[:, None]  # [i, j]: j before i
+    first_child = 1 + jnp.sum(jnp.where(earlier, ar[None, :], 0), axis=1)
     # Position p is read iff an earlier node allocated it (p < first child of
     # p); the ORF is the prefix where that holds.
-    in_orf = jnp.cumprod((pos < first_child).astype(jnp.int32)).astype(bool)
+    in_orf = jnp.all(jnp.where(earlier | (pos[None, :] == pos[:, None]), (pos < first_child)[None, :], True), axis=1)
     orf_len = jnp.sum(in_orf).astype(jnp.int32)
 
     # Levels: level k spans [b_k, b_{k+1}) with b_1 = 1 and b_{k+1} the
@@ -237,7 +307,7 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     fc_ext = jnp.concatenate([first_child, (1 + jnp.sum(ar))[None]])
     bounds = [jnp.int32(1)]
     for _ in range(h - 1):
-        bounds.append(fc_ext[jnp.minimum(bounds[-1], E)])
+        bounds.append(_take(fc_ext, jnp.minimum(bounds[-1], E)))
     depth = sum((pos >= b).astype(jnp.int32) for b in bounds)
     depth = jnp.where(in_orf, depth, -1)
 
@@ -247,8 +317,8 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     k = jnp.arange(n)
     valid = node_fun[:, None] & (k[None, :] < ar[:h, None])  # (h, n)
     cpos = jnp.clip(first_child[:h, None] + k[None, :], 0, E - 1)
-    c_fun = is_fun[cpos]
-    child_idx = jnp.where(c_fun, T + cpos, sym[cpos] - F)
+    c_fun = _take(is_fun, cpos)
+    child_idx = jnp.where(c_fun, T + cpos, _take(sym, cpos) - F)
     # A terminal root is node 0 reading its own terminal (identity).
     root_term = ~is_fun[0]
     child_idx = child_idx.at[0, 0].set(jnp.where(root_term, sym[0] - F, child_idx[0, 0]))
@@ -256,17 +326,23 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     child_pos = jnp.where(valid, cpos, -1)
 
     ops = node_ops(spec)
-    op_of_fun = jnp.array([ops.index(f.op) for f in spec.functions], jnp.int32)
-    node_op = jnp.where(node_fun, op_of_fun[fsym[:h]], len(ops) - 1).astype(jnp.int32)
+    op_of_fun = tuple(ops.index(f.op) for f in spec.functions)
+    node_op = jnp.where(node_fun, _lookup(op_of_fun, fsym[:h]), len(ops) - 1).astype(jnp.int32)
 
-    # The loop evaluator's window: node i reads positions first .. first+n-1
-    # of a value array indexed by position (terminal values, then node values).
-    out_win = dict(_win_first=jnp.where(node_fun, first_child[:h], 0).astype(jnp.int32),
-                   _win_term=jnp.where(is_fun, -1, sym - F).astype(jnp.int32), _win_write=node_fun)
     out = dict(symbols=sym.astype(jnp.int32), in_orf=in_orf, orf_len=orf_len, depth=depth.astype(jnp.int32),
                first_child=jnp.where(in_orf & is_fun, first_child, -1).astype(jnp.int32),
                child_pos=child_pos.astype(jnp.int32), child_idx=child_idx.astype(jnp.int32), node_op=node_op)
-    out.update(out_win)
+    # The loop evaluator's tables (LoopKernel): each head node's parent and
+    # the parent's argument slot it fills; the terminal of each argument.
+    link = (valid & c_fun)[..., None] & (cpos[..., None] == hpos)  # (parent i, slot k, child j)
+    has_parent = jnp.any(link, axis=(0, 1))
+    parent = jnp.sum(jnp.where(link, hpos[:, None, None], 0), axis=(0, 1))
+    pslot = jnp.sum(jnp.where(link, k[None, :, None], 0), axis=(0, 1))
+    out["_loop_parent"] = jnp.where(has_parent, parent, -1).astype(jnp.int32)
+    out["_loop_slot"] = jnp.where(has_parent, parent * n + pslot, -1).astype(jnp.int32)
+    reads_terminal = (valid & ~c_fun) | ((hpos == 0)[:, None] & (k == 0)[None, :] & root_term)
+    out["_loop_term_slot"] = jnp.where(reads_terminal, child_idx, -1).astype(jnp.int32)
+    out["_loop_link"] = link
     if not neural:
         out.update(child_widx=jnp.full((h, n), -1, jnp.int32), child_w=jnp.zeros((h, n), jnp.float32),
                    theta_idx=jnp.full((h,), -1, jnp.int32), theta=jnp.zeros((h,), jnp.float32),
@@ -286,17 +362,19 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     w_base = jnp.sum(jnp.where(before, ar[:h, None], 0), axis=0)  # first Dw entry of node i
     t_rank = jnp.sum(before.astype(jnp.int32), axis=0)  # its Dt entry
     slot = jnp.clip(w_base[:, None] + k[None, :], 0, spec.dw_len - 1)
-    child_widx = jnp.where(valid, gene[spec.dw_start + slot], -1)
-    child_w = jnp.where(valid, warr[jnp.clip(child_widx, 0, spec.array_size - 1)], 0.0)
+    dw = gene[spec.dw_start : spec.dw_start + spec.dw_len]
+    child_widx = jnp.where(valid, _take(dw, slot), -1)
+    child_w = jnp.where(valid, _take(warr, jnp.clip(child_widx, 0, spec.array_size - 1)), 0.0)
     if spec.has_dt:
-        theta_idx = jnp.where(node_fun, gene[spec.dt_start + jnp.clip(t_rank, 0, h - 1)], -1)
-        theta = jnp.where(node_fun, warr[jnp.clip(theta_idx, 0, spec.array_size - 1)], 0.0)
+        dt = gene[spec.dt_start : spec.dt_start + spec.dt_len]
+        theta_idx = jnp.where(node_fun, _take(dt, jnp.clip(t_rank, 0, h - 1)), -1)
+        theta = jnp.where(node_fun, _take(warr, jnp.clip(theta_idx, 0, spec.array_size - 1)), 0.0)
     else:
         theta_idx = jnp.full((h,), -1, jnp.int32)
         theta = jnp.where(node_fun, jnp.float32(spec.fixed_threshold), 0.0)
 
-    fixed = jnp.array([-1 if f.activation is None else ACTIVATION_ID[f.activation] for f in spec.functions],
-                      jnp.int32)[fsym[:h]]
+    fixed = _lookup(tuple(-1 if f.activation is None else ACTIVATION_ID[f.activation] for f in spec.functions),
+                    fsym[:h])
     act = jnp.where(fixed < 0, params.activation, fixed)
     act = jnp.where(node_fun, act, fn.LINEAR).astype(jnp.int32)
     scaled = jnp.logical_and(params.scaled, act != fn.LINEAR) & node_fun
@@ -315,13 +393,9 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     out["_A"] = A
     out["_B"] = B * gain[None, :]
     out["_theta"] = theta - B @ offset
-    # Sparse tables of the loop evaluator: the same folding per edge.
-    c_gain = jnp.where(valid & c_fun, gain[jnp.clip(cpos, 0, h - 1)], 1.0)
-    c_off = jnp.where(valid & c_fun, offset[jnp.clip(cpos, 0, h - 1)], 0.0)
-    w_loop = child_w * c_gain
-    w_loop = w_loop.at[0, 0].set(jnp.where(root_term, 1.0, w_loop[0, 0]))
-    out["_w_loop"] = w_loop
-    out["_theta_loop"] = theta - jnp.sum(child_w * c_off, axis=1)
+    # The loop evaluator's edge weights: the child's gain folded in as in B.
+    out["_loop_edge_w"] = jnp.sum(jnp.where(out["_loop_link"], (child_w[..., None] * gain[None, None, :]), 0.0),
+                                  axis=(0, 1))
     return out
 
 
@@ -348,16 +422,17 @@ def _loop_kernel(spec: GenomeSpec, g: dict, params: fn.EvalParams) -> LoopKernel
     lam = jnp.asarray(params.ramp_lambda, jnp.float32)
     eps = jnp.asarray(params.ramp_eps, jnp.float32)
     head_major = lambda a: jnp.swapaxes(a, 0, 1)  # noqa: E731  (G, h, ...) -> (h, G, ...)
-    win = dict(win_first=head_major(g["_win_first"]), win_term=g["_win_term"], win_write=head_major(g["_win_write"]))
+    parent = head_major(g["_loop_parent"])
     if not _is_neural_set(spec):
-        return LoopKernel(child_idx=head_major(g["child_idx"]), node_op=head_major(g["node_op"]),
-                          ramp_lambda=lam, ramp_eps=eps, **win)
-    return LoopKernel(child_idx=head_major(g["child_idx"]), child_w=head_major(g["_w_loop"]), **win,
-                      theta=head_major(g["_theta_loop"]), activation=head_major(g["activation"]),
-                      out_gain=g["gain"][:, 0], out_offset=g["offset"][:, 0], ramp_lambda=lam, ramp_eps=eps)
+        return LoopKernel(parent=parent, slot=head_major(g["_loop_slot"]), term_slot=g["_loop_term_slot"],
+                          node_op=head_major(g["node_op"]), ramp_lambda=lam, ramp_eps=eps)
+    return LoopKernel(parent=parent, edge_w=head_major(g["_loop_edge_w"]), term_w=jnp.moveaxis(g["_A"], 2, 0),
+                      theta=g["_theta"], activation=head_major(g["activation"]), out_gain=g["gain"][:, 0],
+                      out_offset=g["offset"][:, 0], ramp_lambda=lam, ramp_eps=eps)
 
 
 def _decode(spec: GenomeSpec, individual: Population, params: fn.EvalParams, loop: bool) -> Program:
+    _warn_long_compile(spec)  # at trace time: before anything compiles
     genes = jnp.asarray(individual.genes, jnp.int32)
     weights = jnp.asarray(individual.weights, jnp.float32)
     if weights.shape[-1] == 0:  # non-neural specs carry no weight array
@@ -438,84 +513,62 @@ def _apply_ops(spec: GenomeSpec, kr: Kernel, x):
 
 def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
     """Every gene at once, head positions in reverse order in a
-    ``lax.fori_loop``: the carry ``u`` (G, T+h) holds the inputs, then the
-    node values written so far; node ``i`` gathers its ``n`` children from
-    it (they are terminals or nodes ``j > i``, already written)."""
-    G, h, T = spec.n_genes, spec.head, spec.n_terminals
+    ``lax.fori_loop`` (module docstring).  Neurons: the carry ``acc`` (G, h)
+    starts at each node's terminal terms minus its threshold; node ``i``
+    reads ``acc[i]`` (its children, all at positions ``> i``, have pushed
+    their weighted values into it), applies its activation, and pushes
+    ``edge_w * v`` into its parent's entry.  Other sets: the carry holds
+    every node's ``n`` arguments, the terminals' filled in beforehand, and a
+    node writes its value into its parent's argument slot.  The push of node
+    ``i`` happens at the start of the next iteration, from the carry: pushed
+    in the same iteration, XLA fuses the activation into the ``h`` elements
+    of the update and computes it ``h`` times."""
+    G, h, T, n = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity
     neural = _is_neural_set(spec)
     cands = activation_candidates(spec)
     ops = node_ops(spec)
     needs_clamp = any(o not in ("iflte", "pass") for o in ops)
-    u0 = jnp.concatenate([jnp.broadcast_to(x, (G, T)), jnp.zeros((G, h), jnp.float32)], axis=1)
-
-    def node(r, u):
-        i = h - 1 - r
-        idx = kr.child_idx[i]  # (G, n)
-        if _LOOP_READ == "gather":
-            c = jnp.take_along_axis(u, idx, axis=1, mode="clip")  # (G, n)
-        else:  # one-hot
-            c = jnp.sum(jnp.where(idx[:, :, None] == jnp.arange(T + h), u[:, None, :], 0.0), axis=2)
-        if neural:
-            w = kr.child_w[i]
-            s = w[:, 0] * c[:, 0]
-            for k in range(1, c.shape[1]):
-                s = s + w[:, k] * c[:, k]
-            s = s - kr.theta[i]
-            v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
-        else:
-            args = [c[:, k] for k in range(c.shape[1])]
-            v = args[0]  # "pass", the last op
-            for o in reversed(range(len(ops) - 1)):
-                v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], args[: fn.OP_ARITY[ops[o]]]), v)
-            if needs_clamp:
-                v = fn.saturate(v)
-        return jax.lax.dynamic_update_slice_in_dim(u, v[:, None], T + i, axis=1)
-
-    if _LOOP_READ == "window":
-        return _apply_window(spec, kr, x)
-    u = jax.lax.fori_loop(0, h, node, u0)
-    v0 = u[:, T]
+    zero = jnp.zeros((G,), jnp.float32)
     if neural:
+        acc = -kr.theta
+        for t in range(T):
+            acc = acc + kr.term_w[t] * x[t]
+        hpos = jnp.arange(h)
+
+        def node(r, carry):
+            acc, v_prev = carry
+            i = h - 1 - r
+            prev = jnp.minimum(i + 1, h - 1)  # the node evaluated last iteration
+            w_prev = jnp.where(r > 0, kr.edge_w[prev], 0.0)
+            acc = acc + jnp.where(hpos == kr.parent[prev][:, None], (w_prev * v_prev)[:, None], 0.0)
+            s = jax.lax.dynamic_index_in_dim(acc, i, axis=1, keepdims=False)
+            v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
+            return acc, v
+
+        _, v0 = jax.lax.fori_loop(0, h, node, (acc, zero))
         v0 = fn.saturate(kr.out_gain * v0 + kr.out_offset)
-    return [v0[g] for g in range(G)]
+        return [v0[g] for g in range(G)]
 
-
-def _apply_window(spec: GenomeSpec, kr: LoopKernel, x):
-    G, h, T, n, E = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity, spec.expr_len
-    neural = _is_neural_set(spec)
-    cands = activation_candidates(spec)
-    ops = node_ops(spec)
-    needs_clamp = any(o not in ("iflte", "pass") for o in ops)
-    vpos = jnp.zeros((G, E + n), jnp.float32)
-    term = jnp.concatenate([kr.win_term, jnp.full((G, n), -1, jnp.int32)], axis=1)
+    args = jnp.zeros((G, h, n), jnp.float32)
     for t in range(T):
-        vpos = jnp.where(term == t, x[t], vpos)
+        args = jnp.where(kr.term_slot == t, x[t], args)
+    args = args.reshape(G, h * n)
+    slots = jnp.arange(h * n)
 
-    def node(r, carry):
-        vpos, _ = carry
+    def node_op(r, carry):
+        args, v_prev = carry
         i = h - 1 - r
-        c = jax.vmap(lambda row, s0: jax.lax.dynamic_slice_in_dim(row, s0, n))(vpos, kr.win_first[i])  # (G, n)
-        if neural:
-            w = kr.child_w[i]
-            s = w[:, 0] * c[:, 0]
-            for k in range(1, n):
-                s = s + w[:, k] * c[:, k]
-            s = s - kr.theta[i]
-            v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
-        else:
-            args = [c[:, k] for k in range(n)]
-            v = args[0]
-            for o in reversed(range(len(ops) - 1)):
-                v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], args[: fn.OP_ARITY[ops[o]]]), v)
-            if needs_clamp:
-                v = fn.saturate(v)
-        col = jax.lax.dynamic_slice_in_dim(vpos, i, 1, axis=1)[:, 0]
-        vpos = jax.lax.dynamic_update_slice_in_dim(vpos, jnp.where(kr.win_write[i], v, col)[:, None], i, axis=1)
-        return vpos, v
+        prev = jnp.minimum(i + 1, h - 1)
+        slot_prev = jnp.where(r > 0, kr.slot[prev], -1)
+        args = jnp.where(slots == slot_prev[:, None], v_prev[:, None], args)
+        a = jax.lax.dynamic_slice_in_dim(args, i * n, n, axis=1)  # (G, n)
+        a = [a[:, k] for k in range(n)]
+        v = a[0]  # "pass", the last op
+        for o in reversed(range(len(ops) - 1)):
+            v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
+        return args, (fn.saturate(v) if needs_clamp else v)
 
-    _, v0 = jax.lax.fori_loop(0, h, node, (vpos, jnp.zeros((G,), jnp.float32)))
-    if neural:
-        v0 = fn.saturate(kr.out_gain * v0 + kr.out_offset)
+    _, v0 = jax.lax.fori_loop(0, h, node_op, (args, zero))
     return [v0[g] for g in range(G)]
 
 
@@ -525,8 +578,10 @@ def apply(spec: GenomeSpec, program: Program, x) -> jax.Array:
     returns ``(spec.n_outputs,)`` f32: one value per gene (``multi``: moGEP,
     GEP-NN), the genes folded left to right with ``spec.linker`` (``link``:
     mgGEP), or the single gene (``single``: ugGEP).  A few flops per head
-    node and terminal, no gathers; vmap it over robots or samples.  Jitted
-    with ``spec`` static, like :func:`decode`."""
+    node and terminal, no gathers; vmap it over robots or samples.  The
+    program's kernel picks the evaluator (:class:`Kernel`: the static
+    unroll; :class:`LoopKernel`: the loop over head positions).  Jitted with
+    ``spec`` static, like :func:`decode`."""
     # Tie the tables to x: nothing derived from the program alone can then be
     # hoisted out of a caller's loop into loop-carried masks (module doc).
     kr, x = jax.lax.optimization_barrier((program.kernel, jnp.asarray(x, jnp.float32)))

@@ -8,6 +8,20 @@ loop of the same length and batch, bookkeeping the rest), peak memory, the
 devices, and the plain reference (the NumPy simulator of
 ``sims.wallfollow.reference`` driving the plain-Python Karva evaluator
 ``gepjax.testing.reference_evaluate``) on a sample of robots, with the ratio.
+
+Also, per config: the memory of the compiled generation program (XLA's
+``memory_analysis()``: argument + output + temporary bytes, per device), the
+throughput of ``gepjax.sweep`` itself after compile (population 100, 20
+runs, one room, 20 generations, the sweep called twice) as a ratio to the
+bench's own robot-steps per second, and the memory of one rollout program of
+200,000 robots x 1000 steps on one device.
+
+``--scaling``: robot-steps per second against the robot batch and against
+the head length, and compile time against the head, in one process, written
+as JSON (``--json``) and a figure (``--plot``).  ``--gpu``: the preset that
+measures a GPU (Table IV throughput, the batch curve up to a million robots,
+a full ``configs/table4.toml``) into one JSON file; ``--cpu --smoke`` runs a
+seconds-long version of it on the CPU.
 """
 
 from __future__ import annotations
@@ -22,21 +36,117 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gepjax import evolve
 from gepjax.experiments import build
 from gepjax.experiments import sweep as sweeps
-from gepjax.genome import Population
+from gepjax.genome import Population, random_population
 from gepjax.program import decode
 
 CONFIGS = ("gepnn-ramp", "mogep")
 ROOMS = ("env1", "env2")
 
 
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "configs")
+GB = 1e9
+
+
+def _config_path(name: str) -> str:
+    return os.path.join(CONFIG_DIR, f"{name}.toml")
+
+
 def _config(name: str, room: str, generations: int):
-    root = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "configs")
-    path = os.path.join(root, f"{name}.toml")
     return sweeps.resolve(
-        path, [f"rooms=['{room}']", "runs=20", "population=100", f"generations={generations}", f"chunk={generations}"]
+        _config_path(name),
+        [f"rooms=['{room}']", "runs=20", "population=100", f"generations={generations}", f"chunk={generations}"],
     )
+
+
+def memory(compiled) -> dict:
+    """Bytes of a compiled program from XLA's ``memory_analysis()`` (per
+    device for a sharded program): arguments, outputs, temporaries, the
+    bytes outputs alias from arguments, and ``total`` = argument + output +
+    temp (an upper bound on the program's peak; ``{}`` where the backend
+    gives no analysis)."""
+    m = compiled.memory_analysis()
+    if m is None:
+        return {}
+    out = {k: int(getattr(m, f"{k}_size_in_bytes")) for k in ("argument", "output", "temp", "alias")}
+    out["total"] = out["argument"] + out["output"] + out["temp"]
+    return out
+
+
+def _best(fn, *args, repeat: int = 2) -> float:
+    jax.block_until_ready(fn(*args))
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def rollout_program(cfg, n_robots: int, mesh=None, seed: int = 0):
+    """The fitness of ``n_robots`` random individuals of ``cfg`` (decode and
+    one rollout each in ``cfg.rooms[0]``, split over ``mesh``), compiled.
+
+    Returns:
+        ``(compiled, args, compile_s)``: call ``compiled(*args)``.
+    """
+    from jax.sharding import NamedSharding, PartitionSpec as P
+
+    mesh = sweeps.make_mesh() if mesh is None else mesh
+    axis = mesh.axis_names[0]
+    spec, task = cfg.spec(), build.build_task(cfg)
+    params = build.evolve_params(cfg, build.instances(cfg)[0].params)
+    pop = jax.jit(lambda k: random_population(k, spec, n_robots), out_shardings=NamedSharding(mesh, P(axis)))(
+        jax.random.key(seed))
+
+    def fitness(pop, params):
+        return evolve.evaluate_fitness(spec, task, pop, params, jax.random.key(0))
+
+    fn = jax.jit(jax.shard_map(fitness, mesh=mesh, in_specs=(P(axis), P()), out_specs=P(axis), check_vma=False))
+    t = time.perf_counter()
+    compiled = fn.lower(pop, params).compile()
+    return compiled, (pop, params), time.perf_counter() - t
+
+
+def rollout_speed(cfg, n_robots: int, mesh=None, repeat: int = 2) -> dict:
+    """Compile time, run time, robot-steps per second and memory of
+    :func:`rollout_program`."""
+    mesh = sweeps.make_mesh() if mesh is None else mesh
+    n = n_robots - n_robots % mesh.devices.size
+    compiled, args, compile_s = rollout_program(cfg, n, mesh)
+    run_s = _best(compiled, *args, repeat=repeat)
+    steps = cfg.problem.work(cfg)
+    return {"robots": n, "steps": steps, "head": cfg.head, "compile_s": round(compile_s, 3), "run_s": round(run_s, 4),
+            "robot_steps_per_s": round(n * steps / run_s), "memory": memory(compiled)}
+
+
+def time_to_first_generation(name: str, overrides=(), generations: int = 4, chunk: int = 2) -> dict:
+    """``gepjax.sweep`` of config ``name`` called twice in this process: the
+    first call compiles, so first minus second is the time before the first
+    generation.  Returns both times and the robot-steps per second of the
+    second call."""
+    import gepjax
+
+    sets = list(overrides) + [f"generations={generations}", f"chunk={chunk}"]
+    times, cfg = [], sweeps.resolve(_config_path(name), sets)
+    for _ in range(2):
+        t = time.perf_counter()
+        gepjax.sweep(cfg, progress=False)
+        times.append(time.perf_counter() - t)
+    V = len(cfg.expand())
+    steps = V * len(cfg.rooms) * cfg.runs * cfg.population * generations * cfg.problem.work(cfg)
+    return {"first_s": round(times[0], 2), "second_s": round(times[1], 3),
+            "before_first_generation_s": round(times[0] - times[1], 2), "robot_steps_per_s": round(steps / times[1])}
+
+
+def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
+    """Robot-steps per second of ``gepjax.sweep`` after compile: population
+    100, 20 runs, one room, ``generations`` generations (second call)."""
+    r = time_to_first_generation(name, [f"rooms=['{room}']", "runs=20", "population=100"], generations,
+                                 chunk=min(10, generations))
+    return r["robot_steps_per_s"]
 
 
 def _peak_rss_mb() -> float:
@@ -60,6 +170,7 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
     states = init_c(keys)
     jax.block_until_ready(states)
     chunk_c, compile_chunk = sweeps._compiled_chunk(st, mesh, chunk_fn, states, params)
+    chunk_memory = memory(chunk_c)
     t = time.perf_counter()
     states, (b, m) = chunk_c(states, params, n)
     jax.block_until_ready(b)
@@ -76,6 +187,7 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
         "compile_s": round(compile_chunk, 2),
         "compile_init_s": round(compile_init, 2),
         "compile_chunk_s": round(compile_chunk, 2),
+        "memory_bytes": chunk_memory,
     }
     host = sweeps._to_host(states.population)
     genes = host.genes.reshape(robots, *host.genes.shape[2:])
@@ -114,21 +226,219 @@ def machine() -> dict:
 
 
 def main(args) -> int:
+    """``gepjax bench`` (module docstring); ``args``: the parsed flags."""
+    if getattr(args, "gpu", False):
+        return gpu_preset(args)
+    if getattr(args, "scaling", False):
+        return scaling_main(args)
     results = []
     info = machine()
     print(f"gepjax bench on {info['node']}: {info['devices']} x {info['device_kind']} ({info['platform']}), jax {info['jax']}")
-    header = f"{'config':12s} {'room':5s} {'compile s':>9s} {'gen s':>7s} {'Msteps/s':>9s} {'ref steps/s':>11s} {'speedup':>8s} {'RSS MB':>7s}  shares"
+    header = (f"{'config':12s} {'room':5s} {'init c s':>8s} {'chunk c s':>9s} {'gen s':>7s} {'Msteps/s':>9s} {'ref steps/s':>11s} "
+              f"{'speedup':>8s} {'prog MB':>8s} {'RSS MB':>7s}  shares")
     print(header)
     for name in CONFIGS:
         for room in ROOMS:
             r = bench_one(name, room, args.generations, args.reference_robots, not args.no_ablation)
             results.append(r)
             share = " ".join(f"{k} {v:.0%}" for k, v in r.get("share", {}).items())
-            print(f"{name:12s} {room:5s} {r['compile_s']:9.1f} {r['generation_s']:7.3f} {r['robot_steps_per_s'] / 1e6:9.2f} "
-                  f"{r['reference_robot_steps_per_s']:11.0f} {r['speedup_vs_reference']:8.0f} {r['peak_rss_mb']:7.0f}  {share}",
-                  flush=True)
+            prog_mb = r["memory_bytes"].get("total", 0) / 1e6
+            print(f"{name:12s} {room:5s} {r['compile_init_s']:8.1f} {r['compile_chunk_s']:9.1f} {r['generation_s']:7.3f} {r['robot_steps_per_s'] / 1e6:9.2f} "
+                  f"{r['reference_robot_steps_per_s']:11.0f} {r['speedup_vs_reference']:8.0f} {prog_mb:8.1f} "
+                  f"{r['peak_rss_mb']:7.0f}  {share}", flush=True)
+    extra = {}
+    if not getattr(args, "no_sweep_ratio", False):
+        ratios = {}
+        for name in CONFIGS:
+            r = next(x for x in results if x["config"] == name and x["room"] == ROOMS[0])
+            sweep_rate = sweep_throughput(name, ROOMS[0])
+            ratios[name] = {"room": ROOMS[0], "sweep_robot_steps_per_s": sweep_rate,
+                            "ratio": round(sweep_rate / r["robot_steps_per_s"], 3)}
+            print(f"gepjax.sweep after compile, {name} {ROOMS[0]} (100 x 20 runs, 20 generations): "
+                  f"{sweep_rate / 1e6:.2f} M robot-steps/s = {ratios[name]['ratio']:.2f} x the bench's", flush=True)
+        extra["sweep_ratio"] = ratios
+    big = big_batch_memory()
+    extra["memory_200k_robots_1000_steps"] = big
+    print(f"one rollout program of {big['robots']} robots x {big['steps']} steps on one device: "
+          f"{big['memory']['total'] / GB:.2f} GB (argument + output + temp; "
+          f"{'fits' if big['memory']['total'] <= 8 * GB else 'does NOT fit'} in 8 GB)", flush=True)
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"machine": info, "results": results}, f, indent=2)
+            json.dump({"machine": info, "results": results, **extra}, f, indent=2)
         print(f"wrote {args.json}")
+    return 0
+
+
+def big_batch_memory(robots: int = 200_000, steps: int = 1000) -> dict:
+    """Compile (not run) one rollout program of ``robots`` x ``steps`` of
+    GEP-NN ramp in env2 on ONE device, trajectories off; its memory."""
+    cfg = sweeps.resolve(_config_path("gepnn-ramp"), ["rooms=['env2']", f"seconds={steps * 0.05}", "dt=0.05"])
+    compiled, _, compile_s = rollout_program(cfg, robots, sweeps.make_mesh(jax.devices()[:1]))
+    return {"robots": robots, "steps": cfg.problem.work(cfg), "compile_s": round(compile_s, 2), "memory": memory(compiled)}
+
+
+# --------------------------------------------------------------------------
+# Scaling curves
+
+
+BATCHES = (1_000, 4_000, 16_000, 64_000, 200_000)
+HEADS = (4, 8, 16, 32)
+ROOM_COUNTS = (1, 2, 4, 8)
+
+
+def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2_000,
+            first_generation: bool = True, room_counts=ROOM_COUNTS, room_robots: int = 4_000) -> dict:
+    """Robot-steps per second of the rollout program (GEP-NN ramp, env2,
+    ``steps`` steps) against the robot batch, against the head and against
+    the number of rooms each individual drives in (``train_on = "all"``
+    over generated rooms, ``room_robots`` individuals); the rollout
+    program's compile time against the head and, with ``first_generation``,
+    the time before the first generation of ``gepjax.sweep`` (population
+    100, 20 runs, env2) against the head."""
+    base = ["rooms=['env2']", f"seconds={steps * 0.05}", "dt=0.05"]
+    out = {"machine": machine(), "steps": steps, "batch": [], "head": [], "rooms": []}
+    for b in batches:
+        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base), b)
+        out["batch"].append(r)
+        print(f"batch {r['robots']:7d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s (compile {r['compile_s']:.1f} s, "
+              f"program {r['memory'].get('total', 0) / 1e6:.0f} MB per device)", flush=True)
+    for h in heads:
+        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base + [f"head={h}"]), head_robots)
+        r["ns_per_robot_step"] = round(1e9 / r["robot_steps_per_s"], 1)
+        r["ns_per_head_position"] = round(1e9 / r["robot_steps_per_s"] / h, 2)
+        if first_generation:
+            g = time_to_first_generation("gepnn-ramp", ["rooms=['env2']", "runs=20", "population=100", f"head={h}"])
+            r["before_first_generation_s"] = g["before_first_generation_s"]
+            r["sweep_robot_steps_per_s"] = g["robot_steps_per_s"]
+        out["head"].append(r)
+        print(f"head {h:3d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s ({r['ns_per_robot_step']:.0f} ns/step), "
+              f"rollout compile {r['compile_s']:.1f} s"
+              + (f", before the first generation {r['before_first_generation_s']:.1f} s" if first_generation else ""),
+              flush=True)
+    for n in room_counts:
+        rooms = [f"rooms=['generated:0-{n - 1}']", "train_on='all'", f"seconds={steps * 0.05}", "dt=0.05"]
+        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), rooms), room_robots)
+        r["rooms"] = n
+        out["rooms"].append(r)
+        print(f"rooms {n:2d} per individual: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s "
+              f"(compile {r['compile_s']:.1f} s)", flush=True)
+    return out
+
+
+def plot_scaling(data: dict, path: str) -> None:
+    """The three curves of :func:`scaling` as one PNG (matplotlib's object API)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(18, 4.2), layout="constrained")
+    ax = fig.subplots(1, 4)
+    b = data["batch"]
+    ax[0].plot([r["robots"] for r in b], [r["robot_steps_per_s"] / 1e6 for r in b], "o-", label="rollout program")
+    ax[0].set_xscale("log")
+    ax[0].set_xlabel("robots in the batch")
+    ax[0].set_ylabel("throughput (million robot-steps / s)")
+    ax[0].set_title(f"batch (GEP-NN h=4, env2, {data['steps']} steps)")
+    h = data["head"]
+    heads = [r["head"] for r in h]
+    ax[1].plot(heads, [r["robot_steps_per_s"] / 1e6 for r in h], "o-", label="rollout program")
+    if all("sweep_robot_steps_per_s" in r for r in h):
+        ax[1].plot(heads, [r["sweep_robot_steps_per_s"] / 1e6 for r in h], "s--", label="gepjax.sweep")
+    ax[1].set_xlabel("head length h")
+    ax[1].set_ylabel("throughput (million robot-steps / s)")
+    ax[1].set_title(f"head ({h[0]['robots'] if h else 0} robots)")
+    ax[2].plot(heads, [r["compile_s"] for r in h], "o-", label="rollout program compile")
+    if all("before_first_generation_s" in r for r in h):
+        ax[2].plot(heads, [r["before_first_generation_s"] for r in h], "s--", label="sweep: before the first generation")
+    ax[2].set_xlabel("head length h")
+    ax[2].set_ylabel("time (s)")
+    ax[2].set_title("compile time")
+    rm = data.get("rooms", [])
+    ax[3].plot([r["rooms"] for r in rm], [r["robot_steps_per_s"] / 1e6 for r in rm], "o-",
+               label="rollout program (train_on = all)")
+    ax[3].set_xscale("log", base=2)
+    ax[3].set_xlabel("rooms per individual (generated rooms)")
+    ax[3].set_ylabel("throughput (million robot-steps / s)")
+    ax[3].set_title(f"rooms ({rm[0]['robots'] if rm else 0} robots)")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend()
+    m = data["machine"]
+    fig.suptitle(f"gepjax scaling on {m['devices']} x {m['device_kind']} ({m['platform']}), jax {m['jax']}")
+    fig.savefig(path, dpi=120)
+
+
+def scaling_main(args) -> int:
+    smoke = getattr(args, "smoke", False)
+    data = scaling(batches=(1_000, 4_000) if smoke else BATCHES, heads=(4, 8) if smoke else HEADS,
+                   steps=50 if smoke else 200, head_robots=1_000 if smoke else 2_000, first_generation=not smoke,
+                   room_counts=(1, 2) if smoke else ROOM_COUNTS, room_robots=1_000 if smoke else 4_000)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(data, f, indent=2)
+        print(f"wrote {args.json}")
+    if getattr(args, "plot", None):
+        plot_scaling(data, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+# --------------------------------------------------------------------------
+# The GPU preset
+
+
+GPU_BATCHES = (16_384, 65_536, 262_144, 1_048_576)
+
+
+def gpu_preset(args) -> int:
+    """``gepjax bench --gpu``: on one GPU, in a few minutes, the paper's
+    Table IV throughput (GEP-NN ramp, both rooms, 100 x 20 runs, through
+    ``gepjax.sweep``), the rollout batch curve at 16k-1M robots (compile and
+    run apart), and a full ``configs/table4.toml``; one JSON file
+    (``--json``, default ``bench-gpu.json``).  Refuses in one line when JAX
+    has no GPU backend, unless ``--cpu``; ``--smoke``: tiny sizes (batches of
+    1k and 4k robots, 2 generations, 50 steps) to check the preset itself."""
+    smoke = getattr(args, "smoke", False)
+    if not getattr(args, "cpu", False):
+        try:
+            jax.devices("gpu")
+        except RuntimeError:
+            from gepjax.errors import UserError
+
+            raise UserError("--gpu", f"JAX has no GPU backend here (backend {jax.default_backend()!r}); install a "
+                            "CUDA build of jax (nothing is installed for you), or pass --cpu") from None
+    t_all = time.perf_counter()
+    out = {"machine": machine(), "smoke": smoke}
+    small = ["population=8", "runs=2", "seconds=2.5"] if smoke else ["population=100", "runs=20"]
+    G = 2 if smoke else 10
+    r = time_to_first_generation("gepnn-ramp", ["rooms=['env1', 'env2']"] + small, G, chunk=G)
+    out["table4_throughput"] = {"config": "gepnn-ramp", "rooms": ["env1", "env2"], "generations": G, **r}
+    print(f"Table IV throughput (GEP-NN ramp, both rooms): {r['robot_steps_per_s'] / 1e6:.2f} M robot-steps/s, "
+          f"{r['before_first_generation_s']:.1f} s before the first generation", flush=True)
+    steps = ["seconds=2.5"] if smoke else []
+    cfg = sweeps.resolve(_config_path("gepnn-ramp"), ["rooms=['env2']"] + steps)
+    out["batch"] = []
+    for b in ((1_024, 4_096) if smoke else GPU_BATCHES):
+        rb = rollout_speed(cfg, b, repeat=1)
+        out["batch"].append(rb)
+        print(f"batch {rb['robots']:8d}: compile {rb['compile_s']:.1f} s, run {rb['run_s']:.3f} s = "
+              f"{rb['robot_steps_per_s'] / 1e6:.1f} M robot-steps/s", flush=True)
+    import gepjax
+
+    t4 = sweeps.resolve(_config_path("table4"), (small + [f"generations={G}", f"chunk={G}"]) if smoke else [])
+    if smoke:  # one variant: the program the throughput above compiled
+        t4 = t4.replace(variants=tuple(v for v in t4.variants if v.label == "gepnn-ramp"))
+    t = time.perf_counter()
+    res = gepjax.sweep(t4, progress=False)
+    wall = time.perf_counter() - t
+    out["table4_full"] = {"variants": res.variants, "rooms": res.rooms, "runs": t4.runs,
+                          "generations": t4.generations, "wall_s": round(wall, 2),
+                          "compile_s": res.meta.get("compile_s"), "robot_steps": res.meta.get("robot_steps")}
+    print(f"configs/table4.toml{' (smoke)' if smoke else ''}: {wall:.1f} s", flush=True)
+    out["total_s"] = round(time.perf_counter() - t_all, 1)
+    path = args.json or "bench-gpu.json"
+    with open(path, "w") as f:
+        json.dump(out, f, indent=2)
+    print(f"wrote {path} ({out['total_s']:.0f} s in all)")
     return 0

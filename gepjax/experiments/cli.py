@@ -205,7 +205,7 @@ def _cmd_sweep(args) -> int:
     args.interrupt_line = _interrupt_line(cfg, ckpt)
     t0 = time.perf_counter()
     result = sweeps.sweep(cfg, out=out, progress=not args.quiet, checkpoint_dir=args.checkpoint_dir,
-                          report=not args.no_report, overwrite=args.overwrite)
+                          report=not args.no_report, overwrite=args.overwrite, shard=args.shard)
     import jax
 
     if jax.process_index() == 0:
@@ -237,6 +237,20 @@ def _cmd_bench(args) -> int:
             raise UserError("--json", f"the folder {path.parent} does not exist")
         if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
             raise UserError("--json", f"{path} cannot be written (permission denied)")
+    if args.plot is not None:
+        if not args.scaling:
+            raise UserError("--plot", "draws the --scaling curves; add --scaling")
+        plot = pathlib.Path(args.plot)
+        if plot.suffix.lower() != ".png":
+            raise UserError("--plot", f"{plot} is not a .png file name")
+        if not plot.parent.is_dir():
+            raise UserError("--plot", f"the folder {plot.parent} does not exist")
+    if args.cpu and not args.gpu:
+        raise UserError("--cpu", "runs the --gpu preset on the CPU; add --gpu")
+    if args.smoke and not (args.gpu or args.scaling):
+        raise UserError("--smoke", "shortens --gpu or --scaling; add one of them")
+    if args.gpu and args.scaling:
+        raise UserError("--gpu", "and --scaling are separate runs; give one of them")
     return bench.main(args)
 
 
@@ -266,6 +280,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="replace results and checkpoints of another config in --out / --checkpoint-dir")
         p.add_argument("--no-report", action="store_true", help="skip tables, figures and statistics")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--shard", choices=("auto", "runs", "population"), default="auto",
+                       help="split the runs over the devices, or each run's population (one big run); "
+                            "auto: population when a program has fewer runs than devices (same results)")
         _device_args(p)
         p.set_defaults(fn=_cmd_sweep)
     p = sub.add_parser("report", help="tables, figures and statistics of a results folder")
@@ -277,6 +294,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--generations", type=_at_least(1), default=2, help="timed generations per config and room")
     p.add_argument("--reference-robots", type=_at_least(1), default=2, help="robots timed in the NumPy reference")
     p.add_argument("--no-ablation", action="store_true", help="skip the sensing/control/motion breakdown")
+    p.add_argument("--no-sweep-ratio", action="store_true",
+                   help="skip timing gepjax.sweep itself against the bench's throughput")
+    p.add_argument("--scaling", action="store_true",
+                   help="robot-steps/s against the robot batch and the head, compile time against the head")
+    p.add_argument("--plot", default=None, metavar="PNG", help="with --scaling: the figure")
+    p.add_argument("--gpu", action="store_true",
+                   help="the GPU preset: Table IV throughput, batch curve to 1M robots, full table4 (one JSON)")
+    p.add_argument("--cpu", action="store_true", help="with --gpu: run the preset on the CPU")
+    p.add_argument("--smoke", action="store_true", help="with --gpu or --scaling: a seconds-long version")
     _device_args(p)
     p.set_defaults(fn=_cmd_bench)
     p = sub.add_parser("demo", help="evolve XOR with GEP-NN step units (a few seconds)")

@@ -12,6 +12,13 @@ of a machine, every device of every process under ``jax.distributed``).
 Groups with different shapes (moGEP beside GEP-NN, the mixed set) are
 separate compiled programs, run one after the other, transparently.
 
+One big run: a program with fewer runs than devices (``shard="auto"``, or
+``shard="population"``) splits the population instead: every device holds
+the whole batch, breeds the whole population (selection and variation,
+cheap beside the rollouts) and evaluates its share of the individuals; the
+fitness is gathered back before selection.  Both layouts compute the same
+values, bit for bit (tested), so the choice changes speed only.
+
 Seeding: run ``r`` of a variant with seed ``s`` starts from
 ``evolve.run_key(s, r)`` and from nothing else, so a run gives the same
 result alone, in any sweep, on any number of devices.
@@ -73,10 +80,14 @@ def make_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
     return Mesh(np.array(devs), (AXIS,))
 
 
-def _to_global(tree, mesh: Mesh):
+SHARD_MODES = ("auto", "runs", "population")
+
+
+def _to_global(tree, mesh: Mesh, spec=P(AXIS)):
     """Host numpy leaves with a leading batch axis -> arrays sharded over the
-    mesh.  Works with several processes: each supplies its own shards."""
-    sharding = NamedSharding(mesh, P(AXIS))
+    mesh (``spec``; ``P()``: replicated).  Works with several processes:
+    each supplies its own shards."""
+    sharding = NamedSharding(mesh, spec)
 
     def put(x):
         x = np.asarray(x)
@@ -106,6 +117,7 @@ class _Static:
     elitism: int
     chunk: int
     lengths: Any = DEFAULT_LENGTHS
+    shard: str = "runs"  # "runs": the batch axis over the devices; "population": each run's individuals
 
 
 @functools.lru_cache(maxsize=None)
@@ -113,19 +125,26 @@ def _programs(st: _Static, mesh: Mesh):
     """The jitted, sharded ``init`` and ``chunk`` functions of a group
     (cached: a second sweep with the same shapes compiles nothing)."""
     spec, task = st.spec, st.task
+    whole = NamedSharding(mesh, P())
+    pop_sharding = (NamedSharding(mesh, P(AXIS)), whole) if st.shard == "population" else None
 
     def init_one(key_data):
         return evolve._init(jax.random.wrap_key_data(key_data), spec, st.pop_size)
 
     def chunk_one(state, params, n_active):
         def body(s, i):
-            new, m = evolve._step(s, spec, task, params, st.elitism, st.lengths)
+            new, m = evolve._step(s, spec, task, params, st.elitism, st.lengths, pop_sharding)
             keep = i < n_active
             s = jax.tree.map(lambda a, b: jnp.where(keep, a, b), new, s)
             return s, (m.best, m.mean)
 
         return jax.lax.scan(body, state, jnp.arange(st.chunk))
 
+    if pop_sharding is not None:  # the whole batch on every device; the evaluation split (evolve._step)
+        init_fn = jax.jit(jax.vmap(init_one), out_shardings=whole)
+        chunk_fn = jax.jit(jax.vmap(chunk_one, in_axes=(0, 0, None)), in_shardings=(whole, whole, whole),
+                           out_shardings=whole, donate_argnums=(0,))
+        return init_fn, chunk_fn
     spec_b = P(AXIS)
     init_fn = jax.jit(
         jax.shard_map(jax.vmap(init_one), mesh=mesh, in_specs=spec_b, out_specs=spec_b, check_vma=False)
@@ -309,6 +328,7 @@ def sweep(
     report: bool = False,
     unroll: int = 1,
     overwrite: bool = False,
+    shard: str = "auto",
     **axes,
 ) -> SweepResult:
     """Run every variant x room x run of a config.
@@ -368,6 +388,11 @@ def sweep(
         unroll: the rollout's scan unroll (speed only).
         overwrite: replace results and checkpoints of another config in
             ``out`` / ``checkpoint_dir`` instead of refusing.
+        shard: how a program is split over the devices: ``"runs"`` (its
+            variants x rooms x runs), ``"population"`` (each run's
+            individuals: one big run; the population must be a multiple of
+            the device count) or ``"auto"`` (population when a program has
+            fewer runs than devices).  The results do not depend on it.
         **axes: list-valued overrides that become vmapped sweep axes, e.g.
             ``sweep(cfg, activation=["linear", "ramp", "logistic"])``.
 
@@ -377,7 +402,7 @@ def sweep(
 
     Raises:
         ConfigError: a bad value, or a checkpoint that cannot be resumed.
-        UserError: a bad ``out``, ``checkpoint_dir`` or ``devices``, a locked
+        UserError: a bad ``out``, ``checkpoint_dir``, ``devices`` or ``shard``, a locked
             folder, or results of another config in ``out``.
     """
     cfg = resolve(config, overrides, **axes)
@@ -393,6 +418,11 @@ def sweep(
         raise ConfigError("checkpoint_every", "checkpoints are written by single-process sweeps only; "
                           "set checkpoint_every = 0 for a multi-process run")
     mesh = _mesh_of(devices)
+    if shard not in SHARD_MODES:
+        raise UserError("shard", f"must be one of {', '.join(SHARD_MODES)}, not {shard!r}")
+    for idx in group_variants(variants):  # before anything compiles
+        _shard_mode(shard, len(idx) * len(build.instances(c_first)) * c_first.runs, variants[idx[0]].config.population,
+                    mesh.devices.size)
     writer = jax.process_index() == 0
     with contextlib.ExitStack() as locks:
         if out is not None and writer:
@@ -405,10 +435,23 @@ def sweep(
                                                      or out.resolve() in checkpoint_dir.resolve().parents)
             if not inside:
                 locks.enter_context(safeio.FolderLock(checkpoint_dir, "checkpoint_dir"))
-        return _sweep(cfg, variants, mesh, out if writer else None, checkpoint_dir, progress, report, unroll, overwrite)
+        return _sweep(cfg, variants, mesh, out if writer else None, checkpoint_dir, progress, report, unroll, overwrite,
+                      shard)
 
 
-def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, overwrite) -> SweepResult:
+def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int) -> str:
+    """The layout of one program (see :func:`sweep`'s ``shard``)."""
+    if n_dev == 1:
+        return "runs"
+    if shard == "auto":
+        return "population" if n_runs < n_dev and pop_size % n_dev == 0 else "runs"
+    if shard == "population" and pop_size % n_dev:
+        raise UserError("shard", f"'population' splits each run's {pop_size} individuals over {n_dev} devices: "
+                        f"set population to a multiple of {n_dev}, or use shard 'runs'")
+    return shard
+
+
+def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, overwrite, shard="auto") -> SweepResult:
     n_dev = mesh.devices.size
     t0 = time.perf_counter()
     c_first = variants[0].config
@@ -418,9 +461,13 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     # Host work first, for every program: parameters, fingerprints and the
     # checkpoint to resume (a refusal comes before anything compiles).
     plans = []
+    modes = []
     for gi, idx in enumerate(groups):
         gv = [variants[i] for i in idx]
-        g = _prepare_group(gv, n_dev)
+        mode = _shard_mode(shard, len(gv) * len(build.instances(gv[0].config)) * gv[0].config.runs,
+                           gv[0].config.population, n_dev)
+        modes.append(mode)
+        g = _prepare_group(gv, n_dev if mode == "runs" else 1)
         fp = ckpt.fingerprint([v.config for v in gv], [v.label for v in gv], g.n_real,
                               jax.tree.map(lambda x: np.asarray(x)[: g.n_real], g.params))
         store = restored = None
@@ -445,7 +492,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
         max_fit = g.max_fitness
         c0 = gv[0].config
         st = _Static(c0.spec(), build.build_task(c0, unroll, [v.config for v in gv]), c0.population, c0.elitism,
-                     c0.chunk, c0.lengths())
+                     c0.chunk, c0.lengths(), modes[gi])
         h_best, h_mean, states, start, cs = _run_group(st, mesh, g, c0, progress, store, fp, restored,
                                                        f"[{gi + 1}/{len(groups)}] {gv[0].label}", timing)
         resumed.append(start)
@@ -480,6 +527,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
         "resumed_from": resumed,
         "compile_s": [round(c, 3) for c in compile_s],
         "programs": len(groups),
+        "shard": modes,
         "devices": [str(d) for d in mesh.devices.flat],
         "device_kind": mesh.devices.flat[0].device_kind,
         "processes": jax.process_count(),
@@ -601,8 +649,9 @@ def _run_group(st: _Static, mesh: Mesh, g: _GroupRun, cfg: Config, progress: boo
                timing: _LongSweepWarning):
     init_fn, chunk_fn = _programs(st, mesh)
     B, G, C = len(g.key_data), cfg.generations, st.chunk
-    params = _to_global(g.params, mesh)
-    keys = _to_global(g.key_data, mesh)
+    layout = P(AXIS) if st.shard == "runs" else P()
+    params = _to_global(g.params, mesh, layout)
+    keys = _to_global(g.key_data, mesh, layout)
     if restored is not None:
         states, h_best, h_mean = _restore(restored, g, G, _key_data(init_fn(keys)))
         done = restored.step

@@ -90,3 +90,12 @@ def test_loop_terminal_root_outputs_its_terminal(name):
                                             jnp.asarray(X)))
     want = X[:, np.arange(20) % spec.n_terminals].T[..., None]
     np.testing.assert_allclose(got, np.broadcast_to(want, got.shape), rtol=1e-6)
+
+
+def test_a_very_long_head_warns_before_compiling():
+    from gepjax.genome import GenomeSpec, function_set
+
+    spec = GenomeSpec(head=ev.WARN_HEAD + 1, n_genes=1, functions=function_set("iflte"), terminals=("a", "b"))
+    pop = jax.eval_shape(lambda: _random_genomes(np.random.default_rng(0), spec, 2))
+    with pytest.warns(UserWarning, match=f"head {ev.WARN_HEAD + 1}"):
+        jax.eval_shape(lambda p: ev.decode_population(spec, p, fn.eval_params()), pop)

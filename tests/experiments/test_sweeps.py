@@ -90,6 +90,31 @@ def test_one_and_two_devices_give_identical_results(small_ramp):
     assert one.best_karva == two.best_karva
 
 
+def test_population_sharded_run_equals_one_device(small_ramp):
+    # One run, one room: "auto" splits its individuals over the two devices.
+    cfg = small_ramp.replace(runs=1, rooms=("env2",), population=16)
+    two = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2])
+    assert two.meta["shard"] == ["population"]
+    one = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:1], shard="runs")
+    np.testing.assert_array_equal(one.best_fitness, two.best_fitness)
+    np.testing.assert_array_equal(one.mean_fitness, two.mean_fitness)
+    assert one.best_karva == two.best_karva
+    # The same layout for a batch of runs (each run's individuals split).
+    many = small_ramp.replace(population=16)
+    pop = sweeps.sweep(many, progress=False, devices=jax.devices()[:2], shard="population")
+    runs = sweeps.sweep(many, progress=False, devices=jax.devices()[:2], shard="runs")
+    assert pop.meta["shard"] == ["population"] and runs.meta["shard"] == ["runs"]
+    np.testing.assert_array_equal(pop.best_fitness, runs.best_fitness)
+    np.testing.assert_array_equal(pop.mean_fitness, runs.mean_fitness)
+
+
+def test_population_shard_needs_a_multiple_of_the_devices(small_ramp):
+    with pytest.raises(sweeps.UserError, match="population to a multiple of 2"):
+        sweeps.sweep(small_ramp.replace(population=9), progress=False, devices=jax.devices()[:2], shard="population")
+    with pytest.raises(sweeps.UserError, match="shard.*must be one of"):
+        sweeps.sweep(small_ramp, progress=False, shard="individuals")
+
+
 def test_checkpoint_resume_is_bit_exact(small_ramp, tmp_path):
     cfg = small_ramp.replace(generations=5, chunk=1, checkpoint_every=1)
     full = sweeps.sweep(cfg, progress=False, checkpoint_dir=tmp_path / "ck")
