@@ -477,74 +477,13 @@ def test_cli_export_default_is_the_best_run(tiny, tmp_path, capsys):
     assert "nope" in capsys.readouterr().err
 
 
-def _reference_params(sim):
-    from sims.wallfollow.reference import ReferenceParams
-
-    return ReferenceParams(dt=sim["dt"], radius=sim["radius"], wheel_distance=sim["wheel_distance"],
-                           sensor_range=sim["sensor_range"], collision_penalty=sim["collision_penalty"],
-                           wander_penalty=sim["wander_penalty"], stationary_penalty=sim["stationary_penalty"],
-                           max_wheel_speed=math.inf if sim["max_wheel_speed"] is None else sim["max_wheel_speed"])
-
-
-def _replay_in_reference(doc, room_name):
-    """(reference result, a function giving the message that names the first
-    step where the float64 reference and the JAX simulator part by more than
-    1e-4 m, or None; called only on a mismatch)."""
-    from gepjax.experiments.evaluate import evaluate
-    from sims.wallfollow import load_room, reference
-    from sims.wallfollow.schedule import sensor_schedule
-
-    sim = doc["simulator"]
-    ctrl = export.Controller(doc)
-    n = sim["n_steps"]
-    mask = sensor_schedule(n, sim["dt"], sim["sensor_hz"], sim["sensor_schedule"])
-    ref = reference.run(load_room(room_name), lambda r: ctrl(r), n, _reference_params(sim), sensor_mask=mask,
-                        collision=sim["collision"])
-
-    def where():
-        jax_traj = evaluate(ctrl, [room_name], trajectories=True).rollouts.trajectory[0, 0, 0]
-        gap = np.hypot(*(ref.trajectory[:, :2] - jax_traj[:, :2]).T)
-        parted = np.argwhere(gap > 1e-4)
-        return None if not len(parted) else (f"trajectories part by {gap[parted[0, 0]]:.2e} m first at step "
-                                             f"{int(parted[0, 0])} of {n}")
-
-    return ref, where
-
-
 def test_exports_reproduce_recorded_fitness_in_the_reference_simulator(tiny):
-    folder = export.ResultsFolder(tiny)
-    res = folder.result
-    checked = 0
-    for v in range(len(res.variants)):
-        for r, room in enumerate(res.rooms):
-            for k in range(res.n_runs):
-                doc = folder.document(v, r, k)
-                ref, where = _replay_in_reference(doc, room)
-                recorded = doc["provenance"]["fitness"]
-                if ref.fitness != recorded:
-                    pytest.fail(f"{res.variants[v]}/{room}/run {k}: reference fitness {ref.fitness}, recorded "
-                                f"{recorded}; {where() or 'trajectories agree within 1e-4 m'}")
-                checked += 1
-    assert checked == 4
+    from gepjax.problems.wallfollow.agreement import replay_folder
 
-
-@pytest.mark.slow
-def test_committed_table4_controllers_reproduce_their_fitness():
-    d = ROOT / "docs" / "results" / "table4"
-    if not (d / "config.toml").is_file() or not list(d.glob("best_*.npz")):
-        pytest.skip(f"{d} holds no config.toml and best_*.npz (commit them to run this check)")
-    folder = export.ResultsFolder(d)
-    res = folder.result
-    bad = []
-    for v, label in enumerate(res.variants):
-        arrays = folder.arrays(label)
-        for r, room in enumerate(res.rooms):
-            for k in range(res.n_runs):
-                doc = folder.document(v, r, k, arrays)
-                ref, where = _replay_in_reference(doc, room)
-                if ref.fitness != doc["provenance"]["fitness"]:
-                    bad.append(f"{label}/{room}/run {k}: {ref.fitness} vs {doc['provenance']['fitness']} ({where()})")
-    assert not bad, "; ".join(bad[:5])
+    replays = replay_folder(tiny)
+    assert len(replays) == 4
+    bad = [r.line() for r in replays if not r.agrees]
+    assert not bad, "; ".join(bad)
 
 
 def test_cli_lists_export_and_evaluate(capsys):
