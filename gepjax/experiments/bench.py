@@ -43,6 +43,7 @@ from gepjax.genome import Population, random_population
 from gepjax.program import decode
 
 CONFIGS = ("gepnn-ramp", "mogep")
+TIMED_CHUNKS = 3
 ROOMS = ("env1", "env2")
 
 
@@ -122,30 +123,31 @@ def rollout_speed(cfg, n_robots: int, mesh=None, repeat: int = 2) -> dict:
             "robot_steps_per_s": round(n * steps / run_s), "memory": memory(compiled)}
 
 
-def time_to_first_generation(name: str, overrides=(), generations: int = 4, chunk: int = 2) -> dict:
-    """``gepjax.sweep`` of config ``name`` called twice in this process: the
-    first call compiles, so first minus second is the time before the first
-    generation.  Returns both times and the robot-steps per second of the
-    second call."""
+def time_to_first_generation(name: str, overrides=(), generations: int = 4, chunk: int = 2, calls: int = 2) -> dict:
+    """``gepjax.sweep`` of config ``name`` called ``calls`` times in this
+    process: the first call compiles, so first minus the fastest later call
+    is the time before the first generation.  Returns the first and the
+    fastest later time and the robot-steps per second of the latter."""
     import gepjax
 
     sets = list(overrides) + [f"generations={generations}", f"chunk={chunk}"]
     times, cfg = [], sweeps.resolve(_config_path(name), sets)
-    for _ in range(2):
+    for _ in range(max(calls, 2)):
         t = time.perf_counter()
         gepjax.sweep(cfg, progress=False)
         times.append(time.perf_counter() - t)
     V = len(cfg.expand())
     steps = V * len(cfg.rooms) * cfg.runs * cfg.population * generations * cfg.problem.work(cfg)
-    return {"first_s": round(times[0], 2), "second_s": round(times[1], 3),
-            "before_first_generation_s": round(times[0] - times[1], 2), "robot_steps_per_s": round(steps / times[1])}
+    later = min(times[1:])
+    return {"first_s": round(times[0], 2), "second_s": round(later, 3),
+            "before_first_generation_s": round(times[0] - later, 2), "robot_steps_per_s": round(steps / later)}
 
 
 def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
     """Robot-steps per second of ``gepjax.sweep`` after compile: population
     100, 20 runs, one room, ``generations`` generations (second call)."""
     r = time_to_first_generation(name, [f"rooms=['{room}']", "runs=20", "population=100"], generations,
-                                 chunk=min(10, generations))
+                                 chunk=min(10, generations), calls=3)
     return r["robot_steps_per_s"]
 
 
@@ -171,10 +173,12 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
     jax.block_until_ready(states)
     chunk_c, compile_chunk = sweeps._compiled_chunk(st, mesh, chunk_fn, states, params)
     chunk_memory = memory(chunk_c)
-    t = time.perf_counter()
-    states, (b, m) = chunk_c(states, params, n)
-    jax.block_until_ready(b)
-    gen_s = (time.perf_counter() - t) / generations
+    gen_s = float("inf")
+    for _ in range(TIMED_CHUNKS):  # best of several chunks: a shared machine's noise only slows a chunk down
+        t = time.perf_counter()
+        states, (b, m) = chunk_c(states, params, n)
+        jax.block_until_ready(b)
+        gen_s = min(gen_s, (time.perf_counter() - t) / generations)
     robots = c0.population * c0.runs
     steps = robots * c0.problem.work(c0)
     out = {

@@ -282,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument("--shard", choices=("auto", "runs", "population"), default="auto",
                        help="split the runs over the devices, or each run's population (one big run); "
-                            "auto: population when a program has fewer runs than devices (same results)")
+                            "auto: population when a program has fewer runs than GPUs (same results)")
         _device_args(p)
         p.set_defaults(fn=_cmd_sweep)
     p = sub.add_parser("report", help="tables, figures and statistics of a results folder")
@@ -291,7 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(fn=_cmd_report)
     p = sub.add_parser("bench", help="speed of the paper's configs on this machine")
     p.add_argument("--json", default=None, metavar="PATH", help="write the numbers as JSON")
-    p.add_argument("--generations", type=_at_least(1), default=2, help="timed generations per config and room")
+    p.add_argument("--generations", type=_at_least(1), default=2, help="generations per timed chunk (the best of 3 chunks per config and room)")
     p.add_argument("--reference-robots", type=_at_least(1), default=2, help="robots timed in the NumPy reference")
     p.add_argument("--no-ablation", action="store_true", help="skip the sensing/control/motion breakdown")
     p.add_argument("--no-sweep-ratio", action="store_true",

@@ -12,8 +12,8 @@ of a machine, every device of every process under ``jax.distributed``).
 Groups with different shapes (moGEP beside GEP-NN, the mixed set) are
 separate compiled programs, run one after the other, transparently.
 
-One big run: a program with fewer runs than devices (``shard="auto"``, or
-``shard="population"``) splits the population instead: every device holds
+One big run: a program with fewer runs than accelerators (``shard="auto"``;
+``shard="population"`` on any devices) splits the population instead: every device holds
 the whole batch, breeds the whole population (selection and variation,
 cheap beside the rollouts) and evaluates its share of the individuals; the
 fitness is gathered back before selection.  Both layouts compute the same
@@ -392,7 +392,8 @@ def sweep(
             variants x rooms x runs), ``"population"`` (each run's
             individuals: one big run; the population must be a multiple of
             the device count) or ``"auto"`` (population when a program has
-            fewer runs than devices).  The results do not depend on it.
+            fewer runs than devices and they are accelerators, not CPU host
+            devices).  The results do not depend on it.
         **axes: list-valued overrides that become vmapped sweep axes, e.g.
             ``sweep(cfg, activation=["linear", "ramp", "logistic"])``.
 
@@ -439,12 +440,18 @@ def sweep(
                       shard)
 
 
-def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int) -> str:
-    """The layout of one program (see :func:`sweep`'s ``shard``)."""
+def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int, platform: str | None = None) -> str:
+    """The layout of one program (see :func:`sweep`'s ``shard``).  ``auto``
+    splits the population only on accelerators: XLA:CPU host devices share
+    the machine's cores, and one of them already spreads a big population's
+    loops over all of them (measured in the README: one device beat two with
+    the population split, 4.0 s against 5.3 s a generation pair at 20 000
+    individuals on 2 cores)."""
     if n_dev == 1:
         return "runs"
     if shard == "auto":
-        return "population" if n_runs < n_dev and pop_size % n_dev == 0 else "runs"
+        platform = platform or jax.default_backend()
+        return "population" if platform != "cpu" and n_runs < n_dev and pop_size % n_dev == 0 else "runs"
     if shard == "population" and pop_size % n_dev:
         raise UserError("shard", f"'population' splits each run's {pop_size} individuals over {n_dev} devices: "
                         f"set population to a multiple of {n_dev}, or use shard 'runs'")

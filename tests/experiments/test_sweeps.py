@@ -91,9 +91,9 @@ def test_one_and_two_devices_give_identical_results(small_ramp):
 
 
 def test_population_sharded_run_equals_one_device(small_ramp):
-    # One run, one room: "auto" splits its individuals over the two devices.
+    # One run, one room, its individuals split over the two devices.
     cfg = small_ramp.replace(runs=1, rooms=("env2",), population=16)
-    two = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2])
+    two = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2], shard="population")
     assert two.meta["shard"] == ["population"]
     one = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:1], shard="runs")
     np.testing.assert_array_equal(one.best_fitness, two.best_fitness)
@@ -106,6 +106,14 @@ def test_population_sharded_run_equals_one_device(small_ramp):
     assert pop.meta["shard"] == ["population"] and runs.meta["shard"] == ["runs"]
     np.testing.assert_array_equal(pop.best_fitness, runs.best_fitness)
     np.testing.assert_array_equal(pop.mean_fitness, runs.mean_fitness)
+
+
+def test_auto_splits_the_population_only_on_accelerators():
+    assert sweeps._shard_mode("auto", 1, 100, 2, "gpu") == "population"
+    assert sweeps._shard_mode("auto", 1, 100, 2, "cpu") == "runs"  # host devices share the cores
+    assert sweeps._shard_mode("auto", 4, 100, 2, "gpu") == "runs"  # enough runs for every device
+    assert sweeps._shard_mode("auto", 1, 101, 2, "gpu") == "runs"  # not a multiple of the devices
+    assert sweeps._shard_mode("population", 1, 100, 1) == "runs"  # one device: nothing to split
 
 
 def test_population_shard_needs_a_multiple_of_the_devices(small_ramp):
