@@ -187,22 +187,27 @@ def _prepare_group(variants: list[Variant], n_devices: int) -> _GroupRun:
     R, K = len(names), c0.runs
     params, keys, level = [], [], []
     task = build.build_task(c0, group=[v.config for v in variants])
+    run_keys = {}  # seed -> (K, 2) key data of runs 0 .. K-1, one vmapped call (bit for bit run_key)
     for v in variants:
         c = v.config
         insts = build.instances(c)  # per variant: penalties are sweepable
         max_fit = np.array([i.max_fitness for i in insts], np.float64)
+        if c.seed not in run_keys:
+            run_keys[c.seed] = np.asarray(jax.random.key_data(evolve.run_keys(c.seed, K)))
         for r in range(R):
-            p = build.evolve_params(c, insts[r].params)
-            for k in range(K):
-                params.append(p)
-                keys.append(np.asarray(jax.random.key_data(evolve.run_key(c.seed, k))))
-                level.append(success_level(task, max_fit[r]))
-    n_real = len(params)
+            params.append(build.evolve_params(c, insts[r].params))
+            keys.append(run_keys[c.seed])
+            level.append(np.full(K, success_level(task, max_fit[r])))
+    # One parameter set per (variant, room), repeated over its runs.
+    stacked = jax.tree.map(lambda x: np.repeat(x, K, axis=0), _stack(params))
+    keys, level = np.concatenate(keys), np.concatenate(level)
+    n_real = len(keys)
     pad = (-n_real) % n_devices
-    params += [params[-1]] * pad
-    keys += [keys[-1]] * pad
-    level += [level[-1]] * pad
-    return _GroupRun(variants, names, K, n_real, _stack(params), np.stack(keys), max_fit, np.array(level))
+    if pad:
+        stacked = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], pad, axis=0)]), stacked)
+        keys = np.concatenate([keys, np.repeat(keys[-1:], pad, axis=0)])
+        level = np.concatenate([level, np.repeat(level[-1:], pad)])
+    return _GroupRun(variants, names, K, n_real, stacked, keys, max_fit, level)
 
 
 # --------------------------------------------------------------------------
@@ -515,11 +520,15 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
             spec = c.spec()
             ep = build.eval_params_of(c)
             best_arrays[variants[vi].label] = {"genes": bg[j], "weights": bw[j]}
+            text: dict[bytes, tuple[str, str]] = {}  # runs that found the same chromosome share its text
             for r in range(R):
                 for k in range(K):
-                    ind = Population(bg[j, r, k], bw[j, r, k])
-                    karvas[vi][r][k] = " | ".join(karva.to_karva(spec, ind))
-                    exprs[vi][r][k] = " | ".join(karva.to_expression(spec, ind, ep))
+                    g_, w_ = bg[j, r, k], bw[j, r, k]
+                    key = g_.tobytes() + w_.tobytes()
+                    if key not in text:
+                        ind = Population(g_, w_)
+                        text[key] = (" | ".join(karva.to_karva(spec, ind)), " | ".join(karva.to_expression(spec, ind, ep)))
+                    karvas[vi][r][k], exprs[vi][r][k] = text[key]
     wall = time.perf_counter() - t0
     task0 = build.build_task(c_first)
     level = np.array([[success_level(task0, m) for m in max_fit] for v in variants])  # (V, R)
