@@ -1,6 +1,6 @@
 """Decoding (Karva, breadth-first) and evaluation of fixed-shape GEP and GEP-NN
 chromosomes: paper section II (translation, open reading frames), section III
-(equation 2, weights and thresholds from Dw/Dt) and DESIGN.md sections 2-3.
+(equation 2, weights and thresholds from Dw/Dt) and docs/design.md.
 
 Abbreviations: ``h`` head length, ``n`` largest arity, ``E = h + t`` the
 K-expression length (head + tail), ``T`` number of terminals, ``G`` genes,
@@ -12,7 +12,7 @@ Two stages, because they run at very different rates:
 ``decode`` (once per individual per generation) turns one integer chromosome
 into a :class:`Program`; everything that depends only on the genome is
 precomputed there.  The first child of ORF node ``i`` is at ``1 + sum(arity[j]
-for j < i)`` (a prefix sum, DESIGN.md section 2), levels are the fixed points
+for j < i)`` (a prefix sum, docs/design.md), levels are the fixed points
 of the same prefix sum, and Dw/Dt are consumed by ranks computed from pairwise
 comparisons, so no Python object is built per tree and a whole population
 decodes in one vmapped call.
@@ -350,7 +350,7 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
                    gain=jnp.ones((h,), jnp.float32), offset=jnp.zeros((h,), jnp.float32))
         return out
 
-    # Weights and thresholds (DESIGN.md section 2).  before[j, i]: neuron j
+    # Weights and thresholds (docs/design.md).  before[j, i]: neuron j
     # takes its Dw entries (and its Dt entry) before neuron i does.
     d = depth[:h]
     if spec.weight_order == "deepest_first":
@@ -449,7 +449,7 @@ def decode(spec: GenomeSpec, individual: Population, params: fn.EvalParams) -> P
     ``individual.weights`` (G, A) f32 into a :class:`Program` (fixed shapes;
     jit- and vmap-able; ``spec`` static).
 
-    Weights (DESIGN.md section 2): the ORF's neurons consume Dw in Ferreira's
+    Weights (docs/design.md): the ORF's neurons consume Dw in Ferreira's
     deepest-level-first order (depth descending, then position), each taking
     ``arity`` consecutive Dw entries for its children left to right;
     thresholds come from Dt in the same order, or are all

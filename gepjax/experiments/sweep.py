@@ -520,15 +520,12 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
             spec = c.spec()
             ep = build.eval_params_of(c)
             best_arrays[variants[vi].label] = {"genes": bg[j], "weights": bw[j]}
-            text: dict[bytes, tuple[str, str]] = {}  # runs that found the same chromosome share its text
+            flat_g, flat_w = bg[j].reshape(R * K, *bg.shape[3:]), bw[j].reshape(R * K, *bw.shape[3:])
+            texts = karva.to_expressions(spec, flat_g, flat_w, ep)  # one decode for every run
             for r in range(R):
                 for k in range(K):
-                    g_, w_ = bg[j, r, k], bw[j, r, k]
-                    key = g_.tobytes() + w_.tobytes()
-                    if key not in text:
-                        ind = Population(g_, w_)
-                        text[key] = (" | ".join(karva.to_karva(spec, ind)), " | ".join(karva.to_expression(spec, ind, ep)))
-                    karvas[vi][r][k], exprs[vi][r][k] = text[key]
+                    karvas[vi][r][k] = " | ".join(karva.to_karva(spec, Population(bg[j, r, k], bw[j, r, k])))
+                    exprs[vi][r][k] = " | ".join(texts[r * K + k])
     wall = time.perf_counter() - t0
     task0 = build.build_task(c_first)
     level = np.array([[success_level(task0, m) for m in max_fit] for v in variants])  # (V, R)
