@@ -60,18 +60,18 @@ _LENGTHS = operators.DEFAULT_LENGTHS
 
 _MISSING = object()
 
-# The largest head a config accepts.  The engine's compile time grows with
-# the head (XOR, one gene, on a 2-core CPU: head 4 about 14 s, 32 about 90 s,
-# 64 about 130 s; the robot task more), so a mistyped head (200) would look
-# like a hung command instead of an error.
+# The largest head a config accepts.  The evaluation's cost per robot-step
+# grows about as the head squared (GEP-NN on a 2-core CPU: 0.05 us at head 4,
+# 1.3 us at 32) and the decoder's tables with it, so a mistyped head (200)
+# would look like a hung command instead of an error.
 MAX_HEAD = 64
 
 
 def _head(key, v):
     v = _int(1)(key, v)
     if v > MAX_HEAD:
-        raise ConfigError(key, f"must be <= {MAX_HEAD}, got {v} (the compile time grows with the head: "
-                          f"minutes at {MAX_HEAD})")
+        raise ConfigError(key, f"must be <= {MAX_HEAD}, got {v} (an evaluation's cost grows about as the "
+                          "head squared)")
     return v
 
 
