@@ -13,8 +13,9 @@ wandering cells, and writes a trajectory PNG and an animated GIF per room.
 ``gepjax evaluate RESULTS_DIR --all --room ...`` evaluates every run's best
 controller of a sweep on the rooms, in one jitted call per genome layout,
 and writes ``generalisation.csv`` (columns :data:`CSV_COLUMNS`) and
-``generalisation.png``, a heat map of the mean normalised fitness (fitness
-over the test room's maximum, Table I) per variant and training room
+``generalisation.png``, a heat map of the share of rollouts that reach the
+test room's maximum (Table I), with the mean share of its wall-adjacent cells
+covered, per variant and training room
 against test room.
 
 :func:`evaluate` is the library entry point and the only evaluation path;
@@ -148,10 +149,18 @@ class Evaluation:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()})
         return buf.getvalue()
 
-    def summary(self) -> tuple[list[tuple[str, str]], list[str], np.ndarray]:
+    def summary(self, measure: str = "normalised") -> tuple[list[tuple[str, str]], list[str], np.ndarray]:
         """``(rows, test_rooms, mean)``: rows are (variant, train rooms),
-        ``mean`` ``(rows, test rooms)`` the mean normalised fitness over
-        runs and starts."""
+        ``mean`` ``(rows, test rooms)`` the mean over runs and starts of
+        ``measure``: ``"normalised"`` fitness / the room's maximum,
+        ``"reached"`` 1 where the fitness reaches the maximum (within
+        ``gepjax.task.SUCCESS_TOL``), ``"covered"`` the share of the room's
+        wall-adjacent cells visited."""
+        from gepjax.task import SUCCESS_TOL
+
+        value = {"normalised": lambda r: r["normalised_fitness"],
+                 "reached": lambda r: float(r["fitness"] >= r["max_fitness"] - SUCCESS_TOL),
+                 "covered": lambda r: r["covered"] / r["wall_adjacent"] if r["wall_adjacent"] else float("nan")}[measure]
         rows, cols = [], []
         for rec in self.records:
             key = (rec["variant"], rec["train_rooms"])
@@ -163,7 +172,7 @@ class Evaluation:
         n = np.zeros_like(acc)
         for rec in self.records:
             i, j = rows.index((rec["variant"], rec["train_rooms"])), cols.index(rec["test_room"])
-            acc[i, j] += rec["normalised_fitness"]
+            acc[i, j] += value(rec)
             n[i, j] += 1
         return rows, cols, acc / np.maximum(n, 1)
 
@@ -171,11 +180,16 @@ class Evaluation:
         """The mean normalised fitness per (variant, train rooms) and test
         room, as Markdown."""
         rows, cols, mean = self.summary()
-        head = "| variant | trained in | " + " | ".join(cols) + " |"
-        rule = "|---|---|" + "---:|" * len(cols)
-        body = [f"| {v} | {t} | " + " | ".join(f"{mean[i, j]:.3f}" for j in range(len(cols))) + " |"
+        _, _, reached = self.summary("reached")
+        _, _, covered = self.summary("covered")
+        head = "| variant | trained in | " + " | ".join(f"{c}: reached | {c}: covered | {c}: fitness / max" for c in cols) + " |"
+        rule = "|---|---|" + "---:|---:|---:|" * len(cols)
+        body = [f"| {v} | {t} | " + " | ".join(f"{reached[i, j]:.2f} | {covered[i, j]:.2f} | {mean[i, j]:.3f}"
+                                               for j in range(len(cols))) + " |"
                 for i, (v, t) in enumerate(rows)]
-        return "\n".join([head, rule, *body]) + "\n\nmean normalised fitness (fitness / the test room's maximum) over runs and starts\n"
+        return ("\n".join([head, rule, *body]) + "\n\nMeans over runs and starts: reached = share of rollouts reaching "
+                "the test room's maximum; covered = share of its wall-adjacent cells visited; fitness / max = "
+                "equation 8 over the room's maximum (penalties make it negative)\n")
 
     # --- files ------------------------------------------------------------------
     def write_csv(self, path) -> pathlib.Path:
@@ -185,27 +199,29 @@ class Evaluation:
         return p
 
     def heatmap(self, path) -> pathlib.Path:
-        """A heat map PNG of :meth:`summary` (colours clipped to ``[0, 1]``:
-        1 = every wall-adjacent cell, no penalty)."""
+        """A heat map PNG: the share of rollouts that reach the test room's
+        maximum (colour), with the mean share of wall-adjacent cells covered
+        (text)."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        rows, cols, mean = self.summary()
-        fig = Figure(figsize=(1.6 + 1.1 * len(cols), 1.2 + 0.45 * len(rows)), layout="constrained")
+        rows, cols, reached = self.summary("reached")
+        _, _, covered = self.summary("covered")
+        fig = Figure(figsize=(3.2 + 1.1 * len(cols), 1.4 + 0.45 * len(rows)), layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.add_subplot()
-        im = ax.imshow(np.clip(mean, 0.0, 1.0), vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
+        im = ax.imshow(reached, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
         for i in range(len(rows)):
             for j in range(len(cols)):
-                v = mean[i, j]
-                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=8,
-                        color="black" if np.clip(v, 0, 1) > 0.6 else "white")
+                ax.text(j, i, f"{reached[i, j]:.2f}\n(cov {covered[i, j]:.2f})", ha="center", va="center",
+                        fontsize=7, color="black" if reached[i, j] > 0.6 else "white")
         ax.set_xticks(range(len(cols)), [pathlib.PurePath(c).name for c in cols], rotation=30, ha="right", fontsize=8)
         ax.set_yticks(range(len(rows)), [f"{v} ({t})" for v, t in rows], fontsize=8)
         ax.set_xlabel("test room")
         ax.set_ylabel("variant (trained in)")
-        ax.set_title("mean normalised fitness (fitness / room maximum)", fontsize=9)
-        fig.colorbar(im, ax=ax, shrink=0.9)
+        ax.set_title("share of rollouts reaching the room's maximum\n(mean share of wall-adjacent cells covered)",
+                     fontsize=8)
+        fig.colorbar(im, ax=ax, shrink=0.9, label="reached the maximum")
         p = pathlib.Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(p, dpi=110)

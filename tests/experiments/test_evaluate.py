@@ -170,7 +170,7 @@ def test_cli_evaluate_all_writes_generalisation_csv_and_heatmap(tiny, small_map,
     assert {r["wall_adjacent"] for r in rows if r["test_room"] == "env1"} == {"72"}
     with Image.open(out / "generalisation.png") as im:
         assert im.size[0] > 200
-    assert "mean normalised fitness" in capsys.readouterr().out
+    assert "share of rollouts reaching the test room's maximum" in capsys.readouterr().out
 
 
 def test_exported_json_and_results_folder_give_the_same_controller(tiny, small_map, tmp_path):
