@@ -97,6 +97,11 @@ FIELDS = (
 )
 
 
+# Steps per evaluation a config accepts: a mistyped seconds or dt (1e9 steps)
+# would otherwise look like a hung command.  100x the paper's 1000.
+MAX_STEPS = 100_000
+
+
 class WallFollow(Problem):
     """Wall following in a room of 1 m cells (section IV; equation 8)."""
 
@@ -118,6 +123,9 @@ class WallFollow(Problem):
         steps = cfg.seconds / cfg.dt
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise UserError("seconds", f"must be a whole number of steps of dt = {cfg.dt}, got {cfg.seconds}")
+        if steps > MAX_STEPS:
+            raise UserError("seconds", f"{cfg.seconds} s at dt = {cfg.dt} is {round(steps)} steps per evaluation; at "
+                            f"most {MAX_STEPS} (the paper: 1000)")
 
     # Config keys of earlier versions, with what replaced them.
     renamed_fields = {"sensor_period": "replaced by sensor_hz (refreshes per second, or 'every_step') and "
