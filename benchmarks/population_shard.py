@@ -5,8 +5,15 @@ runs ``gepjax.sweep`` on ``configs/gepnn-ramp.toml`` with one run in env2
 (one program, one run: fewer runs than devices) twice per layout in one
 process: on one device, and with the population split over every host
 device (``shard="population"``).  It prints each layout's second call (the
-first compiles), the speed-up, and whether the two results are identical
-(best and mean fitness per generation, best chromosome).
+first compiles) with the process's CPU time in it (CPU seconds over wall
+seconds: how many cores the layout kept busy), the speed-up, and whether
+the two results are identical (best and mean fitness per generation, best
+chromosome).
+
+glibc returns freed heap to the kernel, which zeroes the pages again on the
+next allocation; to time without that, run it with the heap kept::
+
+    MALLOC_TRIM_THRESHOLD_=-1 MALLOC_MMAP_THRESHOLD_=4294967296 python -m benchmarks.population_shard
 """
 
 from __future__ import annotations
@@ -39,16 +46,19 @@ def main(argv=None):
                                  (f"{len(jax.devices())} devices", jax.devices(), "population")):
         times = []
         for _ in range(2):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             res = gepjax.sweep(cfg, progress=False, devices=devices, shard=shard)
             times.append(time.perf_counter() - t)
+            cpu = time.process_time() - c
         out[name] = (times, res)
         print(f"{name:10s} ({res.meta['shard'][0]:10s}): first call {times[0]:6.1f} s, second {times[1]:6.2f} s = "
-              f"{steps / times[1] / 1e6:6.2f} M robot-steps/s", flush=True)
+              f"{steps / times[1] / 1e6:6.2f} M robot-steps/s, {cpu:6.2f} s CPU = {cpu / times[1]:.2f} cores busy",
+              flush=True)
     (t1, r1), (t2, r2) = out.values()
     same = (np.array_equal(r1.best_fitness, r2.best_fitness) and np.array_equal(r1.mean_fitness, r2.mean_fitness)
             and r1.best_karva == r2.best_karva)
-    print(f"speed-up {t1[1] / t2[1]:.2f}x; results identical: {same}")
+    trim = "kept" if os.environ.get("MALLOC_TRIM_THRESHOLD_") == "-1" else "trimmed (glibc default)"
+    print(f"speed-up {t1[1] / t2[1]:.2f}x; results identical: {same}; {os.cpu_count()} cores; heap {trim}")
     return 0 if same else 1
 
 

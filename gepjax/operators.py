@@ -43,6 +43,7 @@ from typing import Callable, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from gepjax._select import lookup, take
 from gepjax.genome import GenomeSpec, Population, SpecError
 
 
@@ -159,21 +160,13 @@ def zero_rates() -> OperatorRates:
 # --------------------------------------------------------------------------
 
 
-# Gathers of a traced index from axes up to this long are written as one-hot
-# selects: under ``vmap`` XLA:CPU turns ``x[idx]`` into a batched gather,
-# a scalar loop over index vectors, while the selects vectorise (measured
-# on the XOR sweep; benchmarks/xor_throughput.py).
+# Reads at a traced index from axes up to this long are one-hot selects
+# (gepjax._select); longer ones (a long Dw) are gathers.
 _ONE_HOT_MAX = 64
 
 
 def _take(x: jax.Array, idx) -> jax.Array:
-    """``x[idx]`` for a 1-D integer ``x`` and an integer ``idx`` (any
-    shape, values already inside ``[0, len(x))``)."""
-    D = x.shape[0]
-    if D > _ONE_HOT_MAX:
-        return x[idx]
-    hit = jnp.asarray(idx)[..., None] == jnp.arange(D)
-    return jnp.sum(jnp.where(hit, x, jnp.zeros_like(x)), axis=-1).astype(x.dtype)
+    return take(x, idx, _ONE_HOT_MAX)
 
 
 def _row(x: jax.Array, i) -> jax.Array:
@@ -440,11 +433,7 @@ def _int(u, low, high) -> jax.Array:
 
 def _pick(u, choices: tuple[int, ...]) -> jax.Array:
     """A uniform draw from a static tuple of ints (traced result)."""
-    i = _int(u, 0, len(choices))
-    out = jnp.asarray(choices[0], jnp.int32)
-    for j in range(1, len(choices)):
-        out = jnp.where(i == j, jnp.int32(choices[j]), out)
-    return out
+    return lookup(choices, _int(u, 0, len(choices)))
 
 
 def _keep_unless(flag, new: Population, old: Population) -> Population:

@@ -63,14 +63,23 @@ carry ``acc`` (G, h), started at ``A x - theta``; node ``i`` reads
 applies its activation and adds ``edge_w * v_i`` to ``acc[parent_i]``
 through a one-hot mask over ``h``; other sets carry every node's ``n``
 arguments, the terminals' filled in first, and a node writes its value into
-its parent's argument slot.  The work per evaluation is ``h`` node updates
-plus an ``O(h)`` vectorised mask per node.  Measured (``python -m
-benchmarks.bench_eval --both``, GEP-NN, 2000 programs, ns per head position
-at h = 4, 8, 16, 32): loop 15, 19, 30, 49; unroll 5, 7, 12, 18, and the
-unroll's compile 0.4, 1.5, 2.3, 12 s against the loop's 0.3-1 s.  So the
-loop trades run time (2.5-3x) for compile time: a long run with a long head
-may set ``LOOP_HEAD`` higher before anything is decoded.  The two
-evaluators agree to float32 rounding (the sums are taken in another order).
+its parent's argument slot.  The loop runs in blocks of positions, each
+carrying only the prefix its pushes can reach (:data:`LOOP_BLOCK`).  The
+work per evaluation is ``h`` node updates plus a vectorised mask over the
+carried prefix per node: ``O(h**2)`` element updates at 16 per vector
+instruction.  Why not ``O(h)``: reading a child or writing a parent at a
+per-program position needs either that mask or a batched gather, and the
+gather is the slower one at every head measured (a pull evaluator reading
+children by gather: 350, 1040, 2650 ns per evaluation at h = 8, 16, 32
+against 150-170, 480, 1800 for one push loop; the population as the minor
+axis changed nothing).  Measured (``python -m benchmarks.bench_eval``, 2000
+programs, 2-core CPU, ns per head position at h = 8, 16, 32, 64): GEP-NN 20,
+24, 36, 34; moGEP 40, 22, 40, 61 (the unrolled evaluator at h = 4: 5 and 3).
+Earlier, with ``--both``: unroll 5, 7, 12, 18 ns at h = 4, 8, 16, 32 and its
+compile 0.4, 1.5, 2.3, 12 s against the loop's 0.3-1 s.  So the loop trades
+run time for compile time: a long run with a long head may set
+``LOOP_HEAD`` higher before anything is decoded.  The two evaluators agree
+to float32 rounding (the sums are taken in another order).
 
 Non-finite values: inputs and node values saturate at
 ``functions.SATURATION`` (2**100), so unused zero weights never multiply an
@@ -89,6 +98,7 @@ import jax
 import jax.numpy as jnp
 
 from gepjax import activations as fn
+from gepjax._select import lookup, take
 from gepjax.genome import ACTIVATION_ID, GenomeSpec, Population, SpecError
 
 
@@ -251,32 +261,16 @@ def activation_candidates(spec: GenomeSpec) -> tuple[int, ...]:
     return tuple(sorted(fixed | {fn.LINEAR}))
 
 
-# Reads at a traced index from arrays up to this long are one-hot selects:
-# under ``vmap`` XLA:CPU turns ``x[idx]`` into a batched gather, a scalar
-# loop over index vectors, while selects vectorise (benchmarks/xor_throughput.py).
+# Reads at a traced index from arrays up to this long are one-hot selects
+# (gepjax._select); longer ones are gathers.
 _ONE_HOT_MAX = 128
 
 
 def _take(x: jax.Array, idx) -> jax.Array:
-    """``x[idx]`` for a 1-D ``x`` and an integer ``idx`` of any shape with
-    values inside ``[0, len(x))``: bit-exact (floats are selected as their
-    bit patterns)."""
-    x = jnp.asarray(x)
-    if x.shape[0] > _ONE_HOT_MAX:
-        return x[idx]
-    dtype = x.dtype
-    bits = jax.lax.bitcast_convert_type(x, jnp.int32) if dtype == jnp.float32 else x.astype(jnp.int32)
-    hit = jnp.asarray(idx)[..., None] == jnp.arange(x.shape[0])
-    out = jnp.sum(jnp.where(hit, bits, 0), axis=-1)
-    return jax.lax.bitcast_convert_type(out, jnp.float32) if dtype == jnp.float32 else out.astype(dtype)
+    return take(x, idx, _ONE_HOT_MAX)
 
 
-def _lookup(table, idx) -> jax.Array:
-    """``table[idx]`` for a short static Python tuple of ints (selects)."""
-    out = jnp.full(jnp.shape(idx), table[0], jnp.int32)
-    for j in range(1, len(table)):
-        out = jnp.where(idx == j, jnp.int32(table[j]), out)
-    return out
+_lookup = lookup
 
 
 def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
@@ -511,65 +505,87 @@ def _apply_ops(spec: GenomeSpec, kr: Kernel, x):
     return outs
 
 
+# The loop evaluator walks the head in blocks of this many positions (neuron
+# sets, other sets), last block first, each a ``lax.fori_loop``; a block's
+# pushes can only reach positions before its end (a parent precedes its
+# child), so each block carries only that prefix of the accumulators: about
+# half the O(h**2) element updates of one loop over the whole head.  Measured
+# (``benchmarks/bench_eval.py``, 2000 programs, 2-core CPU, ns per
+# evaluation, one loop -> blocks): GEP-NN h = 16: 450-490 -> 370-390, h = 32:
+# 1820-2030 -> 1060-1190; moGEP's wider argument carry gained nothing from
+# blocks of 8 (h = 16: 340-490 -> 550-630) and keeps blocks of 16.
+LOOP_BLOCK = (8, 16)
+
+
+def _head_blocks(h: int, size: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the evaluator's blocks, last block first."""
+    return [(b, min(b + size, h)) for b in reversed(range(0, h, size))]
+
+
 def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
-    """Every gene at once, head positions in reverse order in a
-    ``lax.fori_loop`` (module docstring).  Neurons: the carry ``acc`` (G, h)
-    starts at each node's terminal terms minus its threshold; node ``i``
-    reads ``acc[i]`` (its children, all at positions ``> i``, have pushed
-    their weighted values into it), applies its activation, and pushes
-    ``edge_w * v`` into its parent's entry.  Other sets: the carry holds
-    every node's ``n`` arguments, the terminals' filled in beforehand, and a
-    node writes its value into its parent's argument slot.  The push of node
-    ``i`` happens at the start of the next iteration, from the carry: pushed
-    in the same iteration, XLA fuses the activation into the ``h`` elements
-    of the update and computes it ``h`` times."""
+    """Every gene at once, head positions in reverse order in
+    ``lax.fori_loop`` s over blocks of positions (module docstring,
+    :data:`LOOP_BLOCK`).  Neurons: the carry ``acc`` (G, stop) starts at each
+    node's terminal terms minus its threshold; node ``i`` reads ``acc[i]``
+    (its children, all at positions ``> i``, have pushed their weighted
+    values into it), applies its activation, and pushes ``edge_w * v`` into
+    its parent's entry.  Other sets: the carry holds every node's ``n``
+    arguments, the terminals' filled in beforehand, and a node writes its
+    value into its parent's argument slot.  The push of node ``i`` happens at
+    the start of the next iteration, from the carry: pushed in the same
+    iteration, XLA fuses the activation into the elements of the update and
+    computes it once per element."""
     G, h, T, n = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity
     neural = _is_neural_set(spec)
     cands = activation_candidates(spec)
     ops = node_ops(spec)
     needs_clamp = any(o not in ("iflte", "pass") for o in ops)
-    zero = jnp.zeros((G,), jnp.float32)
+    v = jnp.zeros((G,), jnp.float32)
     if neural:
         acc = -kr.theta
         for t in range(T):
             acc = acc + kr.term_w[t] * x[t]
-        hpos = jnp.arange(h)
+        for start, stop in _head_blocks(h, LOOP_BLOCK[0]):
+            acc = acc[:, :stop]  # positions from stop on are evaluated and pushed
+            hpos = jnp.arange(stop)
 
-        def node(r, carry):
-            acc, v_prev = carry
-            i = h - 1 - r
-            prev = jnp.minimum(i + 1, h - 1)  # the node evaluated last iteration
-            w_prev = jnp.where(r > 0, kr.edge_w[prev], 0.0)
-            acc = acc + jnp.where(hpos == kr.parent[prev][:, None], (w_prev * v_prev)[:, None], 0.0)
-            s = jax.lax.dynamic_index_in_dim(acc, i, axis=1, keepdims=False)
-            v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
-            return acc, v
+            def node(r, carry, stop=stop, hpos=hpos):
+                acc, v_prev = carry
+                i = stop - 1 - r
+                prev = jnp.minimum(i + 1, h - 1)  # the node evaluated last iteration
+                w_prev = jnp.where(i + 1 < h, kr.edge_w[prev], 0.0)
+                acc = acc + jnp.where(hpos == kr.parent[prev][:, None], (w_prev * v_prev)[:, None], 0.0)
+                s = jax.lax.dynamic_index_in_dim(acc, i, axis=1, keepdims=False)
+                v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
+                return acc, v
 
-        _, v0 = jax.lax.fori_loop(0, h, node, (acc, zero))
-        v0 = fn.saturate(kr.out_gain * v0 + kr.out_offset)
+            acc, v = jax.lax.fori_loop(0, stop - start, node, (acc, v))
+        v0 = fn.saturate(kr.out_gain * v + kr.out_offset)
         return [v0[g] for g in range(G)]
 
     args = jnp.zeros((G, h, n), jnp.float32)
     for t in range(T):
         args = jnp.where(kr.term_slot == t, x[t], args)
     args = args.reshape(G, h * n)
-    slots = jnp.arange(h * n)
+    for start, stop in _head_blocks(h, LOOP_BLOCK[1]):
+        args = args[:, : stop * n]
+        slots = jnp.arange(stop * n)
 
-    def node_op(r, carry):
-        args, v_prev = carry
-        i = h - 1 - r
-        prev = jnp.minimum(i + 1, h - 1)
-        slot_prev = jnp.where(r > 0, kr.slot[prev], -1)
-        args = jnp.where(slots == slot_prev[:, None], v_prev[:, None], args)
-        a = jax.lax.dynamic_slice_in_dim(args, i * n, n, axis=1)  # (G, n)
-        a = [a[:, k] for k in range(n)]
-        v = a[0]  # "pass", the last op
-        for o in reversed(range(len(ops) - 1)):
-            v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
-        return args, (fn.saturate(v) if needs_clamp else v)
+        def node_op(r, carry, stop=stop, slots=slots):
+            args, v_prev = carry
+            i = stop - 1 - r
+            prev = jnp.minimum(i + 1, h - 1)
+            slot_prev = jnp.where(i + 1 < h, kr.slot[prev], -1)
+            args = jnp.where(slots == slot_prev[:, None], v_prev[:, None], args)
+            a = jax.lax.dynamic_slice_in_dim(args, i * n, n, axis=1)  # (G, n)
+            a = [a[:, k] for k in range(n)]
+            v = a[0]  # "pass", the last op
+            for o in reversed(range(len(ops) - 1)):
+                v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
+            return args, (fn.saturate(v) if needs_clamp else v)
 
-    _, v0 = jax.lax.fori_loop(0, h, node_op, (args, zero))
-    return [v0[g] for g in range(G)]
+        args, v = jax.lax.fori_loop(0, stop - start, node_op, (args, v))
+    return [v[g] for g in range(G)]
 
 
 @functools.partial(jax.jit, static_argnums=0)

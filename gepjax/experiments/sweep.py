@@ -426,9 +426,8 @@ def sweep(
     mesh = _mesh_of(devices)
     if shard not in SHARD_MODES:
         raise UserError("shard", f"must be one of {', '.join(SHARD_MODES)}, not {shard!r}")
-    for idx in group_variants(variants):  # before anything compiles
-        _shard_mode(shard, len(idx) * len(build.instances(c_first)) * c_first.runs, variants[idx[0]].config.population,
-                    mesh.devices.size)
+    modes = [_group_mode(shard, [variants[i] for i in idx], mesh.devices.size)  # before anything compiles
+             for idx in group_variants(variants)]
     writer = jax.process_index() == 0
     with contextlib.ExitStack() as locks:
         if out is not None and writer:
@@ -442,16 +441,15 @@ def sweep(
             if not inside:
                 locks.enter_context(safeio.FolderLock(checkpoint_dir, "checkpoint_dir"))
         return _sweep(cfg, variants, mesh, out if writer else None, checkpoint_dir, progress, report, unroll, overwrite,
-                      shard)
+                      modes)
 
 
 def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int, platform: str | None = None) -> str:
     """The layout of one program (see :func:`sweep`'s ``shard``).  ``auto``
     splits the population only on accelerators: XLA:CPU host devices share
-    the machine's cores, and one of them already spreads a big population's
-    loops over all of them (measured in the README: one device beat two with
-    the population split, 4.0 s against 5.3 s a generation pair at 20 000
-    individuals on 2 cores)."""
+    the machine's cores, and one of them already keeps 1.6-1.8 of a 2-core
+    machine's cores busy on a 20 000-individual run, so the split
+    gained 1.0-1.3x there (``benchmarks/population_shard.py``, README)."""
     if n_dev == 1:
         return "runs"
     if shard == "auto":
@@ -463,7 +461,16 @@ def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int, platform: st
     return shard
 
 
-def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, overwrite, shard="auto") -> SweepResult:
+def _group_mode(shard: str, gv: list, n_dev: int) -> str:
+    """:func:`_shard_mode` of the program of variants ``gv``: its runs are
+    every variant's runs in every room set."""
+    c = gv[0].config
+    return _shard_mode(shard, len(gv) * len(build.instances(c)) * c.runs, c.population, n_dev)
+
+
+def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, overwrite, modes) -> SweepResult:
+    """:func:`sweep` after its checks; ``modes``: each program's layout
+    (:func:`_shard_mode`), in :func:`group_variants` order."""
     n_dev = mesh.devices.size
     t0 = time.perf_counter()
     c_first = variants[0].config
@@ -473,12 +480,9 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     # Host work first, for every program: parameters, fingerprints and the
     # checkpoint to resume (a refusal comes before anything compiles).
     plans = []
-    modes = []
     for gi, idx in enumerate(groups):
         gv = [variants[i] for i in idx]
-        mode = _shard_mode(shard, len(gv) * len(build.instances(gv[0].config)) * gv[0].config.runs,
-                           gv[0].config.population, n_dev)
-        modes.append(mode)
+        mode = modes[gi]
         g = _prepare_group(gv, n_dev if mode == "runs" else 1)
         fp = ckpt.fingerprint([v.config for v in gv], [v.label for v in gv], g.n_real,
                               jax.tree.map(lambda x: np.asarray(x)[: g.n_real], g.params))

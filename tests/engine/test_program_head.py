@@ -39,9 +39,22 @@ def test_the_head_length_picks_the_evaluator():
 
 @pytest.mark.parametrize("name", list(SPECS))
 def test_loop_evaluator_agrees_with_reference(name):
-    spec = dataclasses.replace(SPECS[name], head=LONG)
+    _check_against_reference(dataclasses.replace(SPECS[name], head=LONG), n=150)
+
+
+@pytest.mark.parametrize("name", ["neural-deepest-dt", "iflte"])
+def test_loop_blocks_carry_every_push(name, monkeypatch):
+    """Blocks of 3 (neurons) and 4 (other sets) positions over a head of 11:
+    pushes cross from every block into the next ones, and the last block is
+    a short one (a head not divisible by the block)."""
+    monkeypatch.setattr(ev, "LOOP_BLOCK", (3, 4))
+    spec = dataclasses.replace(SPECS[name], head=11)  # a spec no other test traces (apply caches per spec)
+    assert len(ev._head_blocks(spec.head, 3)) == 4 and len(ev._head_blocks(spec.head, 4)) == 3
+    _check_against_reference(spec, n=60)
+
+
+def _check_against_reference(spec, n: int):
     rng = np.random.default_rng(7)
-    n = 150
     pop = _random_genomes(rng, spec, n)
     params = _random_params(rng, spec, n)
     X = _random_inputs(rng, spec)

@@ -1,0 +1,39 @@
+"""Reads at a traced index written as selects.
+
+Under ``vmap`` XLA:CPU turns ``x[idx]`` into a batched gather, a scalar loop
+over index vectors, while compare-and-select over a short axis vectorises
+(measured on the XOR sweep, ``benchmarks/xor_throughput.py``, and on the
+decoder, ``benchmarks/bench_eval.py``).  Past some length the one-hot read
+costs more than the gather; each caller passes the length up to which it
+selects, measured for its own arrays.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def take(x: jax.Array, idx, one_hot_max: int) -> jax.Array:
+    """``x[idx]`` for a 1-D integer or float32 ``x`` and an integer ``idx`` of
+    any shape with values inside ``[0, len(x))``, bit-exact (floats are
+    selected as their bit patterns); a one-hot select when ``len(x) <=
+    one_hot_max``, else a gather."""
+    x = jnp.asarray(x)
+    if x.shape[0] > one_hot_max:
+        return x[idx]
+    dtype = x.dtype
+    bits = jax.lax.bitcast_convert_type(x, jnp.int32) if dtype == jnp.float32 else x.astype(jnp.int32)
+    hit = jnp.asarray(idx)[..., None] == jnp.arange(x.shape[0])
+    out = jnp.sum(jnp.where(hit, bits, 0), axis=-1)
+    return jax.lax.bitcast_convert_type(out, jnp.float32) if dtype == jnp.float32 else out.astype(dtype)
+
+
+def lookup(table: tuple[int, ...], idx) -> jax.Array:
+    """``table[idx]`` (int32) for a short static tuple of ints and a traced
+    integer ``idx`` of any shape inside ``[0, len(table))``: a chain of
+    selects, no constant array to gather from."""
+    out = jnp.full(jnp.shape(idx), table[0], jnp.int32)
+    for j in range(1, len(table)):
+        out = jnp.where(idx == j, jnp.int32(table[j]), out)
+    return out
