@@ -302,12 +302,14 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
     base = ["rooms=['env2']", f"seconds={steps * 0.05}", "dt=0.05"]
     out = {"machine": machine(), "steps": steps, "batch": [], "head": [], "rooms": []}
     for b in batches:
-        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base), b)
+        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base), b, repeat=3)
         out["batch"].append(r)
         print(f"batch {r['robots']:7d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s (compile {r['compile_s']:.1f} s, "
               f"program {r['memory'].get('total', 0) / 1e6:.0f} MB per device)", flush=True)
     for h in heads:
-        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base + [f"head={h}"]), head_robots)
+        # best of 5: at 2000 robots a call is under a second, and this VM's
+        # single timings vary by up to 1.6x
+        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base + [f"head={h}"]), head_robots, repeat=5)
         r["ns_per_robot_step"] = round(1e9 / r["robot_steps_per_s"], 1)
         r["ns_per_head_position"] = round(1e9 / r["robot_steps_per_s"] / h, 2)
         if first_generation:
@@ -321,7 +323,7 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
               flush=True)
     for n in room_counts:
         rooms = [f"rooms=['generated:0-{n - 1}']", "train_on='all'", f"seconds={steps * 0.05}", "dt=0.05"]
-        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), rooms), room_robots)
+        r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), rooms), room_robots, repeat=3)
         r["rooms"] = n
         out["rooms"].append(r)
         print(f"rooms {n:2d} per individual: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s "
