@@ -55,8 +55,8 @@ operations per gene, and XLA's compile time grows with it (GEP-NN, 2 genes,
 in the sweep's generation program on a 2-core CPU: about 4, 19 and 74 s more
 than at h = 4 for h = 8, 16, 32).  There ``decode`` gives a
 :class:`LoopKernel` and ``apply`` evaluates the head nodes in a
-``lax.fori_loop`` over positions, all genes at once, so the program's size
-does not depend on ``h``.  Nothing is gathered (a batched gather is a scalar
+``lax.fori_loop`` over positions, all genes at once, so the program grows
+with the number of blocks of positions (``h / 8``), not with ``h**2``.  Nothing is gathered (a batched gather is a scalar
 loop on XLA:CPU): each node *pushes* its value into its parent.  Neurons
 carry ``acc`` (G, h), started at ``A x - theta``; node ``i`` reads
 ``acc[i]`` (its children, at positions ``> i``, have pushed already),
@@ -508,12 +508,13 @@ def _apply_ops(spec: GenomeSpec, kr: Kernel, x):
 # The loop evaluator walks the head in blocks of this many positions (neuron
 # sets, other sets), last block first, each a ``lax.fori_loop``; a block's
 # pushes can only reach positions before its end (a parent precedes its
-# child), so each block carries only that prefix of the accumulators: about
-# half the O(h**2) element updates of one loop over the whole head.  Measured
+# child), so each block carries only that prefix of the accumulators: 75 % of
+# the element updates of one loop over the whole head at h = 16, 62.5 % at
+# h = 32, tending to half for long heads.  Measured
 # (``benchmarks/bench_eval.py``, 2000 programs, 2-core CPU, ns per
 # evaluation, one loop -> blocks): GEP-NN h = 16: 450-490 -> 370-390, h = 32:
-# 1820-2030 -> 1060-1190; moGEP's wider argument carry gained nothing from
-# blocks of 8 (h = 16: 340-490 -> 550-630) and keeps blocks of 16.
+# 1820-2030 -> 1060-1190; moGEP's wider argument carry was slower in blocks
+# of 8 (h = 16: 340-490 -> 550-630, 1.3-1.6x) and keeps blocks of 16.
 LOOP_BLOCK = (8, 16)
 
 

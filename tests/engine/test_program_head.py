@@ -49,7 +49,12 @@ def test_loop_blocks_carry_every_push(name, monkeypatch):
     a short one (a head not divisible by the block)."""
     monkeypatch.setattr(ev, "LOOP_BLOCK", (3, 4))
     spec = dataclasses.replace(SPECS[name], head=11)  # a spec no other test traces (apply caches per spec)
-    assert len(ev._head_blocks(spec.head, 3)) == 4 and len(ev._head_blocks(spec.head, 4)) == 3
+    one = jax.tree_util.tree_map(lambda a: a[0], _random_genomes(np.random.default_rng(0), spec, 1))
+    prog = ev.decode(spec, one, fn.eval_params())
+    jaxpr = str(jax.make_jaxpr(lambda p, x: ev.apply(spec, p, x))(prog, jnp.zeros(spec.n_terminals)))
+    # the traced evaluator is the blocked one (not a cached default trace)
+    loops = jaxpr.count(" while[") + jaxpr.count(" scan[")  # fori_loop with static bounds is a scan
+    assert loops == (4 if name.startswith("neural") else 3)
     _check_against_reference(spec, n=60)
 
 
