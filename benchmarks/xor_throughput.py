@@ -14,6 +14,10 @@
    per individual), evaluate (the 4 fitness cases and the hits), bookkeeping
    (best so far, statistics), next to the whole generation and a 50-generation
    ``lax.scan`` of it (the sweep's chunk); host = sweep time minus that scan.
+3. With ``--operators``: ``vary`` with no operator, with each operator
+   alone, and with all of them, on one device (microseconds per run): the
+   part of vary that is the random draws (any single-individual operator
+   makes the one draw for all of them) and what each operator adds.
 """
 
 from __future__ import annotations
@@ -117,15 +121,51 @@ def breakdown(runs: int, repeat: int = 3) -> dict:
     return {"runs": n, "population": pop_size, "generations": cfg.generations, "seconds": out}
 
 
+def operators(runs: int = 5000, repeat: int = 5) -> dict:
+    """Microseconds per run of ``vary`` with only the named operators (the
+    others skipped as :func:`gepjax.operators.vary` skips identities)."""
+    from gepjax import evolve
+    from gepjax import operators as ops
+    from gepjax.experiments.sweep import resolve
+
+    cfg = resolve(CONFIG, [f"runs={runs}"])
+    spec, lengths = cfg.spec(), cfg.lengths()
+    from gepjax.experiments import build
+
+    rates = build.evolve_params(cfg, build.instances(cfg)[0].params).rates
+    keys = evolve.run_keys(cfg.seed, runs)
+    pops = jax.jit(jax.vmap(lambda k: evolve._init(k, spec, cfg.population).population))(keys)
+    real = [n for n in ops.OPERATORS if not ops._is_noop(n, spec)]
+    noop = ops._is_noop
+    out = {}
+    try:
+        for label, only in [("none", ()), *[(n, (n,)) for n in real], ("all", tuple(real))]:
+            ops._is_noop = lambda n, s, only=only: noop(n, s) or n not in only
+            f = jax.jit(jax.vmap(lambda k, p: ops.vary(k, p, spec, rates, lengths))).lower(keys, pops).compile()
+            out[label] = _best_time(f, keys, pops, repeat=repeat) / runs * 1e6
+    finally:
+        ops._is_noop = noop
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-sweep", action="store_true", help="skip the end-to-end sweep")
+    ap.add_argument("--operators", action="store_true",
+                    help="only time vary per operator, on one device (no breakdown, no sweep)")
     ap.add_argument("--cpu-devices", type=int, default=min(2, os.cpu_count() or 1),
                     help="host devices to split the runs over (as the CLI)")
     args = ap.parse_args(argv)
-    jax.config.update("jax_num_cpu_devices", args.cpu_devices)
+    jax.config.update("jax_num_cpu_devices", 1 if args.operators else args.cpu_devices)
+    if args.operators:
+        us = operators(min(args.runs, 5000), max(args.repeat, 5))
+        print(f"vary on one device, us per run (population 30): none {us['none']:.2f}, all {us['all']:.2f}")
+        for k, v in us.items():
+            if k not in ("none", "all"):
+                print(f"  {k:20s} alone {v:6.2f}")
+        return
     print(f"backend {jax.default_backend()}, {jax.device_count()} device(s); XOR, {args.runs} runs")
     b = breakdown(args.runs, args.repeat)
     s, G, rg = b["seconds"], b["generations"], b["runs"]
