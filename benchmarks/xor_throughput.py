@@ -126,12 +126,11 @@ def operators(runs: int = 5000, repeat: int = 5) -> dict:
     others skipped as :func:`gepjax.operators.vary` skips identities)."""
     from gepjax import evolve
     from gepjax import operators as ops
+    from gepjax.experiments import build
     from gepjax.experiments.sweep import resolve
 
     cfg = resolve(CONFIG, [f"runs={runs}"])
     spec, lengths = cfg.spec(), cfg.lengths()
-    from gepjax.experiments import build
-
     rates = build.evolve_params(cfg, build.instances(cfg)[0].params).rates
     keys = evolve.run_keys(cfg.seed, runs)
     pops = jax.jit(jax.vmap(lambda k: evolve._init(k, spec, cfg.population).population))(keys)

@@ -367,7 +367,7 @@ def plot_scaling(data: dict, path: str) -> None:
     ax[3].set_xlabel("rooms per individual (generated rooms)")
     ax[3].set_ylabel("throughput (million robot-steps / s)")
     ax[3].set_title(f"rooms ({rm[0]['robots'] if rm else 0} robots)")
-    for i, a in enumerate(ax):
+    for a in ax:
         a.grid(alpha=0.3)
         a.legend()
         a.set_ylim(bottom=0)  # throughput and time from zero: the curves' shape, not the noise, shows

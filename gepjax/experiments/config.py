@@ -61,8 +61,8 @@ _LENGTHS = operators.DEFAULT_LENGTHS
 _MISSING = object()
 
 # The largest head a config accepts.  The evaluation's cost per robot-step
-# grows about as the head squared (GEP-NN on a 2-core CPU: 0.05 us at head 4,
-# 1.3 us at 32) and the decoder's tables with it, so a mistyped head (200)
+# grows about as the head squared (GEP-NN on a 2-core CPU: 0.07 us at head 4,
+# 1.2 us at 32, docs/scaling-cpu.json) and the decoder's tables with it, so a mistyped head (200)
 # would look like a hung command instead of an error.
 MAX_HEAD = 64
 
