@@ -123,13 +123,16 @@ def to_karva(spec: GenomeSpec, individual) -> list[str]:
     with nothing when every symbol has one character and every weight index
     one digit (``DDDabab752393``), else with spaces (``Q FL R 12 3``);
     :func:`parse_gene` reads both."""
-    sep = _separator(spec)
-    syms = spec.symbols
-    out = []
-    for row in _gene_rows(individual):
-        toks = [syms[int(s)] for s in row[: spec.expr_len]] + [str(int(i)) for i in row[spec.expr_len :]]
-        out.append(sep.join(toks))
-    return out
+    return to_karvas(spec, _gene_rows(individual)[None])[0]
+
+
+def to_karvas(spec: GenomeSpec, genes) -> list[list[str]]:
+    """:func:`to_karva` of many chromosomes, ``genes`` ``(N, G, L)``, read
+    back from numpy once (a sweep's 10 000 best chromosomes in 0.03 s
+    instead of 0.16 s of 10 000 calls)."""
+    sep, E, syms = _separator(spec), spec.expr_len, spec.symbols
+    return [[sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
+            for chrom in np.asarray(genes).tolist()]
 
 
 _decode_jit = ev.decode  # jitted, spec static
@@ -165,40 +168,50 @@ def to_expression(
     if not isinstance(individual, Population):
         genes = _gene_rows(individual)
         individual = Population(genes, np.zeros(genes.shape[:-1] + (spec.array_size,), np.float32))
-    prog = jax.tree_util.tree_map(np.asarray, _decode_jit(spec, individual, params))
-    return _expressions(spec, prog, digits)
+    prog = _decode_jit(spec, individual, params)
+    return _expressions(spec, {f: np.asarray(getattr(prog, f)).tolist() for f in _TEXT_FIELDS}, digits)
 
 
 def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | None = None, digits: int = 2) -> list:
     """:func:`to_expression` of many individuals at once: ``genes`` ``(N,
-    G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call (a
-    sweep of 10 000 runs writes its best chromosomes' text in 0.3 s instead of
-    4.5 s).  Returns ``N`` lists of strings."""
+    G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call and
+    read back as Python lists once (a sweep of 10 000 runs writes its best
+    chromosomes' text in 0.3 s instead of 4.5 s).  Returns ``N`` lists of
+    strings."""
     params = fn.eval_params(spec=spec) if params is None else params
     genes, weights = np.asarray(genes, np.int32), np.asarray(weights, np.float32)
     if len(genes) == 0:
         return []
-    progs = jax.tree_util.tree_map(np.asarray, ev.decode_population(spec, Population(genes, weights), params))
-    return [_expressions(spec, jax.tree_util.tree_map(lambda x: x[i], progs), digits) for i in range(len(genes))]
+    progs = ev.decode_population(spec, Population(genes, weights), params)
+    cols = [np.asarray(getattr(progs, f)).tolist() for f in _TEXT_FIELDS]
+    return [_expressions(spec, dict(zip(_TEXT_FIELDS, one)), digits) for one in zip(*cols)]
 
 
-def _expressions(spec: GenomeSpec, prog, digits: int) -> list[str]:
-    """The expression strings of one decoded program (numpy leaves)."""
+# The decoded fields an expression's text reads (as nested Python lists:
+# indexing them is 10x cheaper than indexing numpy arrays element by element).
+_TEXT_FIELDS = ("symbols", "first_child", "activation", "scaled", "child_w", "theta")
+
+
+def _expressions(spec: GenomeSpec, prog: dict, digits: int) -> list[str]:
+    """The expression strings of one decoded program (:data:`_TEXT_FIELDS`
+    as nested lists, indexed ``[gene][position]``)."""
     F, h = spec.n_functions, spec.head
     syms = spec.symbols
+    symbols, first_child, activation = prog["symbols"], prog["first_child"], prog["activation"]
+    scaled, child_w, theta = prog["scaled"], prog["child_w"], prog["theta"]
 
     def node(g: int, p: int) -> str:
-        s = int(prog.symbols[g, p])
+        s = symbols[g][p]
         if s >= F or p >= h:
             return syms[s]
         f = spec.functions[s]
-        kids = [node(g, int(prog.first_child[g, p]) + k) for k in range(f.arity)]
+        kids = [node(g, first_child[g][p] + k) for k in range(f.arity)]
         if f.op == "neuron":
-            act = ACTIVATIONS[int(prog.activation[g, p])]
+            act = ACTIVATIONS[activation[g][p]]
             base = f.name[: -len(f.activation) - 1] if f.activation and f.name.endswith("-" + f.activation) else f.name
-            tag = act + (", scaled" if bool(prog.scaled[g, p]) else "")
-            terms = _signed_sum([(float(prog.child_w[g, p, k]), f"*{c}") for k, c in enumerate(kids)]
-                                + [(-float(prog.theta[g, p]), "")], digits)
+            tag = act + (", scaled" if scaled[g][p] else "")
+            terms = _signed_sum([(child_w[g][p][k], f"*{c}") for k, c in enumerate(kids)] + [(-theta[g][p], "")],
+                                digits)
             return f"{base}[{tag}]({terms})"
         if f.op == "sqrt":
             return f"sqrt({kids[0]})"
@@ -207,7 +220,7 @@ def _expressions(spec: GenomeSpec, prog, digits: int) -> list[str]:
         infix = {"add": "+", "sub": "-", "mul": "*", "div": "/"}[f.op]
         return f"({kids[0]} {infix} {kids[1]})"
 
-    return [node(g, 0) for g in range(prog.symbols.shape[0])]
+    return [node(g, 0) for g in range(len(symbols))]
 
 
 # --- evaluate (through the engine) ----------------------------------------

@@ -118,6 +118,7 @@ class _Static:
     chunk: int
     lengths: Any = DEFAULT_LENGTHS
     shard: str = "runs"  # "runs": the batch axis over the devices; "population": each run's individuals
+    block: int = 0  # runs of a device vectorised together (_run_block); 0: all of them
 
 
 @functools.lru_cache(maxsize=None)
@@ -146,12 +147,22 @@ def _programs(st: _Static, mesh: Mesh):
                            out_shardings=whole, donate_argnums=(0,))
         return init_fn, chunk_fn
     spec_b = P(AXIS)
+    chunk_many = jax.vmap(chunk_one, in_axes=(0, 0, None))
+    if st.block:  # a device's runs in blocks that stay in cache, one block after the other
+        def chunk_all(states, params, n_active):
+            B = states.fitness.shape[0]  # a multiple of the block (_prepare_group pads)
+            # Explicit shapes: moGEP's weights have size 0, where reshape cannot infer an axis.
+            split = lambda x: x.reshape((B // st.block, st.block) + x.shape[1:])  # noqa: E731
+            out = jax.lax.map(lambda sp: chunk_many(*sp, n_active), jax.tree.map(split, (states, params)))
+            return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
+    else:
+        chunk_all = chunk_many
     init_fn = jax.jit(
         jax.shard_map(jax.vmap(init_one), mesh=mesh, in_specs=spec_b, out_specs=spec_b, check_vma=False)
     )
     chunk_fn = jax.jit(
         jax.shard_map(
-            jax.vmap(chunk_one, in_axes=(0, 0, None)),
+            chunk_all,
             mesh=mesh,
             in_specs=(spec_b, spec_b, P()),
             out_specs=spec_b,
@@ -169,7 +180,8 @@ def _stack(trees):
 @dataclasses.dataclass
 class _GroupRun:
     """Host-side bookkeeping of one group: instances are (variant, room, run)
-    in C order, padded to a multiple of the device count."""
+    in C order, padded to a multiple of the device count (times the block
+    of runs, :func:`_run_block`)."""
 
     variants: list[Variant]
     rooms: list[str]
@@ -181,7 +193,7 @@ class _GroupRun:
     success_level: np.ndarray  # (B,)
 
 
-def _prepare_group(variants: list[Variant], n_devices: int) -> _GroupRun:
+def _prepare_group(variants: list[Variant], multiple: int) -> _GroupRun:
     c0 = variants[0].config
     names = [i.name for i in build.instances(c0)]  # the room axis: the problem's instances, not cfg.rooms
     R, K = len(names), c0.runs
@@ -202,7 +214,7 @@ def _prepare_group(variants: list[Variant], n_devices: int) -> _GroupRun:
     stacked = jax.tree.map(lambda x: np.repeat(x, K, axis=0), _stack(params))
     keys, level = np.concatenate(keys), np.concatenate(level)
     n_real = len(keys)
-    pad = (-n_real) % n_devices
+    pad = (-n_real) % multiple
     if pad:
         stacked = jax.tree.map(lambda x: np.concatenate([x, np.repeat(x[-1:], pad, axis=0)]), stacked)
         keys = np.concatenate([keys, np.repeat(keys[-1:], pad, axis=0)])
@@ -461,6 +473,32 @@ def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int, platform: st
     return shard
 
 
+# XLA:CPU: a device's runs are vectorised in blocks of about this many
+# individuals, one block after the other, so that a block's populations and
+# the operators' draws stay in the core's 2 MiB of L2 cache through every
+# generation of a chunk; with all 5 000 runs of a device at once each
+# operator streams them through memory.  Ferreira's XOR (population 30,
+# 10 000 runs over 2 devices, ``benchmarks/xor_throughput.py``): 14.5-14.9
+# us per run-generation at once; blocks of 50, 100, 125, 250, 500, 1000
+# runs: 12.1, 11.9, 11.5, 11.3, 12.7, 12.9 us.  Results are the same bit for
+# bit (each run is its own computation).  Accelerators take every run at once.
+BLOCK_INDIVIDUALS = 4096
+
+
+def _run_block(n_runs: int, pop_size: int, n_dev: int, mode: str, platform: str | None = None) -> int:
+    """Runs per block of one program's device (0: every run at once), for
+    ``n_runs`` runs of ``pop_size`` split over ``n_dev`` devices in layout
+    ``mode``: blocks of equal size, about :data:`BLOCK_INDIVIDUALS`
+    individuals, on XLA:CPU only."""
+    platform = platform or jax.default_backend()
+    per_device = -(-n_runs // n_dev)
+    target = max(1, BLOCK_INDIVIDUALS // max(pop_size, 1))
+    if mode != "runs" or platform != "cpu" or BLOCK_INDIVIDUALS <= 0 or per_device <= target:
+        return 0
+    n_blocks = -(-per_device // target)
+    return -(-per_device // n_blocks)
+
+
 def _group_mode(shard: str, gv: list, n_dev: int) -> str:
     """:func:`_shard_mode` of the program of variants ``gv``: its runs are
     every variant's runs in every room set."""
@@ -483,7 +521,9 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     for gi, idx in enumerate(groups):
         gv = [variants[i] for i in idx]
         mode = modes[gi]
-        g = _prepare_group(gv, n_dev if mode == "runs" else 1)
+        c = gv[0].config
+        block = _run_block(len(gv) * len(build.instances(c)) * c.runs, c.population, n_dev, mode)
+        g = _prepare_group(gv, n_dev * max(block, 1) if mode == "runs" else 1)
         fp = ckpt.fingerprint([v.config for v in gv], [v.label for v in gv], g.n_real,
                               jax.tree.map(lambda x: np.asarray(x)[: g.n_real], g.params))
         store = restored = None
@@ -491,7 +531,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
             store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}")
             store.remove_temporaries()
             restored = store.resume_point(G, fp, overwrite)
-        plans.append((idx, gv, g, fp, store, restored))
+        plans.append((idx, gv, g, fp, store, restored, block))
     rooms = plans[0][2].rooms
     R = len(rooms)
     best = np.zeros((V, R, K, G))
@@ -504,11 +544,11 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     max_fit = None
     total_runs = sum(len(p[2].key_data) for p in plans)
     timing = _LongSweepWarning(c_first.checkpoint_every, total_runs, G)
-    for gi, (idx, gv, g, fp, store, restored) in enumerate(plans):
+    for gi, (idx, gv, g, fp, store, restored, block) in enumerate(plans):
         max_fit = g.max_fitness
         c0 = gv[0].config
         st = _Static(c0.spec(), build.build_task(c0, unroll, [v.config for v in gv]), c0.population, c0.elitism,
-                     c0.chunk, c0.lengths(), modes[gi])
+                     c0.chunk, c0.lengths(), modes[gi], block)
         h_best, h_mean, states, start, cs = _run_group(st, mesh, g, c0, progress, store, fp, restored,
                                                        f"[{gi + 1}/{len(groups)}] {gv[0].label}", timing)
         resumed.append(start)
@@ -526,9 +566,10 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
             best_arrays[variants[vi].label] = {"genes": bg[j], "weights": bw[j]}
             flat_g, flat_w = bg[j].reshape(R * K, *bg.shape[3:]), bw[j].reshape(R * K, *bw.shape[3:])
             texts = karva.to_expressions(spec, flat_g, flat_w, ep)  # one decode for every run
+            genes_text = karva.to_karvas(spec, flat_g)
             for r in range(R):
                 for k in range(K):
-                    karvas[vi][r][k] = " | ".join(karva.to_karva(spec, Population(bg[j, r, k], bw[j, r, k])))
+                    karvas[vi][r][k] = " | ".join(genes_text[r * K + k])
                     exprs[vi][r][k] = " | ".join(texts[r * K + k])
     wall = time.perf_counter() - t0
     task0 = build.build_task(c_first)
@@ -545,6 +586,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
         "compile_s": [round(c, 3) for c in compile_s],
         "programs": len(groups),
         "shard": modes,
+        "run_block": [p[6] for p in plans],
         "devices": [str(d) for d in mesh.devices.flat],
         "device_kind": mesh.devices.flat[0].device_kind,
         "processes": jax.process_count(),

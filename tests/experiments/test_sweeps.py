@@ -123,6 +123,28 @@ def test_population_shard_needs_a_multiple_of_the_devices(small_ramp):
         sweeps.sweep(small_ramp, progress=False, shard="individuals")
 
 
+def test_runs_in_blocks_equal_all_runs_at_once(small_ramp, monkeypatch):
+    # 2 rooms x 3 runs over 2 devices: 3 runs a device, in blocks of 2 runs
+    # (16 individuals) with one padding run, against all 3 at once.
+    cfg = small_ramp.replace(runs=3)
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
+    whole = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2])
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 16)
+    blocks = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2])
+    assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [2]
+    np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
+    np.testing.assert_array_equal(whole.mean_fitness, blocks.mean_fitness)
+    assert whole.best_karva == blocks.best_karva
+
+
+def test_run_blocks_are_equal_and_cpu_only():
+    assert sweeps._run_block(10000, 30, 2, "runs", "cpu") == 136  # 37 blocks of 136 = 5032 >= 5000 runs
+    assert sweeps._run_block(100, 30, 2, "runs", "cpu") == 0  # 50 runs a device fit one block
+    assert sweeps._run_block(10000, 30, 2, "runs", "gpu") == 0  # accelerators take every run at once
+    assert sweeps._run_block(10000, 30, 2, "population", "cpu") == 0
+    assert sweeps._run_block(400, 100, 2, "runs", "cpu") == 40  # 200 runs a device, 5 blocks
+
+
 def test_checkpoint_resume_is_bit_exact(small_ramp, tmp_path):
     cfg = small_ramp.replace(generations=5, chunk=1, checkpoint_every=1)
     full = sweeps.sweep(cfg, progress=False, checkpoint_dir=tmp_path / "ck")
