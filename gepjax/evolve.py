@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from gepjax import _random
 from gepjax import selection as sel
 from gepjax.genome import GenomeSpec, Population, random_population
 from gepjax.operators import DEFAULT_LENGTHS, OperatorRates, TransposonLengths, vary
@@ -133,7 +134,7 @@ def _update_best(state_best, pop, fitness):
 
 
 def _init(key, spec: GenomeSpec, pop_size: int) -> State:
-    k_pop, _, _ = jax.random.split(key, 3)
+    k_pop, _, _ = _random.split(key, 3)
     pop = random_population(k_pop, spec, pop_size)
     worst = jnp.asarray(-jnp.inf, jnp.float32)
     return State(
@@ -160,8 +161,8 @@ def _step(state: State, spec, task, params, elitism, lengths, pop_sharding=None)
     if not 0 <= elitism <= P:
         raise ValueError(f"elitism must lie in [0, pop_size={P}], got {elitism}")
     fresh = state.generation < 0  # an unevaluated population (init_population)
-    k_next, k_sel, k_var, k_fit = jax.random.split(state.key, 4)
-    _, k_fit0, k_next0 = jax.random.split(state.key, 3)  # init's split
+    k_next, k_sel, k_var, k_fit = _random.split(state.key, 4)
+    _, k_fit0, k_next0 = _random.split(state.key, 3)  # init's split
     k_fit = jnp.where(fresh, k_fit0, k_fit)
     k_next = jnp.where(fresh, k_next0, k_next)
     parents = sel.roulette(k_sel, fitness, P, params.selection)

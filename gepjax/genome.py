@@ -25,6 +25,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from gepjax import _random
+
 # Operation kinds a function symbol can have.  ``neuron`` is the GEP-NN unit
 # of equation (2); the others are plain GEP functions.
 OPS = ("add", "sub", "mul", "div", "sqrt", "iflte", "neuron")
@@ -255,23 +257,26 @@ def random_individual(key: jax.Array, spec: GenomeSpec) -> Population:
     position is a function or a terminal with probability 1/2, then uniform
     within the set; tail positions uniform terminals; Dw/Dt uniform indices;
     weight-array values uniform in ``weight_range``."""
-    k_kind, k_fun, k_term, k_dom, k_w = jax.random.split(key, 5)
+    # gepjax._random: jax.random's draws bit for bit, compiled in a quarter
+    # of the time on XLA:CPU (unfenced: each draw is read once).
+    k_kind, k_fun, k_term, k_dom, k_w = _random.split(key, 5)
     G, h = spec.n_genes, spec.head
-    is_fun = jax.random.bernoulli(k_kind, 0.5, (G, h))
-    fun = jax.random.randint(k_fun, (G, h), 0, spec.n_functions)
-    term = jax.random.randint(k_term, (G, spec.expr_len), spec.n_functions, spec.n_symbols)
+    is_fun = _random.bernoulli(k_kind, 0.5, (G, h), fenced=False)
+    fun = _random.randint(k_fun, (G, h), 0, spec.n_functions, fenced=False)
+    term = _random.randint(k_term, (G, spec.expr_len), spec.n_functions, spec.n_symbols,
+                           fenced=False)
     head = jnp.where(is_fun, fun, term[:, :h])
     parts = [head, term[:, h:]]
     n_dom = spec.dw_len + spec.dt_len
     if n_dom:
-        parts.append(jax.random.randint(k_dom, (G, n_dom), 0, spec.array_size))
+        parts.append(_random.randint(k_dom, (G, n_dom), 0, spec.array_size, fenced=False))
     genes = jnp.concatenate(parts, axis=1).astype(jnp.int32)
     lo, hi = spec.weight_range
-    weights = jax.random.uniform(k_w, (G, spec.array_size), jnp.float32, lo, hi)
+    weights = _random.uniform(k_w, (G, spec.array_size), float(lo), float(hi), fenced=False)
     return Population(genes, weights)
 
 
 def random_population(key: jax.Array, spec: GenomeSpec, size: int) -> Population:
     """``size`` random individuals, ``vmap`` of :func:`random_individual`."""
-    keys = jax.random.split(key, size)
+    keys = _random.split(key, size)
     return jax.vmap(random_individual, in_axes=(0, None))(keys, spec)

@@ -135,9 +135,6 @@ def to_karvas(spec: GenomeSpec, genes) -> list[list[str]]:
             for chrom in np.asarray(genes).tolist()]
 
 
-_decode_jit = ev.decode  # jitted, spec static
-
-
 def _signed_sum(terms, digits: int) -> str:
     """``w1*a + w2*b - theta`` with each sign written once: ``[(0.41, "*FL"),
     (-1.2, "*R"), (-0.33, "")]`` -> ``0.41*FL - 1.20*R - 0.33``."""
@@ -168,8 +165,8 @@ def to_expression(
     if not isinstance(individual, Population):
         genes = _gene_rows(individual)
         individual = Population(genes, np.zeros(genes.shape[:-1] + (spec.array_size,), np.float32))
-    prog = _decode_jit(spec, individual, params)
-    return _expressions(spec, {f: np.asarray(getattr(prog, f)).tolist() for f in _TEXT_FIELDS}, digits)
+    fields = _text_fields(spec, jax.tree.map(lambda x: jnp.asarray(x)[None], individual), params)
+    return _expressions(spec, {f: np.asarray(v[0]).tolist() for f, v in fields.items()}, digits)
 
 
 def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | None = None, digits: int = 2) -> list:
@@ -182,14 +179,24 @@ def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | Non
     genes, weights = np.asarray(genes, np.int32), np.asarray(weights, np.float32)
     if len(genes) == 0:
         return []
-    progs = ev.decode_population(spec, Population(genes, weights), params)
-    cols = [np.asarray(getattr(progs, f)).tolist() for f in _TEXT_FIELDS]
+    fields = _text_fields(spec, Population(genes, weights), params)
+    cols = [np.asarray(fields[f]).tolist() for f in _TEXT_FIELDS]
     return [_expressions(spec, dict(zip(_TEXT_FIELDS, one)), digits) for one in zip(*cols)]
 
 
 # The decoded fields an expression's text reads (as nested Python lists:
 # indexing them is 10x cheaper than indexing numpy arrays element by element).
 _TEXT_FIELDS = ("symbols", "first_child", "activation", "scaled", "child_w", "theta")
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _text_fields(spec: GenomeSpec, pop: Population, params) -> dict:
+    """:data:`_TEXT_FIELDS` of :func:`gepjax.program.decode` over a
+    population: the evaluator's tables are left out of the program, which
+    traces and compiles in 0.55 s against 1.45 s for the whole decode
+    (GEP-NN, 2-core CPU)."""
+    progs = ev.decode_population(spec, pop, params)
+    return {f: getattr(progs, f) for f in _TEXT_FIELDS}
 
 
 def _expressions(spec: GenomeSpec, prog: dict, digits: int) -> list[str]:

@@ -37,12 +37,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from gepjax import _random
+from gepjax._random import fence as _fence
+from gepjax._random import uniform
 from gepjax._select import lookup, take
 from gepjax.genome import GenomeSpec, Population, SpecError
 
@@ -320,97 +322,6 @@ def gene_recombine_at(a: Population, b: Population, gene) -> tuple[Population, P
 # event is derived: each random-bits call site inlines a threefry hash into
 # the compiled program, and ~50 of them cost seconds of XLA compile time on
 # CPU, against a fraction of a second for one draw of 50 values.
-
-
-_THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
-
-
-def _threefry2x32(k0, k1, x0, x1):
-    """The Threefry-2x32 block cipher, 20 rounds (Salmon et al., "Parallel
-    random numbers: as easy as 1, 2, 3", 2011), unrolled in plain uint32
-    array code so that XLA fuses the whole hash into one vectorised loop."""
-    k2 = k0 ^ k1 ^ jnp.uint32(0x1BD11BDA)
-    ks = (k0, k1, k2)
-    x0, x1 = x0 + k0, x1 + k1
-    for i in range(5):
-        for r in _THREEFRY_ROTATIONS[i % 2]:
-            x0 = x0 + x1
-            x1 = (x1 << jnp.uint32(r)) | (x1 >> jnp.uint32(32 - r))
-            x1 = x1 ^ x0
-        x0 = x0 + ks[(i + 1) % 3]
-        x1 = x1 + ks[(i + 2) % 3] + jnp.uint32(i + 1)
-    return x0, x1
-
-
-def _fast_uniform_ok(key, shape) -> bool:
-    if not jax.config.jax_threefry_partitionable or math.prod(shape) >= 2**32:
-        return False
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        return str(jax.random.key_impl(key)) in ("threefry2x32", "fry")
-    return key.dtype == jnp.uint32 and key.shape == (2,) and jax.config.jax_default_prng_impl == "threefry2x32"
-
-
-def uniform(key, shape) -> jax.Array:
-    """``jax.random.uniform(key, shape)`` (float32 in ``[0, 1)``), bit for
-    bit, for a Threefry key under JAX's default partitionable scheme
-    (``jax_threefry_partitionable``: element ``i`` of the flattened shape is
-    the hash of the counter ``(0, i)``, its two words xor-ed); any other key
-    or setting calls ``jax.random.uniform`` itself.
-
-    Why: XLA:CPU lowers ``jax.random``'s hash as a loop of 5 iterations over
-    the whole output, which writes and reads the arrays once per iteration;
-    the unrolled hash fuses into one pass (measured 5-7x faster for the
-    ``(30, 95)`` draws per run of the XOR sweep, whose generation it
-    dominated), and the result is materialised once.  ``key``: a typed key or a legacy ``uint32[2]`` key;
-    ``shape``: a static tuple."""
-    shape = tuple(int(d) for d in shape)
-    if not _fast_uniform_ok(key, shape):
-        return jax.random.uniform(key, shape)
-    data = jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
-    n = math.prod(shape)
-
-    def draw(data):
-        count = jax.lax.iota(jnp.uint32, n)  # flat: one long vectorisable loop
-        a, b = _threefry2x32(data[0], data[1], jnp.zeros_like(count), count)
-        mantissa = ((a ^ b) >> jnp.uint32(9)) | jnp.uint32(0x3F800000)
-        return jax.lax.bitcast_convert_type(mantissa, jnp.float32) - jnp.float32(1.0)
-
-    # Fenced: without it XLA fuses the hash (about 100 integer ops an
-    # element) into every consumer and recomputes it for each element that
-    # reads a draw.
-    return _fence(draw, data, data[0]).reshape(shape)
-
-
-def _fence(fn, x, tag):
-    """``fn(x)`` behind a fusion boundary: computed in a branch of a
-    ``lax.cond`` whose predicate (from the traced uint32 scalar ``tag``) is
-    always true but opaque to XLA.  ``fn``'s input and result are then
-    materialised, so XLA neither recomputes an expensive ``fn`` (a hash) in
-    every consumer of its result, nor fuses a chain of operators, each
-    reading its input at several positions, into one expression that
-    re-evaluates the whole chain per element read.  (An
-    ``optimization_barrier`` does not stop that fusion on XLA:CPU.)  Under
-    ``vmap`` the branch is batched inside (``custom_vmap``), so the predicate
-    stays one scalar: a batched predicate would turn the ``cond`` into a
-    select of both branches.  Other backends get ``fn(x)`` as is (a GPU
-    ``cond`` reads its predicate on the host)."""
-    if jax.default_backend() != "cpu":
-        return fn(x)
-
-    @jax.custom_batching.custom_vmap
-    def fenced(x, tag):
-        out = jax.eval_shape(fn, x)
-        return jax.lax.cond((tag | jnp.uint32(1)) != jnp.uint32(0), fn,
-                            lambda _: jax.tree.map(lambda o: jnp.zeros(o.shape, o.dtype), out), x)
-
-    @fenced.def_vmap
-    def _batched(axis_size, in_batched, x, tag):
-        x_batched, tag_batched = in_batched
-        x = jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (axis_size,) + a.shape), x, x_batched)
-        out = _fence(jax.vmap(fn), x, tag[0] if tag_batched else tag)
-        return out, jax.tree.map(lambda _: True, out)
-
-    return fenced(x, jnp.asarray(tag, jnp.uint32))
 
 
 def _draw(key, n) -> jax.Array:
@@ -694,7 +605,7 @@ def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates, lengths: 
     P = pop.genes.shape[0]
     names = list(OPERATORS)
     sizes = {n: OPERATORS[n].n_uniforms(spec) for n in names}
-    k_single, k_pair = jax.random.split(key)
+    k_single, k_pair = _random.split(key)
     n_single = sum(sizes[n] for n in names if not OPERATORS[n].pair)
     n_pair = sum(sizes[n] for n in names if OPERATORS[n].pair)
     u_single = uniform(k_single, (P, n_single))

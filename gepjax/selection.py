@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from gepjax.genome import SpecError
-from gepjax.operators import uniform
+from gepjax._random import uniform
 
 TRANSFORMS = ("clamp_zero", "shift_min", "rank")
 TRANSFORM_ID = {name: i for i, name in enumerate(TRANSFORMS)}
