@@ -7,15 +7,20 @@
    one process; the second call's runs per second is the throughput after
    compile.
 2. Breakdown: each phase of a generation (``gepjax.evolve._step``) jitted
-   alone over the same batch of runs, split over every device like the
-   sweep, timed on a population evolved for a few generations: select
+   alone over the same batch of runs, split over every device and in the
+   same blocks of runs as the sweep (``gepjax.experiments.sweep._run_block``;
+   ``runs`` rounded down to whole blocks), timed on a population evolved for
+   a few generations: select
    (roulette, elites and the gather of the parents), vary (the ten
    operators, ``gepjax.operators.vary``), decode (``gepjax.program.decode``
    per individual), evaluate (the 4 fitness cases and the hits), bookkeeping
    (best so far, statistics), next to the whole generation and a 50-generation
    ``lax.scan`` of it (the sweep's chunk); host = sweep time minus that scan.
-3. With ``--operators``: ``vary`` with no operator, with each operator
-   alone, and with all of them, on one device (microseconds per run): the
+3. With ``--blocks RUNS ...``: only the scan, with a device's runs in blocks of
+   each size (0: all at once), to choose the sweep's block.
+4. With ``--operators``: ``vary`` with no operator, with each operator
+   alone, and with all of them, on one device, all runs at once
+   (microseconds per run): the
    part of vary that is the random draws (any single-individual operator
    makes the one draw for all of them) and what each operator adds.
 """
@@ -53,27 +58,45 @@ def end_to_end(runs: int) -> dict:
     return {"first_s": times[0], "second_s": times[1], "runs_per_s": runs / times[1]}
 
 
-def breakdown(runs: int, repeat: int = 3) -> dict:
-    """Seconds of each phase of one generation over ``runs`` runs."""
+def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: bool = False) -> dict:
+    """Seconds of each phase of one generation over ``runs`` runs, in
+    blocks of ``block`` runs a device (default: the sweep's; 0: all at
+    once); ``scan_only``: only the 50-generation scan."""
     from gepjax import evolve
     from gepjax import selection as sel
     from gepjax.experiments import build
     from gepjax.experiments.sweep import resolve
     from gepjax.operators import vary
 
+    from gepjax.experiments import sweep as sweeps
+
     cfg = resolve(CONFIG, [f"runs={runs}"])
     spec, task, pop_size, lengths = cfg.spec(), build.build_task(cfg), cfg.population, cfg.lengths()
     params1 = build.evolve_params(cfg, build.instances(cfg)[0].params)
     devs = jax.devices()
-    n = runs - runs % len(devs)
+    if block is None:
+        block = sweeps._run_block(runs, pop_size, len(devs), "runs")  # the sweep's blocks of runs
+    n = runs - runs % (len(devs) * max(block, 1))
     mesh = Mesh(np.array(devs), ("b",))
     shard = NamedSharding(mesh, P("b"))
     params = jax.device_put(jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), params1),
                             shard)
     keys = jax.device_put(np.asarray(jax.random.key_data(evolve.run_keys(cfg.seed, n))), shard)
 
+    def in_blocks(f):  # a device's runs in the sweep's blocks, one after the other
+        if not block:
+            return jax.vmap(f)
+
+        def per_device(*args):
+            B = jax.tree.leaves(args)[0].shape[0]
+            split = lambda x: x.reshape((B // block, block) + x.shape[1:])  # noqa: E731
+            out = jax.lax.map(lambda a: jax.vmap(f)(*a), jax.tree.map(split, args))
+            return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
+
+        return per_device
+
     def smap(f, n_in):
-        return jax.jit(jax.shard_map(jax.vmap(f), mesh=mesh, in_specs=(P("b"),) * n_in, out_specs=P("b"),
+        return jax.jit(jax.shard_map(in_blocks(f), mesh=mesh, in_specs=(P("b"),) * n_in, out_specs=P("b"),
                                      check_vma=False))
 
     init = smap(lambda k: evolve._init(jax.random.wrap_key_data(k), spec, pop_size), 1)
@@ -88,6 +111,10 @@ def breakdown(runs: int, repeat: int = 3) -> dict:
     for _ in range(3):  # an evaluated, evolved population
         state = step(state, params)
     jax.block_until_ready(state)
+    if scan_only:
+        t = _best_time(scan, state, params, repeat=repeat) / cfg.generations
+        return {"runs": n, "block": block, "population": pop_size, "generations": cfg.generations,
+                "seconds": {"scan": t}}
 
     def select(s, p):
         k = jax.random.split(s.key, 4)
@@ -118,7 +145,7 @@ def breakdown(runs: int, repeat: int = 3) -> dict:
     out["fitness_alone"] = _best_time(fit_only, progs, params, repeat=repeat)
     out["generation"] = _best_time(step, state, params, repeat=repeat)
     out["scan"] = _best_time(scan, state, params, repeat=repeat) / cfg.generations
-    return {"runs": n, "population": pop_size, "generations": cfg.generations, "seconds": out}
+    return {"runs": n, "block": block, "population": pop_size, "generations": cfg.generations, "seconds": out}
 
 
 def operators(runs: int = 5000, repeat: int = 5) -> dict:
@@ -152,6 +179,8 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-sweep", action="store_true", help="skip the end-to-end sweep")
+    ap.add_argument("--blocks", type=int, nargs="+", default=None, metavar="RUNS",
+                    help="only time the 50-generation scan with a device's runs in blocks of RUNS (0: all at once)")
     ap.add_argument("--operators", action="store_true",
                     help="only time vary per operator, on one device (no breakdown, no sweep)")
     ap.add_argument("--cpu-devices", type=int, default=min(2, os.cpu_count() or 1),
@@ -166,17 +195,25 @@ def main(argv=None):
                 print(f"  {k:20s} alone {v:6.2f}")
         return
     print(f"backend {jax.default_backend()}, {jax.device_count()} device(s); XOR, {args.runs} runs")
+    if args.blocks:
+        for blk in args.blocks:
+            b = breakdown(args.runs, args.repeat, block=blk, scan_only=True)
+            print(f"blocks of {blk:5d} runs a device ({b['runs']} runs): scan "
+                  f"{b['seconds']['scan'] / b['runs'] * 1e6:.2f} us/run-gen")
+        return
     b = breakdown(args.runs, args.repeat)
     s, G, rg = b["seconds"], b["generations"], b["runs"]
+    print(f"breakdown over {rg} runs, in blocks of {b['block']} runs per device as the sweep (0: all at once)")
     print(f"{'phase':12s} {'ms/gen':>8s} {'us/run-gen':>11s} {'share':>6s}  (of one generation alone)")
     for k in ("select", "vary", "decode", "evaluate", "bookkeeping", "generation", "scan"):
         print(f"{k:12s} {s[k] * 1e3:8.2f} {s[k] / rg * 1e6:11.3f} {s[k] / s['generation']:6.0%}")
     print(f"(evaluate = decode + fitness; fitness alone {s['fitness_alone'] * 1e3:.2f} ms)")
     if not args.no_sweep:
         e = end_to_end(args.runs)
-        host = e["second_s"] - s["scan"] * G
+        host = e["second_s"] - s["scan"] * G * args.runs / rg
         print(f"sweep: first call {e['first_s']:.1f} s, second {e['second_s']:.2f} s = "
-              f"{e['runs_per_s']:.0f} runs/s after compile; in-program {s['scan'] * G:.2f} s, host {host:.2f} s")
+              f"{e['runs_per_s']:.0f} runs/s after compile; in-program {s['scan'] * G * args.runs / rg:.2f} s, "
+              f"host {host:.2f} s")
 
 
 if __name__ == "__main__":
