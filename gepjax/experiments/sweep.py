@@ -62,7 +62,6 @@ from gepjax.experiments import checkpoint as ckpt
 from gepjax.experiments.config import Config, ConfigError, Variant, expand_variants, group_variants, load_config
 from gepjax.experiments.names import safe_name
 from gepjax.experiments.results import SweepResult
-from gepjax.genome import Population
 from gepjax.operators import DEFAULT_LENGTHS
 from gepjax.experiments.results import success_from_history
 from gepjax.task import success_level
@@ -522,7 +521,8 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
         gv = [variants[i] for i in idx]
         mode = modes[gi]
         c = gv[0].config
-        block = _run_block(len(gv) * len(build.instances(c)) * c.runs, c.population, n_dev, mode)
+        block = _run_block(len(gv) * len(build.instances(c)) * c.runs, c.population, n_dev, mode,
+                           mesh.devices.flat[0].platform)
         g = _prepare_group(gv, n_dev * max(block, 1) if mode == "runs" else 1)
         fp = ckpt.fingerprint([v.config for v in gv], [v.label for v in gv], g.n_real,
                               jax.tree.map(lambda x: np.asarray(x)[: g.n_real], g.params))

@@ -124,17 +124,28 @@ def test_population_shard_needs_a_multiple_of_the_devices(small_ramp):
 
 
 def test_runs_in_blocks_equal_all_runs_at_once(small_ramp, monkeypatch):
-    # 2 rooms x 3 runs over 2 devices: 3 runs a device, in blocks of 2 runs
-    # (16 individuals) with one padding run, against all 3 at once.
-    cfg = small_ramp.replace(runs=3)
+    # The robot: 2 rooms x 2 runs over 2 devices, each device's 2 runs in
+    # blocks of one, against both at once (the program of the device test
+    # above, reused).
     monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
-    whole = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2])
-    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 16)
-    blocks = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2])
-    assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [2]
+    whole = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 8)
+    blocks = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
+    assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [1]
     np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
     np.testing.assert_array_equal(whole.mean_fitness, blocks.mean_fitness)
     assert whole.best_karva == blocks.best_karva
+    # XOR: 5 runs, 3 a device in blocks of 2 runs (60 individuals), so one
+    # block of each device holds a padding run.
+    xor = sweeps.resolve(ROOT / "configs" / "xor.toml", ["runs=5", "generations=4", "chunk=4"])
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
+    whole = sweeps.sweep(xor, progress=False, devices=jax.devices()[:2])
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 60)
+    blocks = sweeps.sweep(xor, progress=False, devices=jax.devices()[:2])
+    assert blocks.meta["run_block"] == [2]
+    np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
+    np.testing.assert_array_equal(whole.mean_fitness, blocks.mean_fitness)
+    assert whole.best_karva == blocks.best_karva and whole.best_expression == blocks.best_expression
 
 
 def test_run_blocks_are_equal_and_cpu_only():
