@@ -62,15 +62,13 @@ def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: b
     """Seconds of each phase of one generation over ``runs`` runs, in
     blocks of ``block`` runs a device (default: the sweep's; 0: all at
     once); ``scan_only``: only the 50-generation scan."""
-    from gepjax import evolve
+    from gepjax import _random, evolve
     from gepjax import selection as sel
     from gepjax.experiments import build
-    from gepjax.experiments.sweep import resolve
+    from gepjax.experiments import sweep as sweeps
     from gepjax.operators import vary
 
-    from gepjax.experiments import sweep as sweeps
-
-    cfg = resolve(CONFIG, [f"runs={runs}"])
+    cfg = sweeps.resolve(CONFIG, [f"runs={runs}"])
     spec, task, pop_size, lengths = cfg.spec(), build.build_task(cfg), cfg.population, cfg.lengths()
     params1 = build.evolve_params(cfg, build.instances(cfg)[0].params)
     devs = jax.devices()
@@ -83,20 +81,8 @@ def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: b
                             shard)
     keys = jax.device_put(np.asarray(jax.random.key_data(evolve.run_keys(cfg.seed, n))), shard)
 
-    def in_blocks(f):  # a device's runs in the sweep's blocks, one after the other
-        if not block:
-            return jax.vmap(f)
-
-        def per_device(*args):
-            B = jax.tree.leaves(args)[0].shape[0]
-            split = lambda x: x.reshape((B // block, block) + x.shape[1:])  # noqa: E731
-            out = jax.lax.map(lambda a: jax.vmap(f)(*a), jax.tree.map(split, args))
-            return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
-
-        return per_device
-
-    def smap(f, n_in):
-        return jax.jit(jax.shard_map(in_blocks(f), mesh=mesh, in_specs=(P("b"),) * n_in, out_specs=P("b"),
+    def smap(f, n_in):  # a device's runs in the sweep's blocks, one after the other
+        return jax.jit(jax.shard_map(sweeps.in_blocks(f, block), mesh=mesh, in_specs=(P("b"),) * n_in, out_specs=P("b"),
                                      check_vma=False))
 
     init = smap(lambda k: evolve._init(jax.random.wrap_key_data(k), spec, pop_size), 1)
@@ -117,7 +103,7 @@ def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: b
                 "seconds": {"scan": t}}
 
     def select(s, p):
-        k = jax.random.split(s.key, 4)
+        k = _random.split(s.key, 4)  # as evolve._step splits
         parents = sel.roulette(k[1], s.fitness, pop_size, p.selection)
         elite = sel.elite_indices(s.fitness, cfg.elitism)
         return jax.tree.map(lambda x: x[parents], s.population), elite

@@ -45,10 +45,14 @@ def threefry2x32(k0, k1, x0, x1):
     return x0, x1
 
 
+def _typed(key) -> bool:
+    return jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
+
+
 def _fast_ok(key, shape) -> bool:
     if not jax.config.jax_threefry_partitionable or math.prod(shape) >= 2**32:
         return False
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+    if _typed(key):
         return str(jax.random.key_impl(key)) in ("threefry2x32", "fry")
     return key.dtype == jnp.uint32 and key.shape == (2,) and jax.config.jax_default_prng_impl == "threefry2x32"
 
@@ -57,9 +61,14 @@ def _key_data(key):
     return jax.random.key_data(key) if _typed(key) else key
 
 
-def _hash_bits(data, n: int):
+def _hash(data, n: int):
+    """Both words of the hash of the counters ``(0, 0) .. (0, n-1)``."""
     count = jax.lax.iota(jnp.uint32, n)  # flat: one long vectorisable loop
-    a, b = threefry2x32(data[0], data[1], jnp.zeros_like(count), count)
+    return threefry2x32(data[0], data[1], jnp.zeros_like(count), count)
+
+
+def _hash_bits(data, n: int):
+    a, b = _hash(data, n)
     return a ^ b
 
 
@@ -81,30 +90,20 @@ def bits(key, shape, fenced: bool = True) -> jax.Array:
     return _fenced(lambda d: _hash_bits(d, math.prod(shape)), _key_data(key), fenced).reshape(shape)
 
 
-def _typed(key) -> bool:
-    return jnp.issubdtype(key.dtype, jax.dtypes.prng_key)
-
-
-def _hash_pairs(data, n: int):
-    count = jax.lax.iota(jnp.uint32, n)
-    a, b = threefry2x32(data[0], data[1], jnp.zeros_like(count), count)
-    return jnp.stack([a, b], axis=-1)
-
-
 def split(key, num: int = 2) -> jax.Array:
     """``jax.random.split(key, num)``, bit for bit: key ``i`` is both words
     of the hash of the counter ``(0, i)``.  Typed keys give typed keys.
     Not fenced: a few keys, each read whole by the next draw."""
     if not _fast_ok(key, (num,)):
         return jax.random.split(key, num)
-    out = _hash_pairs(_key_data(key), num)
+    out = jnp.stack(_hash(_key_data(key), num), axis=-1)
     return jax.random.wrap_key_data(out, impl=jax.random.key_impl(key)) if _typed(key) else out
 
 
 def fold_in(key, i: int) -> jax.Array:
     """``jax.random.fold_in(key, i)`` for a static int ``i`` (it hashes the
     counter ``(0, i)``: key ``i`` of a split), bit for bit."""
-    if not _fast_ok(key, (i + 1,)) or not 0 <= i < 2**32:
+    if not _fast_ok(key, ()) or not 0 <= i < 2**32:
         return jax.random.fold_in(key, i)
     d = _key_data(key)
     out = jnp.stack(threefry2x32(d[0], d[1], jnp.uint32(0), jnp.uint32(i)))

@@ -128,7 +128,7 @@ def to_karva(spec: GenomeSpec, individual) -> list[str]:
 
 def to_karvas(spec: GenomeSpec, genes) -> list[list[str]]:
     """:func:`to_karva` of many chromosomes, ``genes`` ``(N, G, L)``, read
-    back from numpy once (a sweep's 10 000 best chromosomes in 0.03 s
+    back from numpy once (a sweep's 10 000 best chromosomes in 0.05 s
     instead of 0.16 s of 10 000 calls)."""
     sep, E, syms = _separator(spec), spec.expr_len, spec.symbols
     return [[sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
@@ -165,8 +165,8 @@ def to_expression(
     if not isinstance(individual, Population):
         genes = _gene_rows(individual)
         individual = Population(genes, np.zeros(genes.shape[:-1] + (spec.array_size,), np.float32))
-    fields = _text_fields(spec, jax.tree.map(lambda x: jnp.asarray(x)[None], individual), params)
-    return _expressions(spec, {f: np.asarray(v[0]).tolist() for f, v in fields.items()}, digits)
+    return to_expressions(spec, np.asarray(individual.genes)[None], np.asarray(individual.weights)[None], params,
+                          digits)[0]
 
 
 def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | None = None, digits: int = 2) -> list:

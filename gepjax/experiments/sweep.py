@@ -146,16 +146,10 @@ def _programs(st: _Static, mesh: Mesh):
                            out_shardings=whole, donate_argnums=(0,))
         return init_fn, chunk_fn
     spec_b = P(AXIS)
-    chunk_many = jax.vmap(chunk_one, in_axes=(0, 0, None))
-    if st.block:  # a device's runs in blocks that stay in cache, one block after the other
-        def chunk_all(states, params, n_active):
-            B = states.fitness.shape[0]  # a multiple of the block (_prepare_group pads)
-            # Explicit shapes: moGEP's weights have size 0, where reshape cannot infer an axis.
-            split = lambda x: x.reshape((B // st.block, st.block) + x.shape[1:])  # noqa: E731
-            out = jax.lax.map(lambda sp: chunk_many(*sp, n_active), jax.tree.map(split, (states, params)))
-            return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
-    else:
-        chunk_all = chunk_many
+
+    def chunk_all(states, params, n_active):  # n_active: one scalar for every run
+        return in_blocks(lambda s, p: chunk_one(s, p, n_active), st.block)(states, params)
+
     init_fn = jax.jit(
         jax.shard_map(jax.vmap(init_one), mesh=mesh, in_specs=spec_b, out_specs=spec_b, check_vma=False)
     )
@@ -170,6 +164,25 @@ def _programs(st: _Static, mesh: Mesh):
         donate_argnums=(0,),
     )
     return init_fn, chunk_fn
+
+
+def in_blocks(f, block: int):
+    """``jax.vmap(f)`` over the leading axis of every argument, computed in
+    blocks of ``block`` rows one after the other (``lax.map`` over vmapped
+    blocks; 0: all rows at once).  The rows must be a multiple of ``block``
+    (:func:`_prepare_group` pads them).  See :data:`BLOCK_INDIVIDUALS`."""
+    many = jax.vmap(f)
+    if not block:
+        return many
+
+    def blocked(*args):
+        B = jax.tree.leaves(args)[0].shape[0]
+        # Explicit shapes: moGEP's weights have size 0, where reshape cannot infer an axis.
+        split = lambda x: x.reshape((B // block, block) + x.shape[1:])  # noqa: E731
+        out = jax.lax.map(lambda a: many(*a), jax.tree.map(split, args))
+        return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
+
+    return blocked
 
 
 def _stack(trees):
@@ -498,11 +511,16 @@ def _run_block(n_runs: int, pop_size: int, n_dev: int, mode: str, platform: str 
     return -(-per_device // n_blocks)
 
 
-def _group_mode(shard: str, gv: list, n_dev: int) -> str:
-    """:func:`_shard_mode` of the program of variants ``gv``: its runs are
-    every variant's runs in every room set."""
+def _group_runs(gv: list) -> int:
+    """The runs of the program of variants ``gv``: every variant's runs in
+    every room set."""
     c = gv[0].config
-    return _shard_mode(shard, len(gv) * len(build.instances(c)) * c.runs, c.population, n_dev)
+    return len(gv) * len(build.instances(c)) * c.runs
+
+
+def _group_mode(shard: str, gv: list, n_dev: int) -> str:
+    """:func:`_shard_mode` of the program of variants ``gv``."""
+    return _shard_mode(shard, _group_runs(gv), gv[0].config.population, n_dev)
 
 
 def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, overwrite, modes) -> SweepResult:
@@ -520,9 +538,7 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
     for gi, idx in enumerate(groups):
         gv = [variants[i] for i in idx]
         mode = modes[gi]
-        c = gv[0].config
-        block = _run_block(len(gv) * len(build.instances(c)) * c.runs, c.population, n_dev, mode,
-                           mesh.devices.flat[0].platform)
+        block = _run_block(_group_runs(gv), gv[0].config.population, n_dev, mode, mesh.devices.flat[0].platform)
         g = _prepare_group(gv, n_dev * max(block, 1) if mode == "runs" else 1)
         fp = ckpt.fingerprint([v.config for v in gv], [v.label for v in gv], g.n_real,
                               jax.tree.map(lambda x: np.asarray(x)[: g.n_real], g.params))
