@@ -5,6 +5,10 @@
 - Two host CPU devices (the default of the ``gepjax`` command on this 2-core
   machine), so device-count invariance is tested in-process, without a
   subprocess per device count.
+- Worker processes (pytest-xdist, ``-n auto`` in ``pyproject.toml``): one
+  per core, at most 4.  The suite's time is mostly XLA compiles, each on
+  one core, so two workers on two cores halve a cold run; the workers
+  share the compilation cache.  ``-n 0`` runs everything in one process.
 """
 
 import os
@@ -18,3 +22,8 @@ jax.config.update("jax_compilation_cache_dir", str(_CACHE))
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 jax.config.update("jax_num_cpu_devices", 2)
+
+
+def pytest_xdist_auto_num_workers(config):
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(4, cores))

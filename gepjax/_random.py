@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 
 import jax
+import jax.extend
 import jax.numpy as jnp
 
 _THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
@@ -164,21 +165,37 @@ def fence(fn, x, tag):
     ``vmap`` the branch is batched inside (``custom_vmap``), so the predicate
     stays one scalar: a batched predicate would turn the ``cond`` into a
     select of both branches.  Other backends get ``fn(x)`` as is (a GPU
-    ``cond`` reads its predicate on the host)."""
+    ``cond`` reads its predicate on the host).
+
+    ``fn`` is traced once, into a jaxpr; the branch and every ``vmap``
+    level replay that jaxpr's primitives instead of running ``fn``'s
+    Python again (which, for the operators, was half of a generation's
+    trace time)."""
     if jax.default_backend() != "cpu":
         return fn(x)
+    closed, out_shape = jax.make_jaxpr(fn, return_shape=True)(x)
+    return _fence_jaxpr(closed, out_shape, x, jnp.asarray(tag, jnp.uint32))
+
+
+def _fence_jaxpr(closed, out_shape, x, tag):
+    out_tree = jax.tree.structure(out_shape)
+    replay = jax.extend.core.jaxpr_as_fun(closed)
+
+    def run(x):
+        return jax.tree.unflatten(out_tree, replay(*jax.tree.leaves(x)))
 
     @jax.custom_batching.custom_vmap
     def fenced(x, tag):
-        out = jax.eval_shape(fn, x)
-        return jax.lax.cond((tag | jnp.uint32(1)) != jnp.uint32(0), fn,
-                            lambda _: jax.tree.map(lambda o: jnp.zeros(o.shape, o.dtype), out), x)
+        return jax.lax.cond((tag | jnp.uint32(1)) != jnp.uint32(0), run,
+                            lambda _: jax.tree.map(lambda o: jnp.zeros(o.shape, o.dtype), out_shape), x)
 
     @fenced.def_vmap
     def _batched(axis_size, in_batched, x, tag):
         x_batched, tag_batched = in_batched
         x = jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (axis_size,) + a.shape), x, x_batched)
-        out = fence(jax.vmap(fn), x, tag[0] if tag_batched else tag)
+        batched = jax.vmap(run)
+        closed_b, shape_b = jax.make_jaxpr(batched, return_shape=True)(x)
+        out = _fence_jaxpr(closed_b, shape_b, x, tag[0] if tag_batched else tag)
         return out, jax.tree.map(lambda _: True, out)
 
-    return fenced(x, jnp.asarray(tag, jnp.uint32))
+    return fenced(x, tag)

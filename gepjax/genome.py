@@ -20,6 +20,7 @@ order, ``F .. F+T-1`` the terminals in order. Dw/Dt positions hold indices
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -276,7 +277,10 @@ def random_individual(key: jax.Array, spec: GenomeSpec) -> Population:
     return Population(genes, weights)
 
 
+@functools.partial(jax.jit, static_argnames=("spec", "size"))
 def random_population(key: jax.Array, spec: GenomeSpec, size: int) -> Population:
-    """``size`` random individuals, ``vmap`` of :func:`random_individual`."""
+    """``size`` random individuals, ``vmap`` of :func:`random_individual`.
+    Jitted: called outside a trace, the unrolled hash would otherwise run as
+    some hundred one-operation programs, each compiled on its first call."""
     keys = _random.split(key, size)
     return jax.vmap(random_individual, in_axes=(0, None))(keys, spec)

@@ -6,6 +6,7 @@ so that those simulator fields travel through the export."""
 
 from __future__ import annotations
 
+import os
 import pathlib
 
 TINY_CONFIG = {
@@ -23,10 +24,18 @@ TINY_CONFIG = {
 
 
 def tiny_results(tmp_path_factory) -> pathlib.Path:
-    """The folder (built on first use in the session's base temp folder)."""
-    d = pathlib.Path(tmp_path_factory.getbasetemp()) / "tiny_results"
-    if not (d / "summary.json").is_file():
-        import gepjax
+    """The folder, built on first use in the session's base temp folder;
+    under pytest-xdist in the folder above the workers' own, under a file
+    lock, so that the workers build it once between them."""
+    from filelock import FileLock
 
-        gepjax.sweep(dict(TINY_CONFIG), out=d, progress=False)
+    base = pathlib.Path(tmp_path_factory.getbasetemp())
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # shared by this session's workers
+    d = base / "tiny_results"
+    with FileLock(str(d) + ".lock"):
+        if not (d / "summary.json").is_file():
+            import gepjax
+
+            gepjax.sweep(dict(TINY_CONFIG), out=d, progress=False)
     return d
