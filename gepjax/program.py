@@ -165,7 +165,12 @@ class LoopKernel(NamedTuple):
 # Heads of this length or more are evaluated by a ``lax.fori_loop`` over head
 # positions (LoopKernel) instead of the static unroll (Kernel), whose code,
 # and XLA's compile time, grow with h**2 (numbers in the module docstring).
-LOOP_HEAD = 8
+# Why 9: at h = 8 the unroll's generation is 1.3-1.4x faster than the loop's
+# (``benchmarks/head_compile.py``, 20 runs x 100 in env2, 2-core CPU: GEP-NN
+# 11.2-12.3 against 8.8 M robot-steps/s; moGEP 8.0 against 6.0) for 3 s more
+# before the first generation (GEP-NN 11.1-12.0 s against 8.7 s; moGEP 9.0
+# against 5.9 s); at h = 9 the GEP-NN wait is 13.2 s, too close to 15 s.
+LOOP_HEAD = 9
 
 
 # Heads above this get a warning before their first compile: the decoder's

@@ -195,7 +195,7 @@ def _cmd_sweep(args) -> int:
     heads = sorted({v.config.head for v in variants if v.config.head > SLOW_HEAD})
     if heads:
         warnings.warn(f"head = {heads[-1]}: the evaluation's cost per robot-step grows about as the head squared "
-                      f"(0.07 us at head 4, 1.2 us at 32 on a 2-core CPU; at most {MAX_HEAD}); the compile does not",
+                      f"(0.05 us at head 4, 1.1 us at 32 on a 2-core CPU; at most {MAX_HEAD}); the compile does not",
                       UserWarning, stacklevel=1)
     unused = sorted({n for v in variants for n in unused_fields(v.config)})
     if unused:
