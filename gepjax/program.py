@@ -542,56 +542,69 @@ def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
     iteration, XLA fuses the activation into the elements of the update and
     computes it once per element."""
     G, h, T, n = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity
-    neural = _is_neural_set(spec)
     cands = activation_candidates(spec)
     ops = node_ops(spec)
     needs_clamp = any(o not in ("iflte", "pass") for o in ops)
-    v = jnp.zeros((G,), jnp.float32)
-    if neural:
+    if _is_neural_set(spec):
         acc = -kr.theta
         for t in range(T):
             acc = acc + kr.term_w[t] * x[t]
-        for start, stop in _head_blocks(h, LOOP_BLOCK[0]):
-            acc = acc[:, :stop]  # positions from stop on are evaluated and pushed
-            hpos = jnp.arange(stop)
 
-            def node(r, carry, stop=stop, hpos=hpos):
-                acc, v_prev = carry
-                i = stop - 1 - r
-                prev = jnp.minimum(i + 1, h - 1)  # the node evaluated last iteration
-                w_prev = jnp.where(i + 1 < h, kr.edge_w[prev], 0.0)
-                acc = acc + jnp.where(hpos == kr.parent[prev][:, None], (w_prev * v_prev)[:, None], 0.0)
-                s = jax.lax.dynamic_index_in_dim(acc, i, axis=1, keepdims=False)
-                v = fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
-                return acc, v
+        def push(acc, hpos, prev, valid, v_prev):  # add the weighted value into the parent's entry
+            w_prev = jnp.where(valid, kr.edge_w[prev], 0.0)
+            return acc + jnp.where(hpos == kr.parent[prev][:, None], (w_prev * v_prev)[:, None], 0.0)
 
-            acc, v = jax.lax.fori_loop(0, stop - start, node, (acc, v))
+        def node(acc, i):
+            s = jax.lax.dynamic_index_in_dim(acc, i, axis=1, keepdims=False)
+            return fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
+
+        v = _push_loop(h, LOOP_BLOCK[0], 1, acc, push, node)
         v0 = fn.saturate(kr.out_gain * v + kr.out_offset)
         return [v0[g] for g in range(G)]
 
     args = jnp.zeros((G, h, n), jnp.float32)
     for t in range(T):
         args = jnp.where(kr.term_slot == t, x[t], args)
-    args = args.reshape(G, h * n)
-    for start, stop in _head_blocks(h, LOOP_BLOCK[1]):
-        args = args[:, : stop * n]
-        slots = jnp.arange(stop * n)
 
-        def node_op(r, carry, stop=stop, slots=slots):
-            args, v_prev = carry
-            i = stop - 1 - r
-            prev = jnp.minimum(i + 1, h - 1)
-            slot_prev = jnp.where(i + 1 < h, kr.slot[prev], -1)
-            args = jnp.where(slots == slot_prev[:, None], v_prev[:, None], args)
-            a = jax.lax.dynamic_slice_in_dim(args, i * n, n, axis=1)  # (G, n)
-            a = [a[:, k] for k in range(n)]
-            v = a[0]  # "pass", the last op
-            for o in reversed(range(len(ops) - 1)):
-                v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
-            return args, (fn.saturate(v) if needs_clamp else v)
+    def push_arg(args, slots, prev, valid, v_prev):  # write the value into the parent's argument slot
+        slot_prev = jnp.where(valid, kr.slot[prev], -1)
+        return jnp.where(slots == slot_prev[:, None], v_prev[:, None], args)
 
-        args, v = jax.lax.fori_loop(0, stop - start, node_op, (args, v))
+    def node_op(args, i):
+        a = jax.lax.dynamic_slice_in_dim(args, i * n, n, axis=1)  # (G, n)
+        a = [a[:, k] for k in range(n)]
+        v = a[0]  # "pass", the last op
+        for o in reversed(range(len(ops) - 1)):
+            v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
+        return fn.saturate(v) if needs_clamp else v
+
+    v = _push_loop(h, LOOP_BLOCK[1], n, args.reshape(G, h * n), push_arg, node_op)
     return [v[g] for g in range(G)]
+
+
+def _push_loop(h: int, block: int, width: int, carry, push, node):
+    """The loop of :func:`_apply_loop`: head positions last to first, in
+    ``lax.fori_loop`` s over blocks of ``block`` positions, the carry
+    ``(G, h * width)`` (``width`` entries a position) cut before each block
+    to the prefix its pushes can reach.  An iteration first pushes the
+    value of the node evaluated in the one before, ``push(carry, entries,
+    prev, valid, v_prev)`` (``valid``: there was one), then evaluates node
+    ``i`` from the carry, ``node(carry, i)`` -> ``(G,)``.  Returns the root's
+    values (G,)."""
+    v = jnp.zeros((carry.shape[0],), jnp.float32)
+    for start, stop in _head_blocks(h, block):
+        carry = carry[:, : stop * width]  # positions from stop on are evaluated and pushed
+        entries = jnp.arange(stop * width)
+
+        def body(r, state, stop=stop, entries=entries):
+            carry, v_prev = state
+            i = stop - 1 - r
+            prev = jnp.minimum(i + 1, h - 1)  # the node evaluated last iteration
+            carry = push(carry, entries, prev, i + 1 < h, v_prev)
+            return carry, node(carry, i)
+
+        carry, v = jax.lax.fori_loop(0, stop - start, body, (carry, v))
+    return v
 
 
 @functools.partial(jax.jit, static_argnums=0)
