@@ -41,7 +41,8 @@ _PLUGINS: tuple[str, ...] = ("gepjax.experiments.export", "gepjax.experiments.ev
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
 # Heads above this get a warning: the evaluation's cost per robot-step grows
-# about as the head squared; the config refuses heads above ``config.MAX_HEAD``.
+# faster than the head (docs/scaling-cpu.json); the config refuses heads above
+# ``config.MAX_HEAD``.
 SLOW_HEAD = 16
 _BUG_LINE = ("gepjax: internal error (a bug, not a mistake in your input); please report it with the command "
              "line and the traceback")
@@ -194,8 +195,9 @@ def _cmd_sweep(args) -> int:
         raise UserError(args.config, f"has {len(variants)} variants; `gepjax run` takes one: use `gepjax sweep`")
     heads = sorted({v.config.head for v in variants if v.config.head > SLOW_HEAD})
     if heads:
-        warnings.warn(f"head = {heads[-1]}: the evaluation's cost per robot-step grows about as the head squared "
-                      f"(0.05 us at head 4, 1.1 us at 32 on a 2-core CPU; at most {MAX_HEAD}); the compile does not",
+        warnings.warn(f"head = {heads[-1]}: the evaluation's cost per robot-step grows faster than the head "
+                      f"(0.05 us at head 4, 0.45 us at 16, 1.1 us at 32 on a 2-core CPU; at most {MAX_HEAD}); "
+                      "the compile does not",
                       UserWarning, stacklevel=1)
     unused = sorted({n for v in variants for n in unused_fields(v.config)})
     if unused:

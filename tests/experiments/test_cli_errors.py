@@ -683,7 +683,7 @@ def test_warnings_are_one_line(files, no_compile):
 def test_a_large_head_warns_before_compiling(files, no_compile):
     outcome, rc, lines = run_cli(["sweep", XOR, "--set", "head=40", "--out", str(files / "bighead")])
     assert outcome == ACCEPTED and len(lines) == 1
-    assert lines[0].startswith("gepjax: warning: head = 40") and "head squared" in lines[0]
+    assert lines[0].startswith("gepjax: warning: head = 40") and "faster than the head" in lines[0]
 
 
 def test_a_field_of_another_task_warns(files, no_compile):
