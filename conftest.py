@@ -8,13 +8,15 @@
 - Worker processes (pytest-xdist, ``-n auto`` in ``pyproject.toml``): one
   per core, at most 4.  The suite's time is mostly XLA compiles, each on
   one core, so two workers on two cores halve a cold run; the workers
-  share the compilation cache.  ``-n 0`` runs everything in one process.
+  share the compilation cache.  ``-n 0`` runs everything in one process;
+  ``PYTEST_XDIST_AUTO_NUM_WORKERS`` sets the count.
 """
 
 import os
 import pathlib
 
 import jax
+import pytest
 
 _CACHE = pathlib.Path(os.environ.get("GEPJAX_JAX_CACHE", pathlib.Path(__file__).resolve().parent / ".jax_cache"))
 _CACHE.mkdir(parents=True, exist_ok=True)
@@ -24,6 +26,9 @@ jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 jax.config.update("jax_num_cpu_devices", 2)
 
 
+@pytest.hookimpl(optionalhook=True)  # a hook of pytest-xdist: unknown without it
 def pytest_xdist_auto_num_workers(config):
+    if os.environ.get("PYTEST_XDIST_AUTO_NUM_WORKERS"):
+        return None  # xdist's own setting wins
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     return max(1, min(4, cores))

@@ -24,8 +24,12 @@ from __future__ import annotations
 import math
 
 import jax
-import jax.extend
 import jax.numpy as jnp
+
+try:
+    from jax.extend.core import jaxpr_as_fun as _jaxpr_as_fun
+except ImportError:  # JAX releases before jax.extend.core held it
+    from jax.core import jaxpr_as_fun as _jaxpr_as_fun
 
 _THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 
@@ -179,7 +183,7 @@ def fence(fn, x, tag):
 
 def _fence_jaxpr(closed, out_shape, x, tag):
     out_tree = jax.tree.structure(out_shape)
-    replay = jax.extend.core.jaxpr_as_fun(closed)
+    replay = _jaxpr_as_fun(closed)
 
     def run(x):
         return jax.tree.unflatten(out_tree, replay(*jax.tree.leaves(x)))

@@ -73,7 +73,8 @@ gather is the slower one at every head measured (a pull evaluator reading
 children by gather: 350, 1040, 2650 ns per evaluation at h = 8, 16, 32
 against 150-170, 480, 1800 for one push loop; the population as the minor
 axis changed nothing).  Measured (``python -m benchmarks.bench_eval``, 2000
-programs, 2-core CPU, ns per head position at h = 8, 16, 32, 64): GEP-NN 20,
+programs, 2-core CPU, ns per head position of the loop at h = 8, 16, 32, 64,
+when ``LOOP_HEAD`` was 8; ``--both`` times the loop at h = 8 now): GEP-NN 20,
 24, 36, 34; moGEP 40, 22, 40, 61 (the unrolled evaluator at h = 4: 5 and 3).
 Earlier, with ``--both``: unroll 5, 7, 12, 18 ns at h = 4, 8, 16, 32 and its
 compile 0.4, 1.5, 2.3, 12 s against the loop's 0.3-1 s.  So the loop trades
@@ -167,9 +168,10 @@ class LoopKernel(NamedTuple):
 # and XLA's compile time, grow with h**2 (numbers in the module docstring).
 # Why 9: at h = 8 the unroll's generation is 1.3-1.4x faster than the loop's
 # (``benchmarks/head_compile.py``, 20 runs x 100 in env2, 2-core CPU: GEP-NN
-# 11.2-12.3 against 8.8 M robot-steps/s; moGEP 8.0 against 6.0) for 3 s more
-# before the first generation (GEP-NN 11.1-12.0 s against 8.7 s; moGEP 9.0
-# against 5.9 s); at h = 9 the GEP-NN wait is 13.2 s, too close to 15 s.
+# 11.2-12.4 against 8.8 M robot-steps/s; moGEP 8.0 against 6.0) for 2-3 s more
+# before the first generation (GEP-NN 10.4-12.0 s over four runs against
+# 7.4-9.5 s; moGEP 9.0 against 5.9 s); at h = 9 the GEP-NN wait was 13.2 s,
+# too close to 15 s.
 LOOP_HEAD = 9
 
 

@@ -35,6 +35,10 @@ def test_the_head_length_picks_the_evaluator():
     long = ev.decode_population(long_spec, _random_genomes(np.random.default_rng(0), long_spec, 3), fn.eval_params())
     assert isinstance(long.kernel, ev.LoopKernel) and ev.uses_loop(long_spec)
     assert all(leaf.shape[0] == 3 for leaf in jax.tree_util.tree_leaves(long.kernel))
+    # The boundary: heads up to 8 are unrolled (their compile stays short),
+    # the loop starts at 9.
+    assert not ev.uses_loop(dataclasses.replace(spec, head=8))
+    assert ev.uses_loop(dataclasses.replace(spec, head=ev.LOOP_HEAD)) and ev.LOOP_HEAD == 9
 
 
 @pytest.mark.parametrize("name", list(SPECS))
