@@ -316,12 +316,20 @@ class SweepResult:
         V, R, N, G = self.best_fitness.shape
         b = self.best_fitness.tolist()
         m = self.mean_fitness.tolist()
+        parts = [buf.getvalue()]
         for v in range(V):
             for r in range(R):
-                for n in range(N):
-                    for g in range(G):
-                        w.writerow((self.variants[v], self.rooms[r], n, g, repr(b[v][r][n][g]), repr(m[v][r][n][g])))
-        return buf.getvalue()
+                # The labels go through the csv writer (quoted if they need
+                # it); the numbers' fields never do, so the rest of each row
+                # is joined directly (a writerow per row was 0.4 s of a
+                # 10 000-run XOR sweep's 1.1 s of history).
+                head = io.StringIO()
+                csv.writer(head, lineterminator="\n").writerow((self.variants[v], self.rooms[r], ""))
+                pre = head.getvalue()[:-1]  # "variant,room," as the row writer quotes them
+                parts.extend(f"{pre}{n},{g},{bv!r},{mv!r}\n"
+                             for n, (bn, mn) in enumerate(zip(b[v][r], m[v][r]))
+                             for g, (bv, mv) in enumerate(zip(bn, mn)))
+        return "".join(parts)
 
     def _chromosome_records(self) -> list[dict]:
         run_best = np.max(np.where(np.isnan(self.best_fitness), -np.inf, self.best_fitness), axis=-1)

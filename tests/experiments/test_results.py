@@ -4,6 +4,7 @@ the results folder's files and columns, save/load round trip, concat."""
 from __future__ import annotations
 
 import csv
+import io
 import json
 
 import numpy as np
@@ -91,6 +92,21 @@ def test_save_load_round_trip(tmp_path):
     assert back.best_karva == res.best_karva and back.best_expression == res.best_expression
     assert back.config_toml == res.config_toml
     assert back.meta["wall_time_s"] == 12.5 and back.meta["devices"] == ["cpu:0"]
+
+
+def test_history_csv_is_what_a_csv_writer_writes_row_by_row():
+    # The reference: one csv.writer row per (variant, room, run, generation),
+    # labels that need quoting (a comma, a quote, a line break) included.
+    res = _result(V=2, R=2, N=3, G=4, seed=5)
+    res.variants, res.rooms = ['a,b', 'say "x"'], ["env1", "r\nx"]
+    res.best_fitness[0, 0, 0, 0], res.mean_fitness[1, 1, 2, 3] = np.nan, -np.inf
+    ref = io.StringIO()
+    w = csv.writer(ref, lineterminator="\n")
+    w.writerow(HISTORY_COLUMNS)
+    for v, r, n, g in np.ndindex(res.best_fitness.shape):
+        w.writerow((res.variants[v], res.rooms[r], n, g, repr(float(res.best_fitness[v, r, n, g])),
+                    repr(float(res.mean_fitness[v, r, n, g]))))
+    assert res.history_csv() == ref.getvalue()
 
 
 def test_toy_task_one_room_and_single_run(tmp_path):
