@@ -197,9 +197,7 @@ def _fence_jaxpr(closed, out_shape, x, tag):
     def _batched(axis_size, in_batched, x, tag):
         x_batched, tag_batched = in_batched
         x = jax.tree.map(lambda a, b: a if b else jnp.broadcast_to(a, (axis_size,) + a.shape), x, x_batched)
-        batched = jax.vmap(run)
-        closed_b, shape_b = jax.make_jaxpr(batched, return_shape=True)(x)
-        out = _fence_jaxpr(closed_b, shape_b, x, tag[0] if tag_batched else tag)
+        out = fence(jax.vmap(run), x, tag[0] if tag_batched else tag)  # the replay, traced batched
         return out, jax.tree.map(lambda _: True, out)
 
     return fenced(x, tag)
