@@ -91,16 +91,21 @@ def test_one_and_two_devices_give_identical_results(small_ramp):
 
 
 def test_population_sharded_run_equals_one_device(small_ramp):
-    # Two runs in one room, each run's individuals split over the two
-    # devices (a single run is the batch of one), against one device.
-    cfg = small_ramp.replace(rooms=("env2",), population=16)
+    # One run, one room, its individuals split over the two devices.
+    cfg = small_ramp.replace(runs=1, rooms=("env2",), population=16)
     two = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:2], shard="population")
     assert two.meta["shard"] == ["population"]
     one = sweeps.sweep(cfg, progress=False, devices=jax.devices()[:1], shard="runs")
-    assert one.meta["shard"] == ["runs"]
     np.testing.assert_array_equal(one.best_fitness, two.best_fitness)
     np.testing.assert_array_equal(one.mean_fitness, two.mean_fitness)
     assert one.best_karva == two.best_karva
+    # The same layout for a batch of runs (each run's individuals split).
+    many = small_ramp.replace(population=16)
+    pop = sweeps.sweep(many, progress=False, devices=jax.devices()[:2], shard="population")
+    runs = sweeps.sweep(many, progress=False, devices=jax.devices()[:2], shard="runs")
+    assert pop.meta["shard"] == ["population"] and runs.meta["shard"] == ["runs"]
+    np.testing.assert_array_equal(pop.best_fitness, runs.best_fitness)
+    np.testing.assert_array_equal(pop.mean_fitness, runs.mean_fitness)
 
 
 def test_auto_splits_the_population_only_on_accelerators():
@@ -118,17 +123,26 @@ def test_population_shard_needs_a_multiple_of_the_devices(small_ramp):
         sweeps.sweep(small_ramp, progress=False, shard="individuals")
 
 
-def test_runs_in_blocks_equal_all_runs_at_once(monkeypatch):
-    # The sweep's chunk is one function of the runs, whatever the task
-    # (``sweeps.in_blocks``); XOR keeps the check small: 5 runs, 3 a device
-    # in blocks of 2 runs (60 individuals), so one block of each device
-    # holds a padding run.
+def test_runs_in_blocks_equal_all_runs_at_once(small_ramp, monkeypatch):
+    # The robot: 2 rooms x 2 runs over 2 devices, each device's 2 runs in
+    # blocks of one, against both at once (the program of the device test
+    # above, reused).
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
+    whole = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
+    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 8)
+    blocks = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
+    assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [1]
+    np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
+    np.testing.assert_array_equal(whole.mean_fitness, blocks.mean_fitness)
+    assert whole.best_karva == blocks.best_karva
+    # XOR: 5 runs, 3 a device in blocks of 2 runs (60 individuals), so one
+    # block of each device holds a padding run.
     xor = sweeps.resolve(ROOT / "configs" / "xor.toml", ["runs=5", "generations=4", "chunk=4"])
     monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
     whole = sweeps.sweep(xor, progress=False, devices=jax.devices()[:2])
     monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 60)
     blocks = sweeps.sweep(xor, progress=False, devices=jax.devices()[:2])
-    assert blocks.meta["run_block"] == [2]
+    assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [2]
     np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
     np.testing.assert_array_equal(whole.mean_fitness, blocks.mean_fitness)
     assert whole.best_karva == blocks.best_karva and whole.best_expression == blocks.best_expression

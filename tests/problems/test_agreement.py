@@ -26,10 +26,10 @@ def _check(replays, most_bad):
         assert r.cause_step is not None and 0 <= r.cause_step <= 1000
 
 
-def test_table4_linear_controllers_reproduce_their_fitness():
-    replays = agreement.replay_folder(TABLE4, ["gepnn-linear"])
-    assert len(replays) == 40
-    # 39 of 40 on the committed results: gepnn-linear/env2/run 5 grazes a
+def test_table4_ramp_and_linear_controllers_reproduce_their_fitness():
+    replays = agreement.replay_folder(TABLE4, ["gepnn-ramp", "gepnn-linear"])
+    assert len(replays) == 80
+    # 79 of 80 on the committed results: gepnn-linear/env2/run 5 grazes a
     # wall where float32 and float64 disagree on the collision (README).
     _check(replays, most_bad=1)
 
