@@ -55,10 +55,11 @@ operations per gene, and XLA's compile time grows with it (GEP-NN, 2 genes,
 in the sweep's generation program on a 2-core CPU: about 4, 19 and 74 s more
 than at h = 4 for h = 8, 16, 32).  There ``decode`` gives a
 :class:`LoopKernel` and ``apply`` evaluates the head nodes in a
-``lax.fori_loop`` over positions, all genes at once, so the program grows
-with the number of blocks of positions (``h / 8``), not with ``h**2``.  Nothing is gathered (a batched gather is a scalar
-loop on XLA:CPU): each node *pushes* its value into its parent.  Neurons
-carry ``acc`` (G, h), started at ``A x - theta``; node ``i`` reads
+``lax.fori_loop`` over positions, every gene in the same loop with a carry
+of its own, so the program grows with the number of blocks of positions
+(``h / 8``), not with ``h**2``.  Nothing is gathered (a batched gather is a
+scalar loop on XLA:CPU): each node *pushes* its value into its parent.
+Neurons carry ``acc`` (h,) per gene, started at ``A x - theta``; node ``i`` reads
 ``acc[i]`` (its children, at positions ``> i``, have pushed already),
 applies its activation and adds ``edge_w * v_i`` to ``acc[parent_i]``
 through a one-hot mask over ``h``; other sets carry every node's ``n``
@@ -73,9 +74,9 @@ gather is the slower one at every head measured (a pull evaluator reading
 children by gather: 350, 1040, 2650 ns per evaluation at h = 8, 16, 32
 against 150-170, 480, 1800 for one push loop; the population as the minor
 axis changed nothing).  Measured (``python -m benchmarks.bench_eval``, 2000
-programs, 2-core CPU, ns per head position of the loop at h = 8, 16, 32, 64,
-when ``LOOP_HEAD`` was 8; ``--both`` times the loop at h = 8 now): GEP-NN 20,
-24, 36, 34; moGEP 40, 22, 40, 61 (the unrolled evaluator at h = 4: 5 and 3).
+programs, 2-core CPU, ns per head position of the loop at h = 9, 16, 32, 64,
+two rounds): GEP-NN 14-16, 18, 28, 32-34; moGEP 42, 21-23, 30-31, 41-43
+(the unrolled evaluator at h = 4: 5 and 3).
 Earlier, with ``--both``: unroll 5, 7, 12, 18 ns at h = 4, 8, 16, 32 and its
 compile 0.4, 1.5, 2.3, 12 s against the loop's 0.3-1 s.  So the loop trades
 run time for compile time: a long run with a long head may set
@@ -296,29 +297,36 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
 
     # Karva: the first child of node i is at 1 + sum of arities before i
     # (prefix sums as masked sums: XLA:CPU's cumulative sums are slow here).
-    earlier = pos[None, :] < pos[:, None]  # [i, j]: j before i
-    first_child = 1 + jnp.sum(jnp.where(earlier, ar[None, :], 0), axis=1)
+    # Only head positions have arities, so every tail position's sum is the
+    # whole head's: the sums need an (h, h) mask, not (E, E).
+    hpos = jnp.arange(h)
+    ar_h = ar[:h]
+    fc_h = 1 + jnp.sum(jnp.where(hpos[None, :] < hpos[:, None], ar_h[None, :], 0), axis=1)
+    fc_tail = 1 + jnp.sum(ar_h)  # also one past the ORF's last position
+    first_child = jnp.concatenate([fc_h, jnp.broadcast_to(fc_tail, (E - h,))])
     # Position p is read iff an earlier node allocated it (p < first child of
-    # p); the ORF is the prefix where that holds.
-    in_orf = jnp.all(jnp.where(earlier | (pos[None, :] == pos[:, None]), (pos < first_child)[None, :], True), axis=1)
+    # p); the ORF is the prefix where that holds: in the head, a prefix AND,
+    # and a tail position p also needs p < fc_tail.
+    head_read = jnp.all(jnp.where(hpos[None, :] <= hpos[:, None], (hpos < fc_h)[None, :], True), axis=1)
+    in_orf = jnp.concatenate([head_read, head_read[h - 1] & (pos[h:] < fc_tail)])
     orf_len = jnp.sum(in_orf).astype(jnp.int32)
 
     # Levels: level k spans [b_k, b_{k+1}) with b_1 = 1 and b_{k+1} the
-    # first-child index of position b_k (the first position level k+1 reads).
-    fc_ext = jnp.concatenate([first_child, (1 + jnp.sum(ar))[None]])
+    # first-child index of position b_k (the first position level k+1 reads;
+    # fc_tail for any position from h on).
+    fc_ext = jnp.concatenate([fc_h, fc_tail[None]])
     bounds = [jnp.int32(1)]
     for _ in range(h - 1):
-        bounds.append(_take(fc_ext, jnp.minimum(bounds[-1], E)))
+        bounds.append(_take(fc_ext, jnp.minimum(bounds[-1], h)))
     depth = sum((pos >= b).astype(jnp.int32) for b in bounds)
     depth = jnp.where(in_orf, depth, -1)
 
     # Child slot k of head node i is position first_child[i] + k.
-    hpos = jnp.arange(h)
     node_fun = is_fun[:h] & in_orf[:h]
     k = jnp.arange(n)
     valid = node_fun[:, None] & (k[None, :] < ar[:h, None])  # (h, n)
     cpos = jnp.clip(first_child[:h, None] + k[None, :], 0, E - 1)
-    c_fun = _take(is_fun, cpos)
+    c_fun = (cpos < h) & _take(is_fun[:h], jnp.minimum(cpos, h - 1))  # functions only in the head
     child_idx = jnp.where(c_fun, T + cpos, _take(sym, cpos) - F)
     # A terminal root is node 0 reading its own terminal (identity).
     root_term = ~is_fun[0]
@@ -531,82 +539,99 @@ def _head_blocks(h: int, size: int) -> list[tuple[int, int]]:
 
 
 def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
-    """Every gene at once, head positions in reverse order in
-    ``lax.fori_loop`` s over blocks of positions (module docstring,
-    :data:`LOOP_BLOCK`).  Neurons: the carry ``acc`` (G, stop) starts at each
-    node's terminal terms minus its threshold; node ``i`` reads ``acc[i]``
-    (its children, all at positions ``> i``, have pushed their weighted
-    values into it), applies its activation, and pushes ``edge_w * v`` into
-    its parent's entry.  Other sets: the carry holds every node's ``n``
+    """Head positions in reverse order in ``lax.fori_loop`` s over blocks of
+    positions (module docstring, :data:`LOOP_BLOCK`), each gene with its own
+    carry.  Neurons: the carry ``acc`` (stop,) starts at each node's
+    terminal terms minus its threshold; node ``i`` reads ``acc[i]`` (its
+    children, all at positions ``> i``, have pushed their weighted values
+    into it), applies its activation, and pushes ``edge_w * v`` into its
+    parent's entry.  Other sets: the carry holds every node's ``n``
     arguments, the terminals' filled in beforehand, and a node writes its
     value into its parent's argument slot.  The push of node ``i`` happens at
     the start of the next iteration, from the carry: pushed in the same
     iteration, XLA fuses the activation into the elements of the update and
-    computes it once per element."""
+    computes it once per element.
+
+    Why a carry per gene: a node's value is then one number per program, a
+    contiguous ``(P,)`` vector under ``vmap``, where the activation's
+    transcendentals vectorise; one ``(G, stop)`` carry for all genes made it
+    a ``(P, G)`` array whose size-``G`` minor axis XLA:CPU loops over.
+    Measured (``python -m benchmarks.bench_eval``, 2000 programs, 2-core
+    CPU, ns per evaluation, one carry -> a carry per gene, two rounds):
+    GEP-NN h = 9: 162-174 -> 127-140, h = 16: 369-388 -> 287-292, h = 32:
+    1022-1165 -> 881-899; moGEP h = 9: 434-446 -> 379, h = 32: 1208-1212 ->
+    969-986, h = 64: 3817-3952 -> 2622-2781.  The sums are the same, in the
+    same order: the outputs are bit-identical."""
     G, h, T, n = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity
     cands = activation_candidates(spec)
     ops = node_ops(spec)
     needs_clamp = any(o not in ("iflte", "pass") for o in ops)
     if _is_neural_set(spec):
-        acc = -kr.theta
+        accs = []
+        for g in range(G):
+            acc = -kr.theta[g]
+            for t in range(T):
+                acc = acc + kr.term_w[t][g] * x[t]
+            accs.append(acc)
+
+        def push(acc, entries, prev, valid, v_prev, g):  # add the weighted value into the parent's entry
+            w_prev = jnp.where(valid, kr.edge_w[prev][g], 0.0)
+            return acc + jnp.where(entries == kr.parent[prev][g], w_prev * v_prev, 0.0)
+
+        def node(acc, i, g):
+            s = jax.lax.dynamic_index_in_dim(acc, i, keepdims=False)
+            return fn.saturate(fn.raw_activation(kr.activation[i][g], s, kr.ramp_lambda, kr.ramp_eps, cands))
+
+        v = _push_loop(h, LOOP_BLOCK[0], 1, accs, push, node)
+        return [fn.saturate(kr.out_gain[g] * v[g] + kr.out_offset[g]) for g in range(G)]
+
+    argss = []
+    for g in range(G):
+        args = jnp.zeros((h, n), jnp.float32)
         for t in range(T):
-            acc = acc + kr.term_w[t] * x[t]
+            args = jnp.where(kr.term_slot[g] == t, x[t], args)
+        argss.append(args.reshape(h * n))
 
-        def push(acc, hpos, prev, valid, v_prev):  # add the weighted value into the parent's entry
-            w_prev = jnp.where(valid, kr.edge_w[prev], 0.0)
-            return acc + jnp.where(hpos == kr.parent[prev][:, None], (w_prev * v_prev)[:, None], 0.0)
+    def push_arg(args, entries, prev, valid, v_prev, g):  # write the value into the parent's argument slot
+        slot_prev = jnp.where(valid, kr.slot[prev][g], -1)
+        return jnp.where(entries == slot_prev, v_prev, args)
 
-        def node(acc, i):
-            s = jax.lax.dynamic_index_in_dim(acc, i, axis=1, keepdims=False)
-            return fn.saturate(fn.raw_activation(kr.activation[i], s, kr.ramp_lambda, kr.ramp_eps, cands))
-
-        v = _push_loop(h, LOOP_BLOCK[0], 1, acc, push, node)
-        v0 = fn.saturate(kr.out_gain * v + kr.out_offset)
-        return [v0[g] for g in range(G)]
-
-    args = jnp.zeros((G, h, n), jnp.float32)
-    for t in range(T):
-        args = jnp.where(kr.term_slot == t, x[t], args)
-
-    def push_arg(args, slots, prev, valid, v_prev):  # write the value into the parent's argument slot
-        slot_prev = jnp.where(valid, kr.slot[prev], -1)
-        return jnp.where(slots == slot_prev[:, None], v_prev[:, None], args)
-
-    def node_op(args, i):
-        a = jax.lax.dynamic_slice_in_dim(args, i * n, n, axis=1)  # (G, n)
-        a = [a[:, k] for k in range(n)]
+    def node_op(args, i, g):
+        a = jax.lax.dynamic_slice_in_dim(args, i * n, n)  # (n,)
+        a = [a[k] for k in range(n)]
         v = a[0]  # "pass", the last op
         for o in reversed(range(len(ops) - 1)):
-            v = jnp.where(kr.node_op[i] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
+            v = jnp.where(kr.node_op[i][g] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
         return fn.saturate(v) if needs_clamp else v
 
-    v = _push_loop(h, LOOP_BLOCK[1], n, args.reshape(G, h * n), push_arg, node_op)
-    return [v[g] for g in range(G)]
+    return _push_loop(h, LOOP_BLOCK[1], n, argss, push_arg, node_op)
 
 
-def _push_loop(h: int, block: int, width: int, carry, push, node):
+def _push_loop(h: int, block: int, width: int, carries: list, push, node) -> list:
     """The loop of :func:`_apply_loop`: head positions last to first, in
-    ``lax.fori_loop`` s over blocks of ``block`` positions, the carry
-    ``(G, h * width)`` (``width`` entries a position) cut before each block
-    to the prefix its pushes can reach.  An iteration first pushes the
-    value of the node evaluated in the one before, ``push(carry, entries,
-    prev, valid, v_prev)`` (``valid``: there was one), then evaluates node
-    ``i`` from the carry, ``node(carry, i)`` -> ``(G,)``.  Returns the root's
-    values (G,)."""
-    v = jnp.zeros((carry.shape[0],), jnp.float32)
+    ``lax.fori_loop`` s over blocks of ``block`` positions, one carry
+    ``(h * width,)`` per gene (``width`` entries a position), each cut
+    before a block to the prefix its pushes can reach.  An iteration first
+    pushes the value of the node evaluated in the one before,
+    ``push(carry, entries, prev, valid, v_prev, gene)`` (``valid``: there
+    was one), then evaluates node ``i`` from the carry, ``node(carry, i,
+    gene)`` -> a scalar.  Returns the roots' values, one a gene."""
+    genes = range(len(carries))
+    v = tuple(jnp.zeros((), jnp.float32) for _ in genes)
+    carries = tuple(carries)
     for start, stop in _head_blocks(h, block):
-        carry = carry[:, : stop * width]  # positions from stop on are evaluated and pushed
+        carries = tuple(c[: stop * width] for c in carries)  # positions from stop on are evaluated and pushed
         entries = jnp.arange(stop * width)
 
         def body(r, state, stop=stop, entries=entries):
-            carry, v_prev = state
+            carries, v_prev = state
             i = stop - 1 - r
             prev = jnp.minimum(i + 1, h - 1)  # the node evaluated last iteration
-            carry = push(carry, entries, prev, i + 1 < h, v_prev)
-            return carry, node(carry, i)
+            carries = tuple(push(carries[g], entries, prev, i + 1 < h, v_prev[g], g) for g in genes)
+            return carries, tuple(node(carries[g], i, g) for g in genes)
 
-        carry, v = jax.lax.fori_loop(0, stop - start, body, (carry, v))
-    return v
+        carries, v = jax.lax.fori_loop(0, stop - start, body, (carries, v))
+    return list(v)
 
 
 @functools.partial(jax.jit, static_argnums=0)
