@@ -167,12 +167,12 @@ class LoopKernel(NamedTuple):
 # Heads of this length or more are evaluated by a ``lax.fori_loop`` over head
 # positions (LoopKernel) instead of the static unroll (Kernel), whose code,
 # and XLA's compile time, grow with h**2 (numbers in the module docstring).
-# Why 9: at h = 8 the unroll's generation is 1.3-1.4x faster than the loop's
-# (``benchmarks/head_compile.py``, 20 runs x 100 in env2, 2-core CPU: GEP-NN
-# 11.2-12.4 against 8.8 M robot-steps/s; moGEP 8.0 against 6.0) for 2-3 s more
-# before the first generation (GEP-NN 10.4-12.0 s over four runs against
-# 7.4-9.5 s; moGEP 9.0 against 5.9 s); at h = 9 the GEP-NN wait was 13.2 s,
-# too close to 15 s.
+# Why 9: at h = 8 the unroll's generation is 1.2-1.6x faster than the loop's
+# (``benchmarks/head_compile.py``, 20 runs x 100 in env2, 2-core CPU, a carry
+# per gene in the loop, interleaved: GEP-NN 11.3-12.6 against 7.0-10.5 M
+# robot-steps/s) for 2-4 s more before the first generation (GEP-NN
+# 10.4-12.4 s in quiet periods of the VM, 12.4-15.1 s against 8.4-13.1 s in
+# a slow one); at h = 9 the GEP-NN wait was 13.2 s, too close to 15 s.
 LOOP_HEAD = 9
 
 
