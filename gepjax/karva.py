@@ -20,7 +20,9 @@ Dw/Dt indices as ints or digit strings, so indices above 9 are possible).
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import gc
 import math
 from typing import Mapping, Sequence
 
@@ -31,6 +33,21 @@ import numpy as np
 from gepjax import program as ev
 from gepjax import activations as fn
 from gepjax.genome import ACTIVATIONS, LINKERS, Function, GenomeSpec, Population, SpecError
+
+@contextlib.contextmanager
+def _gc_paused():
+    """Python's cycle collector off while many small lists and strings are
+    built: each of its passes walks every live object, JAX's included, and
+    it passed often enough to take 0.09-0.16 s of the 0.17-0.27 s that
+    10 000 XOR expressions took (2-core CPU).  What is built holds no cycles."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
 
 # Meaning of function symbols when a gene carries no weights (Ferreira's GEP).
 ARITHMETIC_SYMBOLS = {"+": "add", "-": "sub", "*": "mul", "/": "div", "Q": "sqrt", "IFLTE": "iflte"}
@@ -131,21 +148,24 @@ def to_karvas(spec: GenomeSpec, genes) -> list[list[str]]:
     back from numpy once (a sweep's 10 000 best chromosomes in 0.05 s
     instead of 0.16 s of 10 000 calls)."""
     sep, E, syms = _separator(spec), spec.expr_len, spec.symbols
-    return [[sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
-            for chrom in np.asarray(genes).tolist()]
+    with _gc_paused():
+        return [[sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
+                for chrom in np.asarray(genes).tolist()]
 
 
 def _signed_sum(terms, digits: int) -> str:
     """``w1*a + w2*b - theta`` with each sign written once: ``[(0.41, "*FL"),
-    (-1.2, "*R"), (-0.33, "")]`` -> ``0.41*FL - 1.20*R - 0.33``."""
+    (-1.2, "*R"), (-0.33, "")]`` -> ``0.41*FL - 1.20*R - 0.33``.  A weight
+    that rounds to zero is written unsigned."""
+    fmt = f"%.{digits}f"
+    zero = fmt % 0.0
     out = []
-    for i, (w, rest) in enumerate(terms):
-        neg = math.copysign(1.0, w) < 0 and f"{abs(w):.{digits}f}" != f"{0:.{digits}f}"
-        mag = f"{abs(w):.{digits}f}{rest}"
-        if i == 0:
-            out.append(("-" if neg else "") + mag)
-        else:
-            out.append((" - " if neg else " + ") + mag)
+    for w, rest in terms:
+        mag = fmt % abs(w)
+        neg = math.copysign(1.0, w) < 0 and mag != zero
+        out.append((" - " if neg else " + ") if out else ("-" if neg else ""))
+        out.append(mag)
+        out.append(rest)
     return "".join(out)
 
 
@@ -172,16 +192,19 @@ def to_expression(
 def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | None = None, digits: int = 2) -> list:
     """:func:`to_expression` of many individuals at once: ``genes`` ``(N,
     G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call and
-    read back as Python lists once (a sweep of 10 000 runs writes its best
-    chromosomes' text in 0.3 s instead of 4.5 s).  Returns ``N`` lists of
-    strings."""
+    read back as Python lists once, with the cycle collector paused (a
+    sweep of 10 000 XOR runs writes its best chromosomes' text in 0.07-0.08
+    s, against 4.5 s one at a time).  Returns ``N`` lists of strings."""
     params = fn.eval_params(spec=spec) if params is None else params
     genes, weights = np.asarray(genes, np.int32), np.asarray(weights, np.float32)
     if len(genes) == 0:
         return []
-    fields = _text_fields(spec, Population(genes, weights), params)
-    cols = [np.asarray(fields[f]).tolist() for f in _TEXT_FIELDS]
-    return [_expressions(spec, dict(zip(_TEXT_FIELDS, one)), digits) for one in zip(*cols)]
+    fields = jax.device_get(_text_fields(spec, Population(genes, weights), params))
+    # the spec's tables once: spec.symbols builds its tuple on every read
+    ctx = (spec.n_functions, spec.head, spec.symbols, _forms(spec))
+    with _gc_paused():
+        cols = [np.asarray(fields[f]).tolist() for f in _TEXT_FIELDS]
+        return [_expressions(ctx, dict(zip(_TEXT_FIELDS, one)), digits) for one in zip(*cols)]
 
 
 # The decoded fields an expression's text reads (as nested Python lists:
@@ -199,11 +222,26 @@ def _text_fields(spec: GenomeSpec, pop: Population, params) -> dict:
     return {f: getattr(progs, f) for f in _TEXT_FIELDS}
 
 
-def _expressions(spec: GenomeSpec, prog: dict, digits: int) -> list[str]:
+def _forms(spec: GenomeSpec) -> tuple:
+    """Per function symbol: ``(op, arity, name)``, the neuron's name without
+    its fixed activation's suffix (``D-ramp`` -> ``D``)."""
+    out = []
+    for f in spec.functions:
+        name = f.name
+        if f.op == "neuron" and f.activation and name.endswith("-" + f.activation):
+            name = name[: -len(f.activation) - 1]
+        out.append((f.op, f.arity, name))
+    return tuple(out)
+
+
+_INFIX = {"add": " + ", "sub": " - ", "mul": " * ", "div": " / "}
+
+
+def _expressions(ctx: tuple, prog: dict, digits: int) -> list[str]:
     """The expression strings of one decoded program (:data:`_TEXT_FIELDS`
-    as nested lists, indexed ``[gene][position]``)."""
-    F, h = spec.n_functions, spec.head
-    syms = spec.symbols
+    as nested lists, indexed ``[gene][position]``); ``ctx`` is the spec's
+    ``(n_functions, head, symbols, _forms(spec))``."""
+    F, h, syms, forms = ctx
     symbols, first_child, activation = prog["symbols"], prog["first_child"], prog["activation"]
     scaled, child_w, theta = prog["scaled"], prog["child_w"], prog["theta"]
 
@@ -211,21 +249,19 @@ def _expressions(spec: GenomeSpec, prog: dict, digits: int) -> list[str]:
         s = symbols[g][p]
         if s >= F or p >= h:
             return syms[s]
-        f = spec.functions[s]
-        kids = [node(g, first_child[g][p] + k) for k in range(f.arity)]
-        if f.op == "neuron":
-            act = ACTIVATIONS[activation[g][p]]
-            base = f.name[: -len(f.activation) - 1] if f.activation and f.name.endswith("-" + f.activation) else f.name
-            tag = act + (", scaled" if scaled[g][p] else "")
-            terms = _signed_sum([(child_w[g][p][k], f"*{c}") for k, c in enumerate(kids)] + [(-theta[g][p], "")],
-                                digits)
-            return f"{base}[{tag}]({terms})"
-        if f.op == "sqrt":
-            return f"sqrt({kids[0]})"
-        if f.op == "iflte":
+        op, arity, name = forms[s]
+        fc = first_child[g][p]
+        kids = [node(g, fc + k) for k in range(arity)]
+        if op == "neuron":
+            tag = ACTIVATIONS[activation[g][p]] + (", scaled" if scaled[g][p] else "")
+            w = child_w[g][p]
+            terms = _signed_sum([(w[k], "*" + c) for k, c in enumerate(kids)] + [(-theta[g][p], "")], digits)
+            return name + "[" + tag + "](" + terms + ")"
+        if op == "sqrt":
+            return "sqrt(" + kids[0] + ")"
+        if op == "iflte":
             return f"({kids[0]} <= {kids[1]} ? {kids[2]} : {kids[3]})"
-        infix = {"add": "+", "sub": "-", "mul": "*", "div": "/"}[f.op]
-        return f"({kids[0]} {infix} {kids[1]})"
+        return "(" + kids[0] + _INFIX[op] + kids[1] + ")"
 
     return [node(g, 0) for g in range(len(symbols))]
 

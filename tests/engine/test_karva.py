@@ -4,6 +4,7 @@ parsing, printing and error messages."""
 
 import inspect
 
+import jax
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,7 +13,7 @@ from hypothesis import strategies as st
 from gepjax import activations as fn
 from gepjax import karva
 from gepjax.testing import reference_evaluate
-from gepjax.genome import FUNCTION_SETS, GenomeSpec, Population, SpecError, function_set
+from gepjax.genome import FUNCTION_SETS, GenomeSpec, Population, SpecError, function_set, random_population
 
 ARITH = {"+": 2, "-": 2, "*": 2, "/": 2, "Q": 1}
 XOR_W = [-1.978, 0.514, -0.465, 1.22, -1.686, -1.797, 0.197, 1.606, 0.0, 1.753]
@@ -259,3 +260,26 @@ def test_evaluate_compiles_once_per_spec():
     for a in (0, 1):
         karva.evaluate("DDDbaba752393", inputs=dict(a=a, b=1), activation="ramp", **kw)
     assert karva._engine_eval._cache_size() == size
+
+
+@pytest.mark.parametrize("terms, digits, text", [
+    ([(0.41, "*FL"), (-1.2, "*R"), (-0.33, "")], 2, "0.41*FL - 1.20*R - 0.33"),
+    ([(-1.5, "*a"), (2.0, "")], 1, "-1.5*a + 2.0"),
+    # a weight that rounds to zero, and a negative zero, are written unsigned
+    ([(-0.004, "*a"), (-0.0, "*b"), (0.5, "")], 2, "0.00*a + 0.00*b + 0.50"),
+    ([(-0.004, "*a")], 3, "-0.004*a"),
+    ([(float("nan"), "*a"), (float("-inf"), "")], 2, "nan*a - inf"),
+])
+def test_signed_sum_writes_each_sign_once(terms, digits, text):
+    assert karva._signed_sum(terms, digits) == text
+
+
+def test_expressions_of_many_match_one_at_a_time():
+    spec = GenomeSpec(head=4, n_genes=2, functions=function_set("mixed"), terminals=("a", "b", "c"), neural=True,
+                      has_dt=True, weight_array_size=10)
+    params = fn.eval_params("ramp", scaled=True, spec=spec)
+    pop = random_population(jax.random.key(3), spec, 6)
+    genes, weights = np.asarray(pop.genes), np.asarray(pop.weights)
+    many = karva.to_expressions(spec, genes, weights, params)
+    one = [karva.to_expression(spec, Population(genes[i], weights[i]), params) for i in range(6)]
+    assert many == one and all(len(m) == 2 and all(m) for m in many)
