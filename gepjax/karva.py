@@ -34,6 +34,7 @@ from gepjax import program as ev
 from gepjax import activations as fn
 from gepjax.genome import ACTIVATIONS, LINKERS, Function, GenomeSpec, Population, SpecError
 
+
 @contextlib.contextmanager
 def _gc_paused():
     """Python's cycle collector off while many small lists and strings are
@@ -193,7 +194,7 @@ def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | Non
     """:func:`to_expression` of many individuals at once: ``genes`` ``(N,
     G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call and
     read back as Python lists once, with the cycle collector paused (a
-    sweep of 10 000 XOR runs writes its best chromosomes' text in 0.07-0.08
+    sweep of 10 000 XOR runs writes its best chromosomes' text in 0.07-0.11
     s, against 4.5 s one at a time).  Returns ``N`` lists of strings."""
     params = fn.eval_params(spec=spec) if params is None else params
     genes, weights = np.asarray(genes, np.int32), np.asarray(weights, np.float32)
