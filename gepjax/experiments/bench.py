@@ -332,14 +332,16 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
 
 
 def plot_scaling(data: dict, path: str) -> None:
-    """The three curves of :func:`scaling` as one PNG (matplotlib's object API)."""
+    """The curves of :func:`scaling` as one PNG (matplotlib's object API):
+    throughput against the batch, the head and the rooms, compile time
+    against the head, and the cost per robot-step against the head."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(18, 4.2), layout="constrained")
-    ax = fig.subplots(1, 4)
+    fig = Figure(figsize=(22, 4.2), layout="constrained")
+    ax = fig.subplots(1, 5)
     b = data["batch"]
     ax[0].plot([r["robots"] for r in b], [r["robot_steps_per_s"] / 1e6 for r in b], "o-", label="rollout program")
     ax[0].set_xscale("log")
@@ -360,6 +362,20 @@ def plot_scaling(data: dict, path: str) -> None:
     ax[2].set_xlabel("head length h")
     ax[2].set_ylabel("time (s)")
     ax[2].set_title("compile time")
+    # The cost per robot-step itself, against a straight line: linear growth
+    # in the head is what a reader checks here, and a 1/h-shaped throughput
+    # curve hides it.
+    ns = [1e9 / r["robot_steps_per_s"] for r in h]
+    ax[4].plot(heads, ns, "o-", label="rollout program")
+    if all("sweep_robot_steps_per_s" in r for r in h):
+        ax[4].plot(heads, [1e9 / r["sweep_robot_steps_per_s"] for r in h], "s--", label="gepjax.sweep")
+    if len(set(heads)) >= 2:
+        slope, icpt = np.polyfit(heads, ns, 1)
+        ax[4].plot(heads, [icpt + slope * x for x in heads], ":", color="gray",
+                   label=f"least-squares line: {icpt:.0f} + {slope:.1f} h ns")
+    ax[4].set_xlabel("head length h")
+    ax[4].set_ylabel("ns per robot-step")
+    ax[4].set_title(f"cost against the head ({h[0]['robots'] if h else 0} robots)")
     rm = data.get("rooms", [])
     ax[3].plot([r["rooms"] for r in rm], [r["robot_steps_per_s"] / 1e6 for r in rm], "o-",
                label="rollout program (train_on = all)")
