@@ -40,7 +40,9 @@ def _gc_paused():
     """Python's cycle collector off while many small lists and strings are
     built: each of its passes walks every live object, JAX's included, and
     it passed often enough to take 0.09-0.16 s of the 0.17-0.27 s that
-    10 000 XOR expressions took (2-core CPU).  What is built holds no cycles."""
+    10 000 XOR expressions took (2-core CPU).  What is built is lists and
+    strings; the few cycles (each program's recursive ``node`` closure) are
+    freed at the next collection after it."""
     enabled = gc.isenabled()
     gc.disable()
     try:

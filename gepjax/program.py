@@ -56,8 +56,8 @@ in the sweep's generation program on a 2-core CPU: about 4, 19 and 74 s more
 than at h = 4 for h = 8, 16, 32).  There ``decode`` gives a
 :class:`LoopKernel` and ``apply`` evaluates the head nodes in a
 ``lax.fori_loop`` over positions, every gene in the same loop with a carry
-of its own, so the program grows with the number of blocks of positions
-(``h / 8``), not with ``h**2``.  Nothing is gathered (a batched gather is a
+of its own, so the program grows with the genes times the blocks of
+positions (``G * h / 8`` copies of a node update), not with ``h**2``.  Nothing is gathered (a batched gather is a
 scalar loop on XLA:CPU): each node *pushes* its value into its parent.
 Neurons carry ``acc`` (h,) per gene, started at ``A x - theta``; node ``i`` reads
 ``acc[i]`` (its children, at positions ``> i``, have pushed already),
@@ -167,12 +167,13 @@ class LoopKernel(NamedTuple):
 # Heads of this length or more are evaluated by a ``lax.fori_loop`` over head
 # positions (LoopKernel) instead of the static unroll (Kernel), whose code,
 # and XLA's compile time, grow with h**2 (numbers in the module docstring).
-# Why 9: at h = 8 the unroll's generation is 1.2-1.6x faster than the loop's
+# Why 9: at h = 8 the unroll's generation is faster than the loop's
 # (``benchmarks/head_compile.py``, 20 runs x 100 in env2, 2-core CPU, a carry
-# per gene in the loop, interleaved: GEP-NN 11.3-12.6 against 7.0-10.5 M
-# robot-steps/s) for 2-4 s more before the first generation (GEP-NN
-# 10.4-12.4 s in quiet periods of the VM, 12.4-15.1 s against 8.4-13.1 s in
-# a slow one); at h = 9 the GEP-NN wait was 13.2 s, too close to 15 s.
+# per gene in the loop: GEP-NN 11.3-13.3 M robot-steps/s in five runs against
+# 7.0-10.5 M; 1.2-1.8x in three interleaved pairs) for 2-4 s more before the
+# first generation (GEP-NN 10.4-12.4 s in quiet periods of the VM; in a slow
+# quarter of an hour 12.4-19.5 s against 8.2-13.1 s in six runs); at h = 9
+# the GEP-NN wait was 13.2 s, too close to 15 s.
 LOOP_HEAD = 9
 
 
@@ -302,7 +303,7 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     hpos = jnp.arange(h)
     ar_h = ar[:h]
     fc_h = 1 + jnp.sum(jnp.where(hpos[None, :] < hpos[:, None], ar_h[None, :], 0), axis=1)
-    fc_tail = 1 + jnp.sum(ar_h)  # also one past the ORF's last position
+    fc_tail = 1 + jnp.sum(ar_h)  # also one past the ORF's last position when the ORF reaches the tail
     first_child = jnp.concatenate([fc_h, jnp.broadcast_to(fc_tail, (E - h,))])
     # Position p is read iff an earlier node allocated it (p < first child of
     # p); the ORF is the prefix where that holds: in the head, a prefix AND,

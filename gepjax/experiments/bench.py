@@ -333,8 +333,9 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
 
 def plot_scaling(data: dict, path: str) -> None:
     """The curves of :func:`scaling` as one PNG (matplotlib's object API):
-    throughput against the batch, the head and the rooms, compile time
-    against the head, and the cost per robot-step against the head."""
+    throughput against the batch and the head, compile time against the
+    head, throughput against the rooms, and the cost per robot-step against
+    the head with a least-squares line through the rollout's points."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -372,7 +373,7 @@ def plot_scaling(data: dict, path: str) -> None:
     if len(set(heads)) >= 2:
         slope, icpt = np.polyfit(heads, ns, 1)
         ax[4].plot(heads, [icpt + slope * x for x in heads], ":", color="gray",
-                   label=f"least-squares line: {icpt:.0f} + {slope:.1f} h ns")
+                   label=f"rollout, least-squares line: {icpt:.0f} + {slope:.1f} h ns")
     ax[4].set_xlabel("head length h")
     ax[4].set_ylabel("ns per robot-step")
     ax[4].set_title(f"cost against the head ({h[0]['robots'] if h else 0} robots)")
@@ -386,7 +387,7 @@ def plot_scaling(data: dict, path: str) -> None:
     for a in ax:
         a.grid(alpha=0.3)
         a.legend()
-        a.set_ylim(bottom=0)  # throughput and time from zero: the curves' shape, not the noise, shows
+        a.set_ylim(bottom=0)  # throughput, time and cost from zero: the curves' shape, not the noise, shows
     m = data["machine"]
     fig.suptitle(f"gepjax scaling on {m['devices']} x {m['device_kind']} ({m['platform']}), jax {m['jax']}")
     fig.savefig(path, dpi=120)

@@ -275,6 +275,8 @@ def test_signed_sum_writes_each_sign_once(terms, digits, text):
 
 
 def test_expressions_of_many_match_one_at_a_time():
+    """The batch keeps its rows apart and in order (the strings themselves are
+    checked against fixed texts above)."""
     spec = GenomeSpec(head=4, n_genes=2, functions=function_set("mixed"), terminals=("a", "b", "c"), neural=True,
                       has_dt=True, weight_array_size=10)
     params = fn.eval_params("ramp", scaled=True, spec=spec)
