@@ -325,8 +325,8 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     # Child slot k of head node i is position first_child[i] + k.
     node_fun = is_fun[:h] & in_orf[:h]
     k = jnp.arange(n)
-    valid = node_fun[:, None] & (k[None, :] < ar[:h, None])  # (h, n)
-    cpos = jnp.clip(first_child[:h, None] + k[None, :], 0, E - 1)
+    valid = node_fun[:, None] & (k[None, :] < ar_h[:, None])  # (h, n)
+    cpos = jnp.clip(fc_h[:, None] + k[None, :], 0, E - 1)
     c_fun = (cpos < h) & _take(is_fun[:h], jnp.minimum(cpos, h - 1))  # functions only in the head
     child_idx = jnp.where(c_fun, T + cpos, _take(sym, cpos) - F)
     # A terminal root is node 0 reading its own terminal (identity).
