@@ -14,14 +14,29 @@ import jax
 import jax.numpy as jnp
 
 
+# Axes up to this long are read with a chain of selects, which XLA:CPU fuses
+# into a vectorised loop; a one-hot sum is a reduction inside the consumer's
+# loop, which it ran scalar (the XOR sweep's generation: 10.5 -> 9.0 us a
+# run, operators and decoder together).  Longer chains would add an HLO
+# op per element read, and compile time with them.
+CHAIN_MAX = 16
+
+
 def take(x: jax.Array, idx, one_hot_max: int) -> jax.Array:
     """``x[idx]`` for a 1-D integer or float32 ``x`` and an integer ``idx`` of
     any shape with values inside ``[0, len(x))``, bit-exact (floats are
-    selected as their bit patterns); a one-hot select when ``len(x) <=
-    one_hot_max``, else a gather."""
+    selected as their bit patterns); a chain of selects when ``len(x) <=
+    CHAIN_MAX``, a one-hot select when ``len(x) <= one_hot_max``, else a
+    gather."""
     x = jnp.asarray(x)
     if x.shape[0] > one_hot_max:
         return x[idx]
+    if x.shape[0] <= CHAIN_MAX:
+        idx = jnp.asarray(idx)
+        out = jnp.broadcast_to(x[0], idx.shape)
+        for j in range(1, x.shape[0]):
+            out = jnp.where(idx == j, x[j], out)
+        return out
     dtype = x.dtype
     bits = jax.lax.bitcast_convert_type(x, jnp.int32) if dtype == jnp.float32 else x.astype(jnp.int32)
     hit = jnp.asarray(idx)[..., None] == jnp.arange(x.shape[0])

@@ -174,18 +174,27 @@ def _take(x: jax.Array, idx) -> jax.Array:
 def _row(x: jax.Array, i) -> jax.Array:
     """``x[i]`` for a traced ``i`` as a masked sum: under ``vmap`` this stays
     an elementwise op instead of a batched gather (cheaper to compile)."""
+    if x.shape[0] == 1:  # i is 0
+        return x[0]
     mask = (jnp.arange(x.shape[0]) == i).reshape((-1,) + (1,) * (x.ndim - 1))
     return jnp.sum(jnp.where(mask, x, jnp.zeros_like(x)), axis=0)
 
 
-def _put(x: jax.Array, i, start: int, values: jax.Array) -> jax.Array:
-    """``x.at[i, start:start+len(values)].set(values)`` as a ``where`` (no
-    scatter under ``vmap``); ``start`` static."""
+def _put(x: jax.Array, i, start: int, n: int, values_at: Callable) -> jax.Array:
+    """``x.at[i, start:start+n].set(values_at(jnp.arange(n)))`` as a
+    ``where`` (no scatter under ``vmap``); ``start`` and ``n`` static.
+
+    ``values_at(q)`` gives the new values at the segment's positions ``q``
+    (an int vector).  It is called once, with every column's position
+    clipped into the segment, so the new values come out at the row's full
+    width: a segment written into a padded row made XLA:CPU fuse a ``pad``
+    into the operator's loop, which then ran scalar (measured: the XOR
+    sweep's Dw transposition took 2x longer)."""
     G, L = x.shape
-    n = values.shape[-1]
-    padded = jnp.zeros((L,), x.dtype).at[start : start + n].set(values)
-    cols = (jnp.arange(L) >= start) & (jnp.arange(L) < start + n)
-    return jnp.where((jnp.arange(G) == i)[:, None] & cols[None, :], padded[None, :], x)
+    cols = jnp.arange(L)
+    inside = (cols >= start) & (cols < start + n)
+    values = values_at(jnp.clip(cols - start, 0, n - 1))
+    return jnp.where((jnp.arange(G) == i)[:, None] & inside[None, :], values[None, :], x)
 
 
 def move_segment(domain: jax.Array, src_start, length, dst) -> jax.Array:
@@ -197,14 +206,19 @@ def move_segment(domain: jax.Array, src_start, length, dst) -> jax.Array:
     of the domain with the transposon removed.  Ferreira's example: Dw
     ``0571745736284668``, ``move_segment(dw, 11, 5, 4)`` gives
     ``0571846687457362``."""
-    D = domain.shape[-1]
-    p = jnp.arange(D)
+    return _take(domain, _move_source(domain.shape[-1], src_start, length, dst, jnp.arange(domain.shape[-1])))
 
-    def remainder(q):  # the domain with the transposon cut out, read at q
-        return _take(domain, jnp.clip(jnp.where(q < src_start, q, q + length), 0, D - 1))
 
-    moved = _take(domain, jnp.clip(src_start + p - dst, 0, D - 1))
-    return jnp.where(p < dst, remainder(p), jnp.where(p < dst + length, moved, remainder(p - length)))
+def _move_source(D: int, src_start, length, dst, p) -> jax.Array:
+    """Where position ``p`` of :func:`move_segment`'s result reads the
+    domain (``D`` long)."""
+
+    def remainder(q):  # where the domain with the transposon cut out reads q
+        return jnp.where(q < src_start, q, q + length)
+
+    # Each position's source, then one read (a read per case would be three).
+    src = jnp.where(p < dst, remainder(p), jnp.where(p < dst + length, src_start + p - dst, remainder(p - length)))
+    return jnp.clip(src, 0, D - 1)
 
 
 def is_transpose_at(genes: jax.Array, spec: GenomeSpec, src_gene, src_start, length, dst_gene, site) -> jax.Array:
@@ -217,11 +231,13 @@ def is_transpose_at(genes: jax.Array, spec: GenomeSpec, src_gene, src_start, len
     h = spec.head
     src = _row(genes, src_gene)
     head = _row(genes, dst_gene)[:h]
-    p = jnp.arange(h)
-    trans = _take(src, jnp.clip(src_start + p - site, 0, spec.expr_len - 1))
-    shifted = _take(head, jnp.clip(p - length, 0, h - 1))
-    new_head = jnp.where(p < site, head, jnp.where(p < site + length, trans, shifted))
-    return _put(genes, dst_gene, 0, new_head)
+
+    def new_head(p):
+        trans = _take(src, jnp.clip(src_start + p - site, 0, spec.expr_len - 1))
+        shifted = _take(head, jnp.clip(p - length, 0, h - 1))
+        return jnp.where(p < site, _take(head, p), jnp.where(p < site + length, trans, shifted))
+
+    return _put(genes, dst_gene, 0, h, new_head)
 
 
 def ris_transpose_at(genes: jax.Array, spec: GenomeSpec, gene, point, length) -> jax.Array:
@@ -235,26 +251,30 @@ def ris_transpose_at(genes: jax.Array, spec: GenomeSpec, gene, point, length) ->
     h, F = spec.head, spec.n_functions
     g = _row(genes, gene)
     head = g[:h]
-    p = jnp.arange(h)
-    candidates = (head < F) & (p >= point)
+    candidates = (head < F) & (jnp.arange(h) >= point)
     found = jnp.any(candidates)
     start = jnp.argmax(candidates)
     length = jnp.minimum(length, spec.expr_len - start)
-    trans = _take(g, jnp.clip(start + p, 0, spec.expr_len - 1))
-    shifted = _take(head, jnp.clip(p - length, 0, h - 1))
-    new_head = jnp.where(found, jnp.where(p < length, trans, shifted), head)
-    return _put(genes, gene, 0, new_head)
+
+    def new_head(p):
+        trans = _take(g, jnp.clip(start + p, 0, spec.expr_len - 1))
+        shifted = _take(head, jnp.clip(p - length, 0, h - 1))
+        return jnp.where(found, jnp.where(p < length, trans, shifted), _take(head, p))
+
+    return _put(genes, gene, 0, h, new_head)
 
 
 def invert_at(genes: jax.Array, spec: GenomeSpec, gene, start, end) -> jax.Array:
     """Inversion: reverse ``genes[gene, start : end+1]`` (``start <= end <
     h``, inside the head; Ferreira, section 3.3.1)."""
     h = spec.head
-    p = jnp.arange(h)
     head = _row(genes, gene)[:h]
-    inside = (p >= start) & (p <= end)
-    new_head = jnp.where(inside, _take(head, jnp.clip(start + end - p, 0, h - 1)), head)
-    return _put(genes, gene, 0, new_head)
+
+    def new_head(p):
+        inside = (p >= start) & (p <= end)
+        return _take(head, jnp.where(inside, jnp.clip(start + end - p, 0, h - 1), p))
+
+    return _put(genes, gene, 0, h, new_head)
 
 
 def gene_transpose_at(ind: Population, gene) -> Population:
@@ -447,16 +467,16 @@ def gene_transposition(key, ind: Population, spec: GenomeSpec, rate, lengths=DEF
 
 def _domain_move(u, domain, length_choices):
     """Random move of a transposon inside one domain ``(D,)`` from three
-    uniforms ``u``; the insertion bond differs from the origin so that the
-    event is a real move."""
+    uniforms ``u``, as a function of positions (for :func:`_put`); the
+    insertion bond differs from the origin so that the event is a real
+    move."""
     D = domain.shape[-1]
     length = jnp.minimum(_pick(u[0], length_choices), D)
     src = _int(u[1], 0, D - length + 1)
     n_other = D - length  # bonds other than the origin: D-length+1 minus 1
     r = _int(u[2], 0, n_other)
     dst = r + (r >= src)
-    moved = move_segment(domain, src, length, dst)
-    return jnp.where(n_other > 0, moved, domain)
+    return lambda p: _take(domain, jnp.where(n_other > 0, _move_source(D, src, length, dst, p), p))
 
 
 def dw_transposition(key, ind: Population, spec: GenomeSpec, rate, lengths=DEFAULT_LENGTHS) -> Population:
@@ -472,10 +492,10 @@ def dw_transposition(key, ind: Population, spec: GenomeSpec, rate, lengths=DEFAU
     gene = _int(u[1], 0, spec.n_genes)
     g = _row(ind.genes, gene)
     dw0, dw1 = spec.dw_start, spec.dw_start + spec.dw_len
-    new_genes = _put(ind.genes, gene, dw0, _domain_move(u[3:6], g[dw0:dw1], lengths.domain_lengths))
+    new_genes = _put(ind.genes, gene, dw0, spec.dw_len, _domain_move(u[3:6], g[dw0:dw1], lengths.domain_lengths))
     if spec.dt_len:
         dt0, dt1 = spec.dt_start, spec.dt_start + spec.dt_len
-        new_t = _put(ind.genes, gene, dt0, _domain_move(u[6:9], g[dt0:dt1], lengths.domain_lengths))
+        new_t = _put(ind.genes, gene, dt0, spec.dt_len, _domain_move(u[6:9], g[dt0:dt1], lengths.domain_lengths))
         new_genes = jnp.where(u[2] < 0.5, new_t, new_genes)
     new = Population(new_genes, ind.weights)
     return _keep_unless(u[0] < rate, new, ind)
