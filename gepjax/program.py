@@ -331,8 +331,11 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     child_idx = jnp.where(c_fun, T + cpos, _take(sym, cpos) - F)
     # A terminal root is node 0 reading its own terminal (identity).
     root_term = ~is_fun[0]
-    child_idx = child_idx.at[0, 0].set(jnp.where(root_term, sym[0] - F, child_idx[0, 0]))
-    child_idx = jnp.where(valid | ((hpos == 0)[:, None] & (k == 0)[None, :] & root_term), child_idx, 0)
+    # (Masks, not .at[0, 0].set: an update-slice fused into every consumer
+    # of child_idx made XLA:CPU run the decoder's loops scalar.)
+    root_slot = (hpos == 0)[:, None] & (k == 0)[None, :] & root_term
+    child_idx = jnp.where(root_slot, sym[0] - F, child_idx)
+    child_idx = jnp.where(valid | root_slot, child_idx, 0)
     child_pos = jnp.where(valid, cpos, -1)
 
     ops = node_ops(spec)
@@ -350,7 +353,7 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     pslot = jnp.sum(jnp.where(link, k[None, :, None], 0), axis=(0, 1))
     out["_loop_parent"] = jnp.where(has_parent, parent, -1).astype(jnp.int32)
     out["_loop_slot"] = jnp.where(has_parent, parent * n + pslot, -1).astype(jnp.int32)
-    reads_terminal = (valid & ~c_fun) | ((hpos == 0)[:, None] & (k == 0)[None, :] & root_term)
+    reads_terminal = (valid & ~c_fun) | root_slot
     out["_loop_term_slot"] = jnp.where(reads_terminal, child_idx, -1).astype(jnp.int32)
     out["_loop_link"] = link
     if not neural:
@@ -398,7 +401,10 @@ def _decode_gene(spec: GenomeSpec, gene, warr, params: fn.EvalParams) -> dict:
     onehot_t = (valid & ~c_fun)[..., None] & (child_idx[..., None] == jnp.arange(T))
     onehot_h = (valid & c_fun)[..., None] & (cpos[..., None] == hpos)
     A = jnp.einsum("ik,ikt->it", child_w, onehot_t.astype(jnp.float32))
-    A = A.at[0].add(jnp.where(root_term, (sym[0] - F) == jnp.arange(T), False).astype(jnp.float32))
+    # A[0] += the root terminal's one-hot (zeros too: -0.0 + 0.0 is +0.0, as
+    # before), as a mask (see child_idx).
+    root_row = jnp.where(root_term, (sym[0] - F) == jnp.arange(T), False).astype(jnp.float32)
+    A = jnp.where((hpos == 0)[:, None], A + root_row[None, :], A)
     B = jnp.einsum("ik,ikj->ij", child_w, onehot_h.astype(jnp.float32))
     out["_A"] = A
     out["_B"] = B * gain[None, :]
