@@ -16,9 +16,10 @@ import jax.numpy as jnp
 
 # Axes up to this long are read with a chain of selects, which XLA:CPU fuses
 # into a vectorised loop; a one-hot sum is a reduction inside the consumer's
-# loop, which it ran scalar (the XOR sweep's generation: 10.5 -> 9.0 us a
-# run, operators and decoder together).  Longer chains would add an HLO
-# op per element read, and compile time with them.
+# loop, which it ran scalar (the XOR sweep's 50-generation scan: 10.45 ->
+# 9.00 us per run-generation, operators and decoder together,
+# ``benchmarks/xor_throughput.py``).  Longer chains would add an HLO
+# operation per element read, and compile time with them.
 CHAIN_MAX = 16
 
 

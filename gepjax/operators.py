@@ -162,8 +162,9 @@ def zero_rates() -> OperatorRates:
 # --------------------------------------------------------------------------
 
 
-# Reads at a traced index from axes up to this long are one-hot selects
-# (gepjax._select); longer ones (a long Dw) are gathers.
+# Reads at a traced index from axes up to this long are selects (a chain up
+# to gepjax._select.CHAIN_MAX values, a one-hot sum beyond); longer ones (a
+# long Dw) are gathers.
 _ONE_HOT_MAX = 64
 
 
@@ -188,8 +189,9 @@ def _put(x: jax.Array, i, start: int, n: int, values_at: Callable) -> jax.Array:
     (an int vector).  It is called once, with every column's position
     clipped into the segment, so the new values come out at the row's full
     width: a segment written into a padded row made XLA:CPU fuse a ``pad``
-    into the operator's loop, which then ran scalar (measured: the XOR
-    sweep's Dw transposition took 2x longer)."""
+    into the operator's loop, which then ran scalar (the XOR sweep's
+    50-generation scan: 8.48 -> 6.96 us per run-generation with the values
+    at full width, ``benchmarks/xor_throughput.py``)."""
     G, L = x.shape
     cols = jnp.arange(L)
     inside = (cols >= start) & (cols < start + n)

@@ -270,8 +270,9 @@ def activation_candidates(spec: GenomeSpec) -> tuple[int, ...]:
     return tuple(sorted(fixed | {fn.LINEAR}))
 
 
-# Reads at a traced index from arrays up to this long are one-hot selects
-# (gepjax._select); longer ones are gathers.
+# Reads at a traced index from arrays up to this long are selects (a chain
+# up to gepjax._select.CHAIN_MAX values, a one-hot sum beyond); longer ones
+# are gathers.
 _ONE_HOT_MAX = 128
 
 
