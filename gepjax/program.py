@@ -570,10 +570,68 @@ def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
     1022-1165 -> 881-899; moGEP h = 9: 434-446 -> 379, h = 32: 1208-1212 ->
     969-986, h = 64: 3817-3952 -> 2622-2781.  The sums are the same, in the
     same order: the outputs are bit-identical."""
+    if spec.head >= MINOR_HEAD[0 if _is_neural_set(spec) else 1]:
+        return list(_minor_loop(spec)(kr, x))
+    return _loop(spec, kr, _loop_init(spec, kr, x), ())
+
+
+# From these heads on (neuron sets, other sets), ``vmap`` of the loop
+# evaluator over programs runs it with the programs on the minor axis
+# (:func:`_minor_loop`).  Under a plain ``vmap`` the carry is a ``(P, stop)``
+# array: every iteration reads each program's table entries as strided
+# elements and updates a short row per program.  With the programs minor
+# (carry ``(stop, P)``) both are contiguous vectors, at the price of laying
+# the tables out again at every call (``(P, h, G)`` -> ``(h, G, P)``), which
+# is why short heads keep the plain vmap.  Measured (the loop in
+# ``benchmarks/bench_eval.py``'s setting, 2000 programs, one device, ns per
+# evaluation, plain vmap -> programs minor; outputs bit-identical): GEP-NN
+# h = 9: 127 -> 140, 12: 184 -> 159, 16: 291 -> 215, 24: 516 -> 281, 32:
+# 863 -> 472, 64: 2383 -> 1184; moGEP h = 9: 390 -> 178, 12: 218 -> 227,
+# 16: 346 -> 312, 24: 583 -> 434, 32: 1035 -> 598, 64: 2953 -> 1578.
+MINOR_HEAD = (12, 9)
+
+
+@functools.lru_cache(maxsize=None)
+def _minor_loop(spec: GenomeSpec):
+    """The loop evaluator of ONE program (``_loop`` without batch axes) as a
+    ``custom_vmap`` function: under ``vmap`` the batched tables and inputs
+    move their batch axis to the end, and the loop runs once over the whole
+    batch with ``(stop, P)`` carries (the same operations in the same order:
+    the outputs are bit-identical).  Further ``vmap`` levels batch that code
+    as usual, their axes in front: the innermost axis (the robots, in the
+    simulator) stays the minor one."""
+
+    def plain(kr, x):
+        return tuple(_loop(spec, kr, _loop_init(spec, kr, x), ()))
+
+    one = jax.custom_batching.custom_vmap(plain)
+
+    @one.def_vmap
+    def _batched(axis_size, in_batched, kr, x):
+        kr_batched, x_batched = in_batched
+        if not any(jax.tree.leaves(kr_batched)):
+            # One program over many inputs: a plain vmap (nothing to turn).
+            out = jax.vmap(plain, in_axes=(None, 0))(kr, x)
+            return out, tuple(True for _ in out)
+        # The carries' start in the batch-major layout (contiguous reads of
+        # the terminal tables), then turned; the tables the loop reads are
+        # turned themselves.
+        init = jax.vmap(lambda k, xi: _loop_init(spec, k, xi), axis_size=axis_size,
+                        in_axes=(jax.tree.map(lambda b: 0 if b else None, kr_batched), 0 if x_batched else None))(kr, x)
+        init = [jnp.moveaxis(c, 0, -1) for c in init]
+        kr = jax.tree.map(lambda a, b: jnp.moveaxis(a, 0, -1) if b else a, kr, kr_batched)
+        out = tuple(_loop(spec, kr, init, (axis_size,)))
+        return out, tuple(True for _ in out)
+
+    return one
+
+
+def _loop_init(spec: GenomeSpec, kr: LoopKernel, x) -> list:
+    """The loop's carries before the first node, one per gene, for ONE
+    program: neurons ``(h,)`` each node's terminal terms minus its
+    threshold; other sets ``(h * n,)`` every argument that reads a terminal
+    filled in (the others 0)."""
     G, h, T, n = spec.n_genes, spec.head, spec.n_terminals, spec.max_arity
-    cands = activation_candidates(spec)
-    ops = node_ops(spec)
-    needs_clamp = any(o not in ("iflte", "pass") for o in ops)
     if _is_neural_set(spec):
         accs = []
         for g in range(G):
@@ -581,6 +639,29 @@ def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
             for t in range(T):
                 acc = acc + kr.term_w[t][g] * x[t]
             accs.append(acc)
+        return accs
+    argss = []
+    for g in range(G):
+        args = jnp.zeros((h, n), jnp.float32)
+        for t in range(T):
+            args = jnp.where(kr.term_slot[g] == t, x[t], args)
+        argss.append(args.reshape(h * n))
+    return argss
+
+
+def _loop(spec: GenomeSpec, kr: LoopKernel, init: list, batch: tuple):
+    """:func:`_apply_loop` from the carries ``init`` (:func:`_loop_init`)
+    for the programs of a trailing ``batch`` shape (``()``: one program):
+    each carry is ``(h * width,) + batch``, and every table of ``kr`` the
+    loop reads has its one-program shape followed by ``batch``, or only
+    the one-program shape (shared by the batch)."""
+    G, h, n = spec.n_genes, spec.head, spec.max_arity
+    cands = activation_candidates(spec)
+    ops = node_ops(spec)
+    needs_clamp = any(o not in ("iflte", "pass") for o in ops)
+    init = [jnp.broadcast_to(c, c.shape[:1] + batch) for c in init]
+    if _is_neural_set(spec):
+        accs = init
 
         def push(acc, entries, prev, valid, v_prev, g):  # add the weighted value into the parent's entry
             w_prev = jnp.where(valid, kr.edge_w[prev][g], 0.0)
@@ -590,46 +671,42 @@ def _apply_loop(spec: GenomeSpec, kr: LoopKernel, x):
             s = jax.lax.dynamic_index_in_dim(acc, i, keepdims=False)
             return fn.saturate(fn.raw_activation(kr.activation[i][g], s, kr.ramp_lambda, kr.ramp_eps, cands))
 
-        v = _push_loop(h, LOOP_BLOCK[0], 1, accs, push, node)
+        v = _push_loop(h, LOOP_BLOCK[0], 1, accs, push, node, batch)
         return [fn.saturate(kr.out_gain[g] * v[g] + kr.out_offset[g]) for g in range(G)]
 
-    argss = []
-    for g in range(G):
-        args = jnp.zeros((h, n), jnp.float32)
-        for t in range(T):
-            args = jnp.where(kr.term_slot[g] == t, x[t], args)
-        argss.append(args.reshape(h * n))
+    argss = init
 
     def push_arg(args, entries, prev, valid, v_prev, g):  # write the value into the parent's argument slot
         slot_prev = jnp.where(valid, kr.slot[prev][g], -1)
         return jnp.where(entries == slot_prev, v_prev, args)
 
     def node_op(args, i, g):
-        a = jax.lax.dynamic_slice_in_dim(args, i * n, n)  # (n,)
+        a = jax.lax.dynamic_slice_in_dim(args, i * n, n)  # (n,) + batch
         a = [a[k] for k in range(n)]
         v = a[0]  # "pass", the last op
         for o in reversed(range(len(ops) - 1)):
             v = jnp.where(kr.node_op[i][g] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
         return fn.saturate(v) if needs_clamp else v
 
-    return _push_loop(h, LOOP_BLOCK[1], n, argss, push_arg, node_op)
+    return _push_loop(h, LOOP_BLOCK[1], n, argss, push_arg, node_op, batch)
 
 
-def _push_loop(h: int, block: int, width: int, carries: list, push, node) -> list:
+def _push_loop(h: int, block: int, width: int, carries: list, push, node, batch: tuple = ()) -> list:
     """The loop of :func:`_apply_loop`: head positions last to first, in
     ``lax.fori_loop`` s over blocks of ``block`` positions, one carry
-    ``(h * width,)`` per gene (``width`` entries a position), each cut
-    before a block to the prefix its pushes can reach.  An iteration first
-    pushes the value of the node evaluated in the one before,
+    ``(h * width,) + batch`` per gene (``width`` entries a position), each
+    cut before a block to the prefix its pushes can reach.  An iteration
+    first pushes the value of the node evaluated in the one before,
     ``push(carry, entries, prev, valid, v_prev, gene)`` (``valid``: there
     was one), then evaluates node ``i`` from the carry, ``node(carry, i,
-    gene)`` -> a scalar.  Returns the roots' values, one a gene."""
+    gene)`` -> a value of shape ``batch``.  Returns the roots' values, one a
+    gene."""
     genes = range(len(carries))
-    v = tuple(jnp.zeros((), jnp.float32) for _ in genes)
+    v = tuple(jnp.zeros(batch, jnp.float32) for _ in genes)
     carries = tuple(carries)
     for start, stop in _head_blocks(h, block):
         carries = tuple(c[: stop * width] for c in carries)  # positions from stop on are evaluated and pushed
-        entries = jnp.arange(stop * width)
+        entries = jnp.arange(stop * width).reshape((-1,) + (1,) * len(batch))
 
         def body(r, state, stop=stop, entries=entries):
             carries, v_prev = state

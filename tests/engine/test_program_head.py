@@ -121,3 +121,37 @@ def test_a_very_long_head_warns_before_compiling():
     pop = jax.eval_shape(lambda: _random_genomes(np.random.default_rng(0), spec, 2))
     with pytest.warns(UserWarning, match=f"head {ev.WARN_HEAD + 1}"):
         jax.eval_shape(lambda p: ev.decode_population(spec, p, fn.eval_params()), pop)
+
+
+@pytest.mark.parametrize("name", ["neural-deepest-dt", "iflte"])
+def test_programs_minor_loop_equals_a_plain_vmap_bit_for_bit(name, monkeypatch):
+    """Under ``vmap`` over programs the loop evaluator runs with the programs
+    on the minor axis (``program._minor_loop``, from ``MINOR_HEAD``); its
+    outputs equal a plain ``vmap`` of the one-program loop bit for bit:
+    programs innermost under another vmap (rooms outside, as the simulator
+    nests them), programs alone with one shared input, and one program over
+    many inputs (the plain path)."""
+    spec = dataclasses.replace(SPECS[name], head=max(ev.MINOR_HEAD) + 2)  # a head no other test traces
+    rng = np.random.default_rng(5)
+    n = 37
+    progs = jax.vmap(lambda ind, p: ev._decode(spec, ind, p, True))(_random_genomes(rng, spec, n),
+                                                                     _random_params(rng, spec, n))
+    X = jnp.asarray(rng.uniform(-3, 3, (3, n, spec.n_terminals)), jnp.float32)
+    one = ev.apply.__wrapped__  # traced afresh under each setting (apply's own jit caches per spec)
+
+    def outputs():
+        nested = jax.jit(lambda ps, X: jax.vmap(lambda xr: jax.vmap(lambda p, x: one(spec, p, x))(ps, xr))(X))
+        shared = jax.jit(lambda ps, x: jax.vmap(lambda p: one(spec, p, x))(ps))
+        inputs = jax.jit(lambda ps, X: jax.vmap(lambda x: one(spec, jax.tree.map(lambda a: a[0], ps), x))(X[0]))
+        return [np.asarray(f(progs, a)) for f, a in ((nested, X), (shared, X[0, 0]), (inputs, X))]
+
+    minor = outputs()
+    jaxpr = str(jax.make_jaxpr(lambda ps, x: jax.vmap(lambda p: one(spec, p, x))(ps))(progs, X[0, 0]))
+    monkeypatch.setattr(ev, "MINOR_HEAD", (10**9, 10**9))
+    plain = outputs()
+    # the minor path traced its carries as (positions, programs), the plain one as (programs, positions)
+    width = 1 if name.startswith("neural") else spec.max_arity
+    assert f"f32[{spec.head * width},{n}]" in jaxpr
+    assert [a.shape for a in minor] == [(3, n, 2), (n, 2), (n, 2)]
+    for a, b in zip(minor, plain):
+        assert not np.isnan(a).any() and a.tobytes() == b.tobytes()
