@@ -65,7 +65,11 @@ applies its activation and adds ``edge_w * v_i`` to ``acc[parent_i]``
 through a one-hot mask over ``h``; other sets carry every node's ``n``
 arguments, the terminals' filled in first, and a node writes its value into
 its parent's argument slot.  The loop runs in blocks of positions, each
-carrying only the prefix its pushes can reach (:data:`LOOP_BLOCK`).  The
+carrying only the prefix its pushes can reach (:data:`LOOP_BLOCK`).  Under
+``vmap`` over programs, from :data:`MINOR_HEAD` on, the loop runs once for
+the whole batch with the programs on the minor axis (a ``custom_vmap``
+rule), where each iteration's reads and updates are contiguous vectors:
+1.3-2x faster from head 16 on, the outputs bit-identical.  The
 work per evaluation is ``h`` node updates plus a vectorised mask over the
 carried prefix per node: ``O(h**2)`` element updates at 16 per vector
 instruction.  Why not ``O(h)``: reading a child or writing a parent at a
@@ -73,10 +77,13 @@ per-program position needs either that mask or a batched gather, and the
 gather is the slower one at every head measured (a pull evaluator reading
 children by gather: 350, 1040, 2650 ns per evaluation at h = 8, 16, 32
 against 150-170, 480, 1800 for one push loop; the population as the minor
-axis changed nothing).  Measured (``python -m benchmarks.bench_eval``, 2000
-programs, 2-core CPU, ns per head position of the loop at h = 9, 16, 32, 64,
-two rounds): GEP-NN 14-16, 18, 28, 32-34; moGEP 42, 21-23, 30-31, 41-43
-(the unrolled evaluator at h = 4: 5 and 3).
+axis, in that pull evaluator, changed nothing).  Measured (``python -m
+benchmarks.bench_eval``, 2000 programs, 2-core CPU, ns per head position of
+the loop at h = 9, 16, 32, 64, before the programs went minor, two rounds):
+GEP-NN 14-16, 18, 28, 32-34; moGEP 42, 21-23, 30-31, 41-43 (the unrolled
+evaluator at h = 4: 5 and 3); now, with the programs minor from
+:data:`MINOR_HEAD` on (one round): GEP-NN 14 (h = 9 keeps the plain vmap),
+13, 15, 19; moGEP 20, 20, 19, 25.
 Earlier, with ``--both``: unroll 5, 7, 12, 18 ns at h = 4, 8, 16, 32 and its
 compile 0.4, 1.5, 2.3, 12 s against the loop's 0.3-1 s.  So the loop trades
 run time for compile time: a long run with a long head may set
