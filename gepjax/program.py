@@ -279,8 +279,13 @@ def activation_candidates(spec: GenomeSpec) -> tuple[int, ...]:
 
 # Reads at a traced index from arrays up to this long are selects (a chain
 # up to gepjax._select.CHAIN_MAX values, a one-hot sum beyond); longer ones
-# are gathers.
-_ONE_HOT_MAX = 128
+# are gathers.  A one-hot read costs the array's length per read, a gather
+# about 10 ns per read: decoding 2000 programs on one device, us per
+# program, at 128 -> 32 (values bit-identical): GEP-NN h = 4: 7.2 -> 1.4
+# (the weight array of 100), 9: 28.7 -> 3.7, 16: 47.3 -> 14.6, 32: 135.7 ->
+# 54.0, 64: 421.5 -> 257.3; moGEP h = 4: 0.3 -> 0.5, 16: 23.0 -> 5.6, 32:
+# 26.5 -> 17.8, 64: 216.2 -> 176.6.
+_ONE_HOT_MAX = 32
 
 
 def _take(x: jax.Array, idx) -> jax.Array:
