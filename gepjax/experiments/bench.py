@@ -145,9 +145,11 @@ def time_to_first_generation(name: str, overrides=(), generations: int = 4, chun
 
 def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
     """Robot-steps per second of ``gepjax.sweep`` after compile: population
-    100, 20 runs, one room, ``generations`` generations (second call)."""
+    100, 20 runs, one room, ``generations`` generations: the best of three
+    calls after the first, as the bench takes the best of three chunks (on a
+    noisy machine the best of two made the ratio swing 0.76-1.45x)."""
     r = time_to_first_generation(name, [f"rooms=['{room}']", "runs=20", "population=100"], generations,
-                                 chunk=min(10, generations), calls=3)
+                                 chunk=min(10, generations), calls=4)
     return r["robot_steps_per_s"]
 
 
