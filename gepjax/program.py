@@ -671,9 +671,7 @@ def _loop(spec: GenomeSpec, kr: LoopKernel, init: list, batch: tuple):
     cands = activation_candidates(spec)
     ops = node_ops(spec)
     needs_clamp = any(o not in ("iflte", "pass") for o in ops)
-    init = [jnp.broadcast_to(c, c.shape[:1] + batch) for c in init]
     if _is_neural_set(spec):
-        accs = init
 
         def push(acc, entries, prev, valid, v_prev, g):  # add the weighted value into the parent's entry
             w_prev = jnp.where(valid, kr.edge_w[prev][g], 0.0)
@@ -683,10 +681,8 @@ def _loop(spec: GenomeSpec, kr: LoopKernel, init: list, batch: tuple):
             s = jax.lax.dynamic_index_in_dim(acc, i, keepdims=False)
             return fn.saturate(fn.raw_activation(kr.activation[i][g], s, kr.ramp_lambda, kr.ramp_eps, cands))
 
-        v = _push_loop(h, LOOP_BLOCK[0], 1, accs, push, node, batch)
+        v = _push_loop(h, LOOP_BLOCK[0], 1, init, push, node, batch)
         return [fn.saturate(kr.out_gain[g] * v[g] + kr.out_offset[g]) for g in range(G)]
-
-    argss = init
 
     def push_arg(args, entries, prev, valid, v_prev, g):  # write the value into the parent's argument slot
         slot_prev = jnp.where(valid, kr.slot[prev][g], -1)
@@ -700,7 +696,7 @@ def _loop(spec: GenomeSpec, kr: LoopKernel, init: list, batch: tuple):
             v = jnp.where(kr.node_op[i][g] == o, fn.apply_op(ops[o], a[: fn.OP_ARITY[ops[o]]]), v)
         return fn.saturate(v) if needs_clamp else v
 
-    return _push_loop(h, LOOP_BLOCK[1], n, argss, push_arg, node_op, batch)
+    return _push_loop(h, LOOP_BLOCK[1], n, init, push_arg, node_op, batch)
 
 
 def _push_loop(h: int, block: int, width: int, carries: list, push, node, batch: tuple = ()) -> list:
