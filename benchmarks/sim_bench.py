@@ -9,7 +9,7 @@ robots, and prints compile time, run time, robot-steps/s and the ratio.
 Controllers: ``mlp`` (8-4-2 tanh network, outputs scaled to +-2 m/s, random
 weights per robot: the size of a GEP-NN gene pair) and ``follower`` (the
 hand-written wall follower, gains jittered per robot).  Options select the
-levers measured in the closing notes: batch size, ``--max-segments``
+levers compared in docs/performance.md: batch size, ``--max-segments``
 (16 = padded to stack both rooms, 0 = tight), ``--unroll``.
 
 Timings on a shared machine vary by tens of percent with the other
@@ -39,8 +39,8 @@ HIDDEN = 4
 
 def mlp(w, readings, xp=jnp):
     """8-4-2 tanh network, outputs ``2 tanh(.)`` m/s; ``w = (w1 (4, 8), b1
-    (4,), w2 (2, 4), b2 (2,))`` (a pytree: slicing one flat vector every step
-    cost 10% more, measured)."""
+    (4,), w2 (2, 4), b2 (2,))`` (a pytree, because slicing one flat vector
+    every step is slower)."""
     w1, b1, w2, b2 = w
     return 2.0 * xp.tanh(w2 @ xp.tanh(w1 @ readings + b1) + b2)
 
