@@ -64,7 +64,7 @@ def main():
     import time
 
     from sims.wallfollow.robot import sim_params
-    from sims.wallfollow.rooms import load_room
+    from sims.wallfollow import load_room
 
     params = sim_params()
     rooms = [load_room("env1"), load_room("env2")]

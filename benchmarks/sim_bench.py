@@ -28,10 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sims.wallfollow import reference
+from sims.wallfollow import load_room, reference
 from sims.wallfollow.follower import DEFAULT_GAINS, wall_follower, wall_follower_numpy
 from sims.wallfollow.robot import sim_params
-from sims.wallfollow.rooms import load_room
 from sims.wallfollow.simulate import rollout
 
 HIDDEN = 4

@@ -3,35 +3,27 @@ simulated in pure JAX after simbad (docs/design.md).
 
 Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
 
-- rooms: ``room_from_map``, ``load_room``, ``load_rooms``, ``Room``,
-  ``RoomArrays``, ``stack_rooms``, ``MapError``; generated rooms:
+- rooms: ``room_from_map``, ``Room``, ``RoomArrays``, ``stack_rooms``; by
+  name (built-in, generated, a map file, a folder): ``load_room``,
+  ``load_rooms``, ``NamedRoom``, ``BUILTIN_ROOMS``; generated rooms:
   ``generate_room``, ``generate_room_info``, ``generate_rooms``,
   ``GeneratedRoom`` (``load_room("generated:3")``)
 - robot: ``SimParams``, ``sim_params``, ``drive``, ``step_robot``, ``sense``
 - runs: ``rollout``, ``rollout_batch``, ``RolloutResult``,
   ``COLLISION_MODES``, ``noise_normals``; sensor refresh masks:
   ``sensor_schedule``
+- errors: ``SimError``, the base of ``MapError`` and ``SimParamsError``
 - submodules: ``reference`` (NumPy float64 truth), ``follower`` (a
   hand-written wall follower), ``schedule``, ``generate``, ``render``
   (matplotlib, imported on demand).
 """
 
+from .errors import MapError, SimError, SimParamsError
 from .geometry import SENSOR_NAMES
-from .robot import SimParams, SimParamsError, drive, sim_params
+from .robot import SimParams, drive, sim_params
 from .generate import GeneratedRoom, generate_room, generate_room_info, generate_rooms
-from .rooms import (
-    BUILTIN_ROOMS,
-    CELL_FREE,
-    CELL_WALL,
-    CELL_WALL_ADJACENT,
-    MapError,
-    Room,
-    RoomArrays,
-    load_room,
-    load_rooms,
-    room_from_map,
-    stack_rooms,
-)
+from .rooms import CELL_FREE, CELL_WALL, CELL_WALL_ADJACENT, Room, RoomArrays, room_from_map, stack_rooms
+from .roomnames import BUILTIN_ROOMS, NamedRoom, load_room, load_rooms
 from .schedule import sensor_schedule
 from .simulate import COLLISION_MODES, RolloutResult, noise_normals, rollout, rollout_batch, sense, step_robot
 
@@ -43,10 +35,12 @@ __all__ = [
     "COLLISION_MODES",
     "GeneratedRoom",
     "MapError",
+    "NamedRoom",
     "Room",
     "RoomArrays",
     "RolloutResult",
     "SENSOR_NAMES",
+    "SimError",
     "SimParams",
     "SimParamsError",
     "drive",

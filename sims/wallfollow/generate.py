@@ -1,48 +1,30 @@
 """Random closed rectilinear rooms that the hand-written follower solves.
 
-``generate_room(seed)`` returns map text in the format ``room_from_map``
-reads (``#`` wall, ``.`` free, one start marker ``>^<v``); the same room is
-``load_room("generated:<seed>")`` (named ``generated:<seed>``), and
-``load_rooms("generated:0-7")`` loads a set.
+``generate_room(seed)`` returns map text in ``room_from_map``'s format; the
+same room is ``load_room("generated:<seed>")`` (``roomnames.py``).  A
+candidate is drawn from the sub-seed ``SeedSequence([seed, attempt])``:
 
-A candidate room, drawn from the sub-seed ``(seed, attempt)``
-(``numpy.random.SeedSequence([seed, attempt])``, attempt 0, 1, ...):
-
-- a rectangle of ``rows`` x ``cols`` cells (outer walls included, at most
-  ``BOX`` x ``BOX`` = 21 x 21, so every room pads to one layout: ``LAYOUT``);
+- a rectangle of ``rows`` x ``cols`` cells, outer walls included, at most
+  ``BOX`` x ``BOX`` (so every room pads to one layout, ``LAYOUT``);
 - ``notches``: recesses of the outer wall, 2-4 cells wide and 1-2 deep;
 - ``protrusions``: wall blocks 1-3 wide and 1-3 deep standing in from the
-  outer wall (corners included); a feature that would leave a free cell
-  outside every free 2 x 2 block (a corridor one cell wide) or disconnect
-  the free cells is skipped;
-- ``pillars``: isolated wall blocks (1 x 1, 1 x 2 or 2 x 1, no wall among
-  their 8 neighbours) only where their wall-adjacent cells touch those of the
-  outer wall, i.e. with one or two free cells between the pillar and the
-  outer wall (so the pillar's ring of wall-adjacent cells lies at most one
-  free cell from the outer wall's); never in the open middle, where a wall
+  outer wall; a feature that would leave a corridor one cell wide (a free
+  cell outside every free 2 x 2 block) or disconnect the free cells is
+  skipped;
+- ``pillars``: isolated wall blocks (1 x 1, 1 x 2, 2 x 1) one or two free
+  cells from the outer wall, never in the open middle, where a wall
   follower could not reach them;
 - one start on a wall-adjacent cell with the outer wall on the robot's
-  right (the cells to the right and ahead-right are outer wall, the cell
-  ahead free), heading along it.
+  right, heading along it.
 
-Every free cell is 4-connected to the start and the map is closed (it
-parses with ``room_from_map``, which checks both).  A candidate is kept
-when the hand-written follower (``follower.py``, default gains, 2 m/s,
-default simulator, 1000 steps) visits every wall-adjacent cell; else the
-next attempt is drawn, and ``generate_room_info`` reports how many were
-redrawn.  The check runs in fixed batches of ``CHECK_BATCH`` rooms in the
-padded ``LAYOUT``, so a seed's room does not depend on which other seeds are
-generated with it.
-
-Measured with the defaults (no pillars) over seeds 0-199
-(``redraw_stats(200)``, ``python -m sims.wallfollow.generate``): 10
-redraws in all, 0.05 per room; 7 of the 200 rooms (3.5%) needed one or
-more.  Pillars are off by default because the follower keeps to the outer
-wall and rarely visits the far side of a pillar: of 196 first candidates
-with a pillar placed (``pillars=1``, seeds 0-199) it covered 3%, and with
-``pillars=1`` seeds 0-39 took 28 redraws per room on average (median 16),
-21 of the 40 kept rooms holding a pillar (in the others none could be
-placed).
+A candidate is kept when the follower (``follower.py``, default gains and
+simulator, 1000 steps) visits every wall-adjacent cell; else the next
+attempt is drawn (``generate_room_info`` counts the redraws).  The check
+runs in fixed batches of ``CHECK_BATCH`` rooms, so a seed's room does not
+depend on the other seeds generated with it.  Pillars are off by default:
+the follower keeps to the outer wall and rarely visits a pillar's far side,
+so most candidates with one are redrawn (``python -m
+sims.wallfollow.generate`` prints ``redraw_stats``).
 """
 
 from __future__ import annotations
@@ -56,7 +38,7 @@ import numpy as np
 
 from .follower import DEFAULT_GAINS, wall_follower
 from .robot import sim_params
-from .rooms import MapError, Room, room_from_map, stack_rooms
+from .rooms import Room, room_from_map, stack_rooms
 from .simulate import rollout
 
 BOX = 21
@@ -180,8 +162,35 @@ def _chebyshev_to(mask: np.ndarray) -> np.ndarray:
     return d.min(axis=-1)
 
 
-def _draw(seed: int, attempt: int, opts) -> str | None:
-    """One candidate's map text (None when the draw leaves no valid start)."""
+class _Features(NamedTuple):
+    """One candidate's random draws: the map's size, and per feature its
+    side or shape, its sizes and a uniform ``u`` in [0, 1) that places it."""
+
+    n_rows: int
+    n_cols: int
+    notches: list  # (side, depth, width, u)
+    protrusions: list  # (side, width, depth, u)
+    pillars: list  # (shape, gap, u)
+    start_u: float
+
+
+class _Box(NamedTuple):
+    """The base rectangle's free rows ``top..bottom`` and columns
+    ``left..right`` (inclusive), in the text's order."""
+
+    top: int
+    bottom: int
+    left: int
+    right: int
+
+    def extent(self, side: str) -> tuple[int, int]:
+        """The rectangle's span along ``side``'s wall."""
+        return (self.left, self.right) if side in "NS" else (self.top, self.bottom)
+
+
+def _draw_features(seed: int, attempt: int, opts) -> _Features:
+    """Every random draw of a candidate, in a fixed order, before any is
+    used: a feature that is skipped never shifts the draws of the next."""
     rows, cols, n_prot, n_notch, n_pill = opts
     rng = np.random.default_rng(np.random.SeedSequence([seed, attempt]))
     n_rows = int(rng.integers(rows[0], rows[1] + 1))
@@ -198,25 +207,28 @@ def _draw(seed: int, attempt: int, opts) -> str | None:
         (int(rng.integers(3)), int(rng.integers(1, 3)), float(rng.random()))
         for _ in range(int(rng.integers(n_pill[0], n_pill[1] + 1)))
     ]
-    start_u = float(rng.random())
+    return _Features(n_rows, n_cols, notches, protrusions, pillars, float(rng.random()))
 
-    # The base rectangle leaves room in the outer wall for the notches.
+
+def _base_rectangle(n_rows: int, n_cols: int, notches: list) -> tuple[_Box, list]:
+    """The base rectangle, leaving room in the outer wall for the notches,
+    and the notches to place (none when that room would leave the rectangle
+    under 4 x 4)."""
     margin = {s: 0 for s in _SIDES}
     for side, depth, _, _ in notches:
         margin[side] = max(margin[side], depth)
-    top, bottom = 1 + margin["N"], n_rows - 2 - margin["S"]
-    left, right = 1 + margin["W"], n_cols - 2 - margin["E"]
-    if bottom - top + 1 < 4 or right - left + 1 < 4:
-        notches = []
-        top, bottom, left, right = 1, n_rows - 2, 1, n_cols - 2
-    free = np.zeros((n_rows, n_cols), bool)
-    free[top : bottom + 1, left : right + 1] = True
+    box = _Box(1 + margin["N"], n_rows - 2 - margin["S"], 1 + margin["W"], n_cols - 2 - margin["E"])
+    if box.bottom - box.top + 1 < 4 or box.right - box.left + 1 < 4:
+        return _Box(1, n_rows - 2, 1, n_cols - 2), []
+    return box, notches
 
-    def extent(side):
-        return (left, right) if side in "NS" else (top, bottom)
 
+def _add_notches(free: np.ndarray, box: _Box, notches: list) -> np.ndarray:
+    """Recesses of the outer wall, each kept only if no corridor one cell
+    wide results."""
+    top, bottom, left, right = box
     for side, depth, width, u in notches:
-        lo, hi = extent(side)
+        lo, hi = box.extent(side)
         span = hi - lo + 1 - 2  # keep a base cell between the notch and the corner
         width = min(width, span)
         if width < 2:
@@ -233,9 +245,15 @@ def _draw(seed: int, attempt: int, opts) -> str | None:
             trial[p : p + width, right + 1 : right + 1 + depth] = True
         if _thick(trial):
             free = trial
+    return free
 
+
+def _add_protrusions(free: np.ndarray, box: _Box, protrusions: list) -> np.ndarray:
+    """Wall blocks standing in from the outer wall, each kept only if the
+    free cells stay many, connected and without a one-cell corridor."""
+    top, bottom, left, right = box
     for side, width, depth, u in protrusions:
-        lo, hi = extent(side)
+        lo, hi = box.extent(side)
         width = min(width, hi - lo)
         p = lo + int(u * (hi - lo + 1 - width + 1))
         trial = free.copy()
@@ -249,7 +267,13 @@ def _draw(seed: int, attempt: int, opts) -> str | None:
             trial[p : p + width, right - depth + 1 : right + 1] = False
         if trial.sum() >= 12 and _connected(trial) and _thick(trial):
             free = trial
+    return free
 
+
+def _add_pillars(free: np.ndarray, pillars: list) -> np.ndarray:
+    """Isolated wall blocks ``gap`` free cells from the outer wall (see the
+    module docstring), each kept only if the free cells stay connected."""
+    n_rows, n_cols = free.shape
     for shape, gap, u in pillars:
         h, w = ((1, 1), (1, 2), (2, 1))[shape]
         dist = _chebyshev_to(_exterior(free))
@@ -268,16 +292,34 @@ def _draw(seed: int, attempt: int, opts) -> str | None:
         trial[r : r + h, c : c + w] = False
         if _connected(trial):
             free = trial
+    return free
 
+
+def _starts(free: np.ndarray) -> list[tuple[int, int, str]]:
+    """``(row, col, marker)`` of every start: the outer wall on the robot's
+    right and ahead-right, the cell ahead free."""
     exterior = _exterior(free)
     starts = []
     for r, c in np.argwhere(free):
         for mark, ((rr, rc), (ar, ac)) in _START_DIRS.items():
             if exterior[r + rr, c + rc] and free[r + ar, c + ac] and exterior[r + ar + rr, c + ac + rc]:
                 starts.append((int(r), int(c), mark))
+    return starts
+
+
+def _draw(seed: int, attempt: int, opts) -> str | None:
+    """One candidate's map text (None when the draw leaves no valid start)."""
+    feats = _draw_features(seed, attempt, opts)
+    box, notches = _base_rectangle(feats.n_rows, feats.n_cols, feats.notches)
+    free = np.zeros((feats.n_rows, feats.n_cols), bool)
+    free[box.top : box.bottom + 1, box.left : box.right + 1] = True
+    free = _add_notches(free, box, notches)
+    free = _add_protrusions(free, box, feats.protrusions)
+    free = _add_pillars(free, feats.pillars)
+    starts = _starts(free)
     if not starts:
         return None
-    r, c, mark = starts[int(start_u * len(starts))]
+    r, c, mark = starts[int(feats.start_u * len(starts))]
     grid = np.where(free, ".", "#")
     grid[r, c] = mark
     return "\n".join("".join(row) for row in grid) + "\n"
@@ -427,43 +469,6 @@ def redraw_stats(n_seeds: int = 200, **options) -> dict:
         per_room=float(np.mean(redraws)) if redraws else 0.0,
         rooms_redrawn=int(sum(r > 0 for r in redraws)),
     )
-
-
-def parse_generated(spec: str) -> list[int]:
-    """Seeds of ``"generated:<items>"``: comma-separated seeds ``N`` and
-    inclusive ranges ``A-B``.  Raises ``MapError``."""
-    prefix = "generated:"
-    if not spec.startswith(prefix):
-        raise MapError(f"not a generated room set: {spec!r}")
-    seeds = []
-    body = spec[len(prefix) :]
-    for item in body.split(","):
-        item = item.strip()
-        try:
-            if "-" in item:
-                a, b = item.split("-")
-                a, b = int(a), int(b)
-                if a < 0 or b < a:
-                    raise ValueError
-                seeds.extend(range(a, b + 1))
-            else:
-                a = int(item)
-                if a < 0:
-                    raise ValueError
-                seeds.append(a)
-        except ValueError:
-            raise MapError(
-                f"bad generated room spec {spec!r}: expected 'generated:N', 'generated:A-B' (A <= B) "
-                "or a comma-separated list of those, seeds >= 0"
-            ) from None
-        if len(seeds) > MAX_GENERATED:
-            raise MapError(f"{spec!r} names more than {MAX_GENERATED} generated rooms (each costs a follower check)")
-    return seeds
-
-
-# Rooms one generated set may name: each is drawn and checked by the follower
-# (about 30 ms on 2 cores), so 10 000 take about five minutes.
-MAX_GENERATED = 10_000
 
 
 def main():

@@ -13,16 +13,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from .errors import SimParamsError
 from .geometry import sincos
-
-
-class SimParamsError(ValueError):
-    """A simulator parameter has an unknown name or an invalid value;
-    ``field`` names it (``None`` for an unknown name)."""
-
-    def __init__(self, message: str, field: str | None = None):
-        self.field = field
-        super().__init__(message)
 
 
 class SimParams(NamedTuple):
@@ -102,18 +94,19 @@ def sim_params(**overrides) -> SimParams:
     ``stationary_penalty`` follows ``wander_penalty`` unless given itself.
     Raises ``SimParamsError`` naming the field for unknown names, non-numbers,
     NaN, infinities (except ``max_wheel_speed``) and out-of-range values.
-    The former ``sensor_period`` raises too, naming its replacement
-    (``sensor_schedule`` with a ``sensor_hz``).
+    ``sensor_period`` raises too, naming what does its job (a refresh mask
+    from ``sensor_schedule`` with a ``sensor_hz``): when the readings refresh
+    is a traced per-step mask, not a parameter, so that these fields stay
+    scalars.
     """
     if "sensor_period" in overrides:
         period = overrides.pop("sensor_period")
-        if True:  # every period, the old default 1 included, moved to the mask
-            raise SimParamsError(
-                f"sensor_period={period!r} is no longer a simulator parameter: build the refresh mask with "
-                "sims.wallfollow.sensor_schedule(n_steps, dt, sensor_hz, mode) (sensor_hz refreshes per virtual "
-                "second, mode 'simbad' or 'even'; 'even' at sensor_hz = 1 / (sensor_period * dt) is the old rule) "
-                "and pass it as rollout(..., sensor_mask=...)"
-            )
+        raise SimParamsError(
+            f"sensor_period={period!r} is no longer a simulator parameter: build the refresh mask with "
+            "sims.wallfollow.sensor_schedule(n_steps, dt, sensor_hz, mode) (sensor_hz refreshes per virtual "
+            "second, mode 'simbad' or 'even'; 'even' at sensor_hz = 1 / (sensor_period * dt) is the old rule) "
+            "and pass it as rollout(..., sensor_mask=...)"
+        )
     unknown = sorted(set(overrides) - set(DEFAULTS))
     if unknown:
         raise SimParamsError(f"unknown simulator parameter(s) {unknown}; known: {list(DEFAULTS)}")
@@ -125,13 +118,13 @@ def sim_params(**overrides) -> SimParams:
         try:
             v = float(value)
         except (TypeError, ValueError):
-            raise SimParamsError(f"{name} must be a real number, got {value!r}", field=name) from None
+            raise SimParamsError(name, f"{name} must be a real number, got {value!r}") from None
         low, inclusive = _BOUNDS[name]
         if math.isnan(v) or (math.isinf(v) and name != "max_wheel_speed"):
-            raise SimParamsError(f"{name} must be finite, got {value!r}", field=name)
+            raise SimParamsError(name, f"{name} must be finite, got {value!r}")
         if v < low or (v == low and not inclusive):
             rel = ">=" if inclusive else ">"
-            raise SimParamsError(f"{name} must be {rel} {low}, got {value!r}", field=name)
+            raise SimParamsError(name, f"{name} must be {rel} {low}, got {value!r}")
         if name == "radius" and v >= 0.5:
             # The start pose is a cell centre, and the collision test assumes
             # the robot stands clear: the disc must fit in a 1 m cell.

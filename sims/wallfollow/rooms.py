@@ -25,26 +25,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-from importlib import resources
 from typing import NamedTuple, Sequence
 
 import jax.numpy as jnp
 import numpy as np
 
+from .errors import MapError
+
 WALL, FREE = "#", "."
 HEADINGS = {">": 0.0, "^": math.pi / 2, "<": math.pi, "v": -math.pi / 2}
-BUILTIN_ROOMS = ("env1", "env2")
 
 # Per-cell class codes of ``RoomArrays.cell_class`` (and ``Room.cell_class``).
 CELL_WALL, CELL_WALL_ADJACENT, CELL_FREE = 0, 1, 2
 
 # Bits of the visited-cell set are packed 32 to a uint32 word.
 WORD_BITS = 32
-
-
-class MapError(ValueError):
-    """A room map is malformed; the message names the row and column."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -118,7 +113,7 @@ class Room:
         corners (16 holds both built-in rooms, 4 and 12 segments, so they
         stack).  ``None`` pads nothing (each axis just as long as this room
         needs): fastest for a room run on its own, since every slot costs
-        work in every step (env1 2000 robots: 1.4x the speed of 16).
+        work in every step (``python -m benchmarks.sim_bench``).
         ``grid_shape`` (rows, cols), at least the room's own, fixes the cell
         grid so that rooms of different sizes stack.
         """
@@ -244,59 +239,6 @@ def room_from_map(text: str, name: str = "map") -> Room:
         start=start,
         start_cell=(int(sr), int(sc)),
     )
-
-
-GENERATED_PREFIX = "generated:"
-
-
-def load_room(name_or_path: str | os.PathLike) -> Room:
-    """A built-in room (``"env1"``, ``"env2"``), a generated one
-    (``"generated:3"``, see ``generate.py``) or a map file's room."""
-    name = str(name_or_path)
-    if name in BUILTIN_ROOMS:
-        text = resources.files(__package__).joinpath("maps", f"{name}.txt").read_text()
-        return room_from_map(text, name=name)
-    if name.startswith(GENERATED_PREFIX):
-        from .generate import generated_rooms, parse_generated
-
-        seeds = parse_generated(name)
-        if len(seeds) != 1:
-            raise MapError(f"{name!r} names {len(seeds)} rooms; load_room takes one (use load_rooms for a set)")
-        return generated_rooms(seeds)[0]
-    if os.path.isfile(name):
-        with open(name, "rb") as f:
-            data = f.read()
-        try:
-            text = data.decode("utf-8")
-        except UnicodeDecodeError as e:
-            raise MapError(f"{name!r} is not a text map file (not UTF-8 at byte {e.start})") from None
-        return room_from_map(text, name=os.path.splitext(os.path.basename(name))[0])
-    raise MapError(f"unknown room {name!r}: not one of {BUILTIN_ROOMS}, not 'generated:N' and no such file")
-
-
-def load_rooms(spec: str | os.PathLike | Sequence[str | os.PathLike]) -> list[Room]:
-    """Rooms selected by name, in order: ``spec`` is one selector or a
-    sequence of them, each a built-in name, a set of generated rooms
-    (``"generated:0-7"``, ``"generated:3"``, ``"generated:0,4,9-11"``:
-    seeds, inclusive ranges; rooms named ``generated:<seed>``), a map file,
-    or a folder (its ``*.txt`` map files, sorted by name)."""
-    if isinstance(spec, (str, os.PathLike)):
-        spec = [spec]
-    rooms: list[Room] = []
-    for item in spec:
-        name = str(item)
-        if name.startswith(GENERATED_PREFIX):
-            from .generate import generated_rooms, parse_generated
-
-            rooms.extend(generated_rooms(parse_generated(name)))
-        elif name not in BUILTIN_ROOMS and os.path.isdir(name):
-            files = sorted(f for f in os.listdir(name) if f.endswith(".txt") and os.path.isfile(os.path.join(name, f)))
-            if not files:
-                raise MapError(f"folder {name!r} holds no map files (*.txt)")
-            rooms.extend(load_room(os.path.join(name, f)) for f in files)
-        else:
-            rooms.append(load_room(name))
-    return rooms
 
 
 def _flood(free: np.ndarray, r0: int, c0: int) -> np.ndarray:

@@ -21,8 +21,8 @@ Modes (``hz`` refreshes per virtual second, ``dt`` seconds per step):
   when ``k == 0`` or ``floor(k r) > floor((k - 1) r)``, with
   ``r = hz dt`` computed exactly from the decimals that ``dt`` and ``hz``
   print as (``Fraction(repr(x))``: 0.05 is 1/20).  At 0.05 s and 3 Hz:
-  steps 0, 7, 14, 20, 27, 34, 40, ..., 150 times in 1000 steps.  This is
-  the former ``sensor_period = 1 / (hz dt)`` rule.
+  steps 0, 7, 14, 20, 27, 34, 40, ..., 150 times in 1000 steps: the rule
+  of a fixed refresh period of ``1 / (hz dt)`` steps.
 
 ``hz="every_step"`` (or ``None``) refreshes at every step in either mode
 (the default of the simulator; ``rollout(sensor_mask=None)`` is the same
