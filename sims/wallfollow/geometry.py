@@ -19,20 +19,16 @@ removes every division from the ``[rays, segments]`` inner loop:
   (``t > 0``) and the backward ray (``t < 0``), halving the work.
 
 Layout.  The kernels are dense over ``[4 lines, S walls]`` and ``[S walls]``
-with no Python loop over segments and no gathers, and they are written for a
-*trailing* batch shape: called with scalars they are the one-robot
-functions, called with ``(N,)`` arrays they put the robots on the minor
+with no Python loop over segments and no gathers, and written for a
+*trailing* batch shape: with ``(N,)`` arrays the robots lie on the minor
 (contiguous) axis.  ``ray_distances`` and ``swept_disc_hits`` are
 ``custom_vmap`` functions whose batching rule does exactly that, so callers
-still write for one robot and ``jax.vmap`` for many.  Why: under a plain
-vmap the robot axis is the major one and XLA CPU loops over short minor axes
-of 4 lines and a few walls; with the robots minor the same arithmetic
-vectorises (2000 robots in env2: 13.6M robot-steps/s against 8.5M with the
-plain vmap, measured interleaved on this 2-core machine).
-
-``sincos`` is a polynomial sine/cosine: XLA's CPU ``sin``/``cos`` cost about
-ten times a vectorised ``exp`` here (13.6M against 10.3M robot-steps/s with
-``jnp.sin``/``jnp.cos``).
+still write for one robot and ``jax.vmap`` for many: under a plain vmap XLA
+CPU loops over short minor axes of 4 lines and a few walls, and with the
+robots minor the same arithmetic vectorises.  ``sincos`` is a polynomial
+sine/cosine because XLA's CPU ``sin``/``cos`` cost many times a vectorised
+``exp``.  Both are judged by the rollout's robot-steps per second
+(``python -m benchmarks.sim_bench``).
 """
 
 from __future__ import annotations
@@ -106,8 +102,8 @@ def _lines_vs_walls(pa, pb, da, db, walls):
     cand_f = jnp.where(inside & (t >= 0.0), t, NO_HIT)
     cand_b = jnp.where(inside & (t <= 0.0), -t, NO_HIT)
     # One variadic reduction for both directions: XLA fuses the candidate
-    # arithmetic into it, where two jnp.min calls became library reductions
-    # over materialised (4, S, N) arrays (measured 1.3x slower).
+    # arithmetic into it, where two jnp.min calls become library reductions
+    # over materialised (4, S, N) arrays.
     no_hit = jnp.float32(NO_HIT)
     return jax.lax.reduce((cand_f, cand_b), (no_hit, no_hit), _min2, (1,))
 

@@ -5,49 +5,27 @@ for 50 virtual seconds"), equation (8) (fitness, see ``fitness.py``);
 docs/design.md (sense, drive, swept-disc collision, visited cells).
 
 A controller is a static callable ``controller(ctrl_state, readings) ->
-(2,)``: ``readings`` (8,) f32 in the order F, FL, L, BL, B, BR, R, FR
-(metres), output ``(v_left, v_right)`` in m/s; ``ctrl_state`` is any pytree
-(network weights, gains).
+(2,)``: ``readings`` (8,) f32 metres in the order F, FL, L, BL, B, BR, R, FR,
+output ``(v_left, v_right)`` in m/s; ``ctrl_state`` is any pytree.
 
-The order within a step (frame) ``k``:
+A step ``k``: (1) if ``sensor_mask[k]`` (always, without a mask) the readings
+are measured at the current pose, plus sensor noise drawn now and held with
+them; else the previous ones are held (zeros before the first refresh);
+(2) the controller's wheel speeds are clipped to ``max_wheel_speed``, then
+scaled by the motor noise; (3) the drive predicts the pose, and the step is
+taken unless the collision test (``COLLISION_MODES``) blocks it; a blocked
+step counts one collision and keeps the pose, heading included.
 
-1. refresh: if ``sensor_mask[k]`` (always, without a mask) the eight
-   readings are measured at the current pose (plus sensor noise, drawn
-   now and held with the reading); else the previous readings are held
-   (zeros before the first refresh);
-2. control: the controller maps the readings to wheel speeds, which are
-   clipped to ``max_wheel_speed`` and then scaled by the motor noise;
-3. move: the drive predicts the pose, and the step is taken unless the
-   collision test (``collision``) blocks it; a blocked step counts one
-   collision and keeps the pose, heading included.
+Noise needs a PRNG ``key``: step ``k`` draws from ``fold_in(key, k)``
+(``noise_normals``), independent of the number of steps and of any other
+stream; with zero noise levels the run is bit-identical to one without a key.
 
-Collision tests (static ``collision``):
-
-- ``"swept"`` (default): the disc swept along the straight chord from the
-  current to the predicted centre must keep clear of every wall, so no
-  step can pass through a wall however fast;
-- ``"predicted"``: simbad's: only the bounding disc at the predicted pose is
-  tested against the walls (wall cells are solid, like simbad's boxes); a
-  hit drops the whole step (translation and rotation), so a fast robot can
-  jump through a thin wall;
-- ``"cell"``: the wording of "Evolving Robotic Neuro-Controllers Using Gene
-  Expression Programming": a collision is an intended move whose centre
-  enters a wall cell (the move is dropped); the disc may overlap walls.
-
-Noise (``SimParams.sensor_noise``, ``motor_noise``) needs a PRNG ``key``;
-the draws of step ``k`` come from ``fold_in(key, k)`` (see
-``noise_normals``), so they do not depend on the number of steps or on
-any other stream, and with zero noise levels the run is bit-identical to
-one without a key.
-
-The scan is software-pipelined (see ``rollout``).  ``rollout_batch`` is the
-jitted, vmapped entry point.
-
-Non-finite wheel speeds (a NaN or an infinity from a network) are treated as
-a blocked step: no move, no turn, one collision counted.  So are moves whose
-predicted centre is not finite or lies outside the map's bounding box (any
-such move would cross a wall; the explicit test keeps float32 overflow out
-of the geometry).  Poses therefore stay finite whatever the controller does.
+Non-finite wheel speeds, and moves whose predicted centre is not finite or
+lies outside the map's bounding box, are blocked steps (any such move would
+cross a wall; the explicit test keeps float32 overflow out of the geometry),
+so poses stay finite whatever the controller does.  The scan is
+software-pipelined (see ``rollout``); ``rollout_batch`` is the jitted,
+vmapped entry point.
 """
 
 from __future__ import annotations
@@ -73,6 +51,17 @@ from .rooms import Room, RoomArrays
 
 Controller = Callable[[Any, jnp.ndarray], jnp.ndarray]
 
+# The collision tests:
+# - "swept" (default): the disc swept along the straight chord from the
+#   current to the predicted centre must keep clear of every wall, so no step
+#   can pass through a wall however fast;
+# - "predicted": simbad's: only the bounding disc at the predicted pose is
+#   tested against the walls (wall cells are solid, like simbad's boxes); a
+#   hit drops the whole step (translation and rotation), so a fast robot can
+#   jump through a thin wall;
+# - "cell": the wording of "Evolving Robotic Neuro-Controllers Using Gene
+#   Expression Programming": a collision is an intended move whose centre
+#   enters a wall cell (the move is dropped); the disc may overlap walls.
 COLLISION_MODES = ("swept", "predicted", "cell")
 
 
@@ -211,7 +200,7 @@ def _in_free_cell(room: RoomArrays, x, y):
 
 def settle_move(room: RoomArrays, params: SimParams, pose: _Pose, move: _Move, collision: str = "swept"):
     """``(new_pose, blocked)``: take the move unless it is blocked (the
-    ``collision`` test, see the module docstring)."""
+    ``collision`` test, see ``COLLISION_MODES``)."""
     if collision == "swept":
         hit = swept_disc_hits(
             pose.x, pose.y, move.to.x, move.to.y, move.slope_h, move.slope_v, move.inv_len2,
@@ -234,7 +223,7 @@ def step_robot(room: RoomArrays, params: SimParams, x, y, theta, v_left, v_right
     """One drive step with the collision rule: ``(x1, y1, theta1, blocked)``.
 
     ``collision`` (static): ``"swept"``, ``"predicted"`` or ``"cell"`` (see
-    the module docstring).  No motor noise."""
+    ``COLLISION_MODES``).  No motor noise."""
     _check_collision(collision)
     room = _as_arrays(room)
     pose = _pose(x, y, theta)
@@ -268,9 +257,9 @@ def rollout(
     ``True`` where the readings refresh (``schedule.sensor_schedule``); its
     values are traced, so one compile serves every schedule.  ``key``: None
     (no noise drawn, whatever the noise levels) or a PRNG key for
-    ``SimParams.sensor_noise`` and ``motor_noise`` (the draws are made
-    whenever a key is given: 2000 robots in env2 ran at 3.6M against 11.3M
-    robot-steps/s without one).  ``collision``:
+    ``SimParams.sensor_noise`` and ``motor_noise``; the draws are made
+    whenever a key is given, and they are a large part of a step's cost, so
+    noise-free callers pass none.  ``collision``:
     ``"swept"``, ``"predicted"`` or ``"cell"``.
 
     The scan is software-pipelined: iteration ``k`` settles move ``k-1``
@@ -279,29 +268,40 @@ def rollout(
     iterations in all, the last one's prediction unused.  Same arithmetic as
     the plain order, but the two big loops (rays x walls, chord x walls) read
     only loop-carried arrays, so XLA cannot fuse the trigonometry and the
-    controller into them and recompute them per wall (2000 robots, measured
-    interleaved: 13.1M against 10.1M robot-steps/s in env2, 14.9M against
-    11.0M in env1).
+    controller into them and recompute them per wall (a gain in robot-steps
+    per second, ``python -m benchmarks.sim_bench``).
     """
     _check_collision(collision)
     room = _as_arrays(room)
+    xs = (jnp.arange(n_steps + 1, dtype=jnp.int32), _refresh_flags(sensor_mask, n_steps))
+    body = _step_fn(controller, ctrl_state, room, params, key, collision, trajectory)
+    final, trace = jax.lax.scan(body, _initial_carry(room), xs, unroll=unroll)
+    return _result(final, trace, room, params)
+
+
+def _refresh_flags(sensor_mask, n_steps: int):
+    """The scan's per-iteration refresh flags, ``(n_steps + 1,)`` bool, or
+    None (refresh every step)."""
+    if sensor_mask is None:
+        return None
+    sensor_mask = jnp.asarray(sensor_mask)
+    if sensor_mask.shape not in ((n_steps,), (n_steps + 1,)):
+        raise ValueError(
+            f"sensor_mask must have shape ({n_steps},) or ({n_steps + 1},) for n_steps={n_steps}, "
+            f"got {sensor_mask.shape}"
+        )
+    sensor_mask = sensor_mask.astype(bool)
+    if sensor_mask.shape[0] == n_steps:
+        sensor_mask = jnp.concatenate([sensor_mask, jnp.zeros(1, bool)])
+    return sensor_mask
+
+
+def _step_fn(controller, ctrl_state, room: RoomArrays, params: SimParams, key, collision: str, trajectory: bool):
+    """The scan's body: settle the pending move, then sense, control and
+    predict the next (see ``rollout``); with ``trajectory`` it also emits
+    the pose, the fitness so far and the collisions so far."""
     cols = room.grid_cols
     n_words = room.adjacent_bits.shape[-1]
-    start = _pose(room.start[0], room.start[1], room.start[2])
-    steps = jnp.arange(n_steps + 1, dtype=jnp.int32)
-    if sensor_mask is None:
-        xs = (steps, None)
-    else:
-        sensor_mask = jnp.asarray(sensor_mask)
-        if sensor_mask.shape not in ((n_steps,), (n_steps + 1,)):
-            raise ValueError(
-                f"sensor_mask must have shape ({n_steps},) or ({n_steps + 1},) for n_steps={n_steps}, "
-                f"got {sensor_mask.shape}"
-            )
-        sensor_mask = sensor_mask.astype(bool)
-        if sensor_mask.shape[0] == n_steps:
-            sensor_mask = jnp.concatenate([sensor_mask, jnp.zeros(1, bool)])
-        xs = (steps, sensor_mask)
 
     def body(carry: _Carry, x):
         k, refresh = x
@@ -328,15 +328,25 @@ def rollout(
         f = fit.fitness(covered, collisions, wandering, stationary, params)
         return new, (jnp.stack([pose.x, pose.y, pose.theta]), f, collisions)
 
+    return body
+
+
+def _initial_carry(room: RoomArrays) -> _Carry:
+    """At the start pose, a pending move that stays there (iteration 0
+    settles it without counting it), no readings, nothing visited."""
+    start = _pose(room.start[0], room.start[1], room.start[2])
     zero = jnp.zeros((), jnp.float32)
-    init = _Carry(
+    return _Carry(
         start,
         _Move(start, jnp.ones((), bool), zero, zero, zero),
         jnp.zeros(8, jnp.float32),
-        jnp.zeros(n_words, jnp.uint32),
+        jnp.zeros(room.adjacent_bits.shape[-1], jnp.uint32),
         jnp.zeros((), jnp.int32),
     )
-    final, trace = jax.lax.scan(body, init, xs, unroll=unroll)
+
+
+def _result(final: _Carry, trace, room: RoomArrays, params: SimParams) -> RolloutResult:
+    """The run's score from its last carry, and the traces if it made any."""
     covered, wandering, stationary = fit.cell_counts(final.visited, room)
     f = fit.fitness(covered, final.collisions, wandering, stationary, params)
     out = RolloutResult(
@@ -347,7 +357,7 @@ def rollout(
         stationary=stationary,
         final_pose=jnp.stack([final.pose.x, final.pose.y, final.pose.theta]),
     )
-    if trajectory:
+    if trace is not None:
         poses, f_trace, c_trace = trace
         out = out._replace(trajectory=poses, fitness_trace=f_trace, collisions_trace=c_trace)
     return out
