@@ -27,8 +27,8 @@ still write for one robot and ``jax.vmap`` for many: under a plain vmap XLA
 CPU loops over short minor axes of 4 lines and a few walls, and with the
 robots minor the same arithmetic vectorises.  ``sincos`` is a polynomial
 sine/cosine because XLA's CPU ``sin``/``cos`` cost many times a vectorised
-``exp``.  Both are judged by the rollout's robot-steps per second
-(``python -m benchmarks.sim_bench``).
+``exp``.  docs/performance.md compares both with the alternatives
+(robot-steps per second, ``python -m benchmarks.sim_bench``).
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ def _lines_vs_walls(pa, pb, da, db, walls):
     cand_b = jnp.where(inside & (t <= 0.0), -t, NO_HIT)
     # One variadic reduction for both directions: XLA fuses the candidate
     # arithmetic into it, where two jnp.min calls become library reductions
-    # over materialised (4, S, N) arrays.
+    # over materialised (4, S, N) arrays (docs/performance.md).
     no_hit = jnp.float32(NO_HIT)
     return jax.lax.reduce((cand_f, cand_b), (no_hit, no_hit), _min2, (1,))
 

@@ -268,8 +268,8 @@ def rollout(
     iterations in all, the last one's prediction unused.  Same arithmetic as
     the plain order, but the two big loops (rays x walls, chord x walls) read
     only loop-carried arrays, so XLA cannot fuse the trigonometry and the
-    controller into them and recompute them per wall (a gain in robot-steps
-    per second, ``python -m benchmarks.sim_bench``).
+    controller into them and recompute them per wall (docs/performance.md,
+    ``python -m benchmarks.sim_bench``).
     """
     _check_collision(collision)
     room = _as_arrays(room)

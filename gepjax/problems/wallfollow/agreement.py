@@ -104,8 +104,9 @@ def replay(doc: dict, room_name: str, label: str = "") -> Replay:
     Returns:
         A :class:`Replay`.
     """
+    from gepjax.errors import UserError
     from gepjax.experiments import export
-    from sims.wallfollow import load_room, reference
+    from sims.wallfollow import SimError, load_room, reference
     from sims.wallfollow.schedule import sensor_schedule
 
     sim = doc["simulator"]
@@ -114,7 +115,10 @@ def replay(doc: dict, room_name: str, label: str = "") -> Replay:
     ctrl = export.Controller(doc)
     n = sim["n_steps"]
     p = _reference_params(sim)
-    room = load_room(room_name)
+    try:
+        room = load_room(room_name)
+    except SimError as e:
+        raise UserError("room", str(e)) from None
     mask = sensor_schedule(n, sim["dt"], sim["sensor_hz"], sim["sensor_schedule"])
     readings: list[np.ndarray] = []
 

@@ -238,7 +238,7 @@ def test_room_names(test_rooms: Sequence[str]) -> list[tuple[str, str]]:
     out = []
     for item in test_rooms:
         try:
-            named = _task._expanded(item)
+            named = _task.named_rooms(item)
         except UserError as e:
             raise UserError("test_rooms", e.message) from None
         out += [(name, item) for name, _ in named]

@@ -8,29 +8,24 @@ motor noise; noise keys are folded from the fitness key the engine passes,
 so noise-free results never depend on them.
 
 Rooms and training sets (:func:`room_entries`).  ``rooms`` lists room
-selectors (``sims.wallfollow.load_rooms``: ``env1``, a generated set such as
-``generated:0-7``, a map file, a folder of map files) and keeps one set of
-runs per *entry*:
+selectors (``sims.wallfollow.load_rooms``: ``env1``, ``generated:0-7``, a map
+file, a folder of map files) and keeps one set of runs per *entry*:
 
-- ``train_on = "each"`` (the default): every room is its own entry, so a
-  selector that names several rooms (``generated:0-7``, a folder) expands to
-  one entry per room, named so that the name loads that room again
-  (``generated:3``, ``folder/room.txt``); a one-room selector keeps its own
-  text as the name.  A selector list joined with ``+`` (``"env1+env2"``) is
+- ``train_on = "each"`` (the default): every room is its own entry, named so
+  that the name loads it again (:func:`named_rooms`: ``generated:3``,
+  ``folder/room.txt``).  Selectors joined with ``+`` (``"env1+env2"``) are
   one *joint* entry: its runs train on all its rooms together.
 - ``train_on = "all"``: one joint entry of every listed room, named by the
-  entries joined with ``+`` (``"env1+env2"``, ``"generated:0-7"``).
+  entries joined with ``+``.
 
-A joint entry rolls every individual out in each of its rooms in the same
-jitted call (a vmapped room axis of the task parameters) and scores it by
-``room_fitness`` over its rooms (``"mean"`` or ``"min"``) of equation (8)
-divided by the room's maximum (Table I), so its maximum is 1.0.  When any
-entry is joint, every entry of the config is scored that way (a single room
-is a joint set of one), so that one success level serves the compiled
-program: fitness exactly 1.0, i.e. every training room fully covered without
-a penalty (:func:`joint_success_level`).  Joint entries with fewer rooms
-than the largest are padded with a masked copy of their last room, which
-costs as much as a real room.
+A joint entry rolls every individual out in each of its rooms in one jitted
+call (a vmapped room axis) and scores it by ``room_fitness`` (``"mean"`` or
+``"min"``) over its rooms of equation (8) divided by the room's maximum
+(Table I), so its maximum is 1.0.  When any entry is joint, every entry is
+scored that way (a single room is a joint set of one), so that one success
+level serves the compiled program (:func:`joint_success_level`).  Joint
+entries with fewer rooms than the largest are padded with a masked copy of
+their last room, which costs as much as a real room.
 """
 
 from __future__ import annotations
@@ -49,8 +44,9 @@ from gepjax.genome import GenomeSpec
 from gepjax.task import SUCCESS_TOL, Instance, Task
 
 # Wall slots of the rooms of one program: ``None`` pads every room only to the
-# largest room's own count (both built-in rooms: 12 segments), measured
-# 1.1-1.45x faster than a fixed 16 (benchmarks/sim_bench.py).
+# largest room's own count (both built-in rooms: 12 segments), because every
+# slot costs work in every step (docs/performance.md, ``python -m
+# benchmarks.sim_bench --max-segments``).
 MAX_SEGMENTS = None
 
 # How often the robot's fitness has been traced (a trace counter for the
@@ -208,31 +204,36 @@ def _selectors(item: str) -> list[str]:
     return [item]
 
 
-def _load(selector: str) -> list:
-    from sims.wallfollow import BUILTIN_ROOMS, MapError
-    from sims.wallfollow import load_rooms as _sims_load_rooms
+def named_rooms(selectors, field: str = "rooms") -> list:
+    """The rooms of ``selectors``, each with a name that loads it again
+    (``sims.wallfollow.load_rooms(..., named=True)``: ``generated:3``,
+    ``folder/file.txt``; a one-room selector keeps its own text).
 
-    try:
-        return _sims_load_rooms(selector)
-    except MapError as e:
-        raise UserError("rooms", f"{selector!r}: {e}") from None
-    except OSError as e:
-        raise UserError("rooms", f"{selector!r} is neither a built-in room {list(BUILTIN_ROOMS)}, a generated set "
-                        f"nor a readable map file or folder ({e.strerror or e})") from None
+    Args:
+        selectors: one room selector or ``Room``, or a sequence of them.
+        field: the field a bad selector is reported under.
 
+    Returns:
+        ``sims.wallfollow.NamedRoom`` records ``(name, room)``, in order.
 
-def _expanded(selector: str) -> list[tuple[str, Any]]:
-    """``(name, room)`` of every room a selector names; a name loads its
-    room again (``generated:3``, ``folder/file.txt``)."""
-    from sims.wallfollow import BUILTIN_ROOMS
+    Raises:
+        UserError: the simulator's error about a selector (an unknown room,
+            a malformed map, a folder without maps), one line naming it.
+    """
+    from sims.wallfollow import BUILTIN_ROOMS, Room, SimError, load_rooms
 
-    rooms = _load(selector)
-    if selector not in BUILTIN_ROOMS and not selector.startswith("generated:") and os.path.isdir(selector):
-        files = sorted(f for f in os.listdir(selector) if f.endswith(".txt") and os.path.isfile(os.path.join(selector, f)))
-        return [(os.path.join(selector, f), r) for f, r in zip(files, rooms)]
-    if len(rooms) == 1:
-        return [(selector, rooms[0])]
-    return [(r.name, r) for r in rooms]
+    if isinstance(selectors, (str, os.PathLike, Room)):
+        selectors = [selectors]
+    out = []
+    for selector in selectors:
+        try:
+            out += load_rooms(selector, named=True)
+        except SimError as e:
+            raise UserError(field, f"{selector!r}: {e}") from None
+        except OSError as e:
+            raise UserError(field, f"{selector!r} is neither a built-in room {list(BUILTIN_ROOMS)}, a generated set "
+                            f"nor a readable map file or folder ({e.strerror or e})") from None
+    return out
 
 
 def room_entries(cfg) -> list[Entry]:
@@ -251,7 +252,7 @@ def room_entries(cfg) -> list[Entry]:
     train_on = getattr(cfg, "train_on", "each")
     items = list(cfg.rooms)
     if train_on == "all":
-        named = [nr for item in items for s in _selectors(item) for nr in _expanded(s)]
+        named = [nr for item in items for s in _selectors(item) for nr in named_rooms(s)]
         entries = [Entry(JOIN.join(items), tuple(r for _, r in named), True)]
         groups = [(entries[0].name, named)]
     else:
@@ -259,11 +260,11 @@ def room_entries(cfg) -> list[Entry]:
         for item in items:
             sels = _selectors(item)
             if len(sels) > 1:
-                named = [nr for s in sels for nr in _expanded(s)]
+                named = [nr for s in sels for nr in named_rooms(s)]
                 entries.append(Entry(item, tuple(r for _, r in named), True))
                 groups.append((item, named))
             else:
-                for name, room in _expanded(item):
+                for name, room in named_rooms(item):
                     entries.append(Entry(name, (room,), False))
     for name, named in groups:
         seen = [n for n, _ in named]
@@ -302,15 +303,9 @@ def joint_success_level(entries, room_fitness: str) -> float:
     return 1.0 - SUCCESS_TOL / (n * m)
 
 
-def load_rooms(cfg):
-    """The distinct ``sims.wallfollow.Room`` objects of a config's entries,
-    in order of first appearance."""
-    return load_rooms_of(room_entries(cfg))
-
-
 def sim_params_of(cfg):
     """The simulator parameters of a config (``sims.wallfollow.SimParams``)."""
-    from sims.wallfollow import SimParamsError, sim_params
+    from sims.wallfollow import SimError, sim_params
 
     try:
         return sim_params(
@@ -323,8 +318,8 @@ def sim_params_of(cfg):
             sensor_noise=cfg.sensor_noise,
             motor_noise=cfg.motor_noise,
         )
-    except SimParamsError as e:
-        raise UserError(getattr(e, "field", "") or "dt", str(e)) from None
+    except SimError as e:
+        raise UserError(e.field or "dt", str(e)) from None
 
 
 def sensor_mask_of(cfg) -> np.ndarray:
@@ -349,7 +344,7 @@ def instances(cfg, entries=None) -> list[Instance]:
     from sims.wallfollow import stack_rooms
 
     entries = room_entries(cfg) if entries is None else entries
-    rooms = load_rooms_of(entries)
+    rooms = distinct_rooms(entries)
     index = {id(r): i for i, r in enumerate(rooms)}
     grid = (max(r.shape[0] for r in rooms), max(r.shape[1] for r in rooms))
     stacked = stack_rooms(rooms, MAX_SEGMENTS, grid)
@@ -370,7 +365,7 @@ def instances(cfg, entries=None) -> list[Instance]:
     return out
 
 
-def load_rooms_of(entries) -> list:
+def distinct_rooms(entries) -> list:
     """The distinct rooms of ``entries``, in order of first appearance."""
     out, seen = [], set()
     for e in entries:
