@@ -124,3 +124,28 @@ def test_sweep_takes_its_room_axis_from_the_entries(tmp_path):
 
     each = build.instances(_cfg(rooms=["generated:0-1"]))
     assert [i.max_fitness for i in each] == [float(r.max_fitness) for r in load_rooms("generated:0-1")]
+
+
+def test_simulator_errors_become_one_line_user_errors(tmp_path):
+    """The problem turns the simulator's errors into UserErrors with the same
+    message, so the runner only catches UserError."""
+    from sims.wallfollow import MapError, load_room
+
+    with pytest.raises(MapError) as sim_err:
+        load_room("env9")
+    with pytest.raises(UserError) as err:
+        wt.named_rooms("env9")
+    assert (err.value.field, err.value.message) == ("rooms", f"'env9': {sim_err.value}")
+    (tmp_path / "open.txt").write_text("#####\n#>...\n#####\n")
+    with pytest.raises(UserError, match="not closed") as err:
+        wt.named_rooms([str(tmp_path / "open.txt")], field="room")
+    assert err.value.field == "room" and "\n" not in str(err.value)
+    import types
+
+    cfg = _cfg()
+    keys = ("dt", "wheel_distance", "collision_penalty", "wander_penalty", "stationary_penalty", "max_wheel_speed",
+            "sensor_noise", "motor_noise")
+    bad = types.SimpleNamespace(**{**{k: getattr(cfg, k) for k in keys}, "wheel_distance": -1.0})
+    with pytest.raises(UserError) as err:
+        wt.sim_params_of(bad)
+    assert (err.value.field, err.value.message) == ("wheel_distance", "wheel_distance must be > 0.0, got -1.0")

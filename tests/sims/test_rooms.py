@@ -154,3 +154,49 @@ def test_random_maps_are_valid():
         s = room.segments
         assert np.all((s[:, 0] == s[:, 2]) | (s[:, 1] == s[:, 3]))
         assert np.all(s == np.round(s))
+
+
+def test_errors_are_sim_errors_with_field_first():
+    from sims.wallfollow import SimError, SimParamsError, sim_params
+
+    assert issubclass(MapError, SimError) and issubclass(SimParamsError, SimError) and issubclass(SimError, ValueError)
+    with pytest.raises(SimParamsError) as err:
+        sim_params(dt=0.0)
+    assert (err.value.field, str(err.value)) == ("dt", "dt must be > 0.0, got 0.0")
+    e = SimParamsError("radius", "radius must be > 0")
+    assert (e.field, e.message, str(e)) == ("radius", "radius must be > 0", "radius must be > 0")
+    with pytest.raises(MapError) as err:
+        room_from_map("")
+    assert (err.value.field, str(err.value)) == (None, "empty map")
+
+
+def test_the_parser_knows_no_names_or_generation():
+    """rooms.py parses maps; roomnames.py, above it and generate.py, resolves
+    names."""
+    import ast
+    import pathlib
+
+    import sims.wallfollow.rooms as rooms_mod
+
+    tree = ast.parse(pathlib.Path(rooms_mod.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not {m for m in imported if m and ("generate" in m or "roomnames" in m)}
+    assert not hasattr(rooms_mod, "load_room") and not hasattr(rooms_mod, "load_rooms")
+
+
+def test_load_rooms_named_and_room_objects(tmp_path):
+    from sims.wallfollow import NamedRoom, load_rooms
+
+    for stem in ("b", "a"):
+        (tmp_path / f"{stem}.txt").write_text(SMALL)
+    tiny = room_from_map(SMALL, name="tiny")
+    got = load_rooms(["env1", str(tmp_path), tiny, str(tmp_path / "a.txt")], named=True)
+    assert all(isinstance(g, NamedRoom) for g in got)
+    assert [g.name for g in got] == ["env1", str(tmp_path / "a.txt"), str(tmp_path / "b.txt"), "tiny",
+                                     str(tmp_path / "a.txt")]
+    assert got[3].room is tiny
+    # every name loads its room again, and named=False gives the bare rooms
+    assert [load_room(g.name).name for g in got if g.room is not tiny] == ["env1", "a", "b", "a"]
+    assert [r.name for r in load_rooms(tmp_path)] == ["a", "b"]
+    assert load_rooms(tiny) == [tiny]
