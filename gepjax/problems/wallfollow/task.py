@@ -218,12 +218,15 @@ def named_rooms(selectors, field: str = "rooms") -> list:
 
     Raises:
         UserError: the simulator's error about a selector (an unknown room,
-            a malformed map, a folder without maps), one line naming it.
+            a malformed map, a folder without maps), one line naming it; or
+            no selector at all.
     """
     from sims.wallfollow import BUILTIN_ROOMS, Room, SimError, load_rooms
 
     if isinstance(selectors, (str, os.PathLike, Room)):
         selectors = [selectors]
+    if not selectors:
+        raise UserError(field, "give at least one room")
     out = []
     for selector in selectors:
         try:
