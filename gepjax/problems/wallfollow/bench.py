@@ -95,10 +95,14 @@ def ablation(cfg, programs, tp, mesh) -> dict:
 def reference_speed(cfg, genes, weights, room_name: str, n_robots: int, ep) -> float:
     """Robot-steps per second of the plain reference on ``n_robots`` of the
     population (NumPy simulator + plain-Python Karva evaluator)."""
-    from sims.wallfollow import load_room, reference
+    from gepjax.errors import UserError
+    from sims.wallfollow import SimError, load_room, reference
 
     spec = cfg.spec()
-    room = load_room(room_name)
+    try:
+        room = load_room(room_name)
+    except SimError as e:
+        raise UserError("room", str(e)) from None
     arity = {f.name: f.arity for f in spec.functions}
     ops = {f.name: f.op for f in spec.functions}
     acts = {f.name: f.activation for f in spec.functions if f.activation}
