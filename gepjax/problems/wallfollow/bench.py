@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from gepjax import karva
+from gepjax.errors import UserError
 from gepjax.genome import Population
 from gepjax.testing.reference import reference_evaluate
 
@@ -95,7 +96,6 @@ def ablation(cfg, programs, tp, mesh) -> dict:
 def reference_speed(cfg, genes, weights, room_name: str, n_robots: int, ep) -> float:
     """Robot-steps per second of the plain reference on ``n_robots`` of the
     population (NumPy simulator + plain-Python Karva evaluator)."""
-    from gepjax.errors import UserError
     from sims.wallfollow import SimError, load_room, reference
 
     spec = cfg.spec()
