@@ -6,10 +6,11 @@ decoded into padded programs and evolved entirely inside jitted code.
 
 This package is the engine: genome layout (:mod:`gepjax.genome`),
 activations (:mod:`gepjax.activations`), decoding and evaluation
-(:mod:`gepjax.program`), the genetic operators (:mod:`gepjax.operators`),
-selection (:mod:`gepjax.selection`), the generational loop
-(:mod:`gepjax.evolve`), the task protocol and registry (:mod:`gepjax.task`)
-and Karva notation (:mod:`gepjax.karva`).  Problems live in
+(:mod:`gepjax.program`, over :mod:`gepjax.decoder`, :mod:`gepjax.unrolled`
+and :mod:`gepjax.head_loop`), the genetic operators (:mod:`gepjax.operators`,
+their rates in :mod:`gepjax.rates`), selection (:mod:`gepjax.selection`), the
+generational loop (:mod:`gepjax.evolve`), the task protocol and registry
+(:mod:`gepjax.task`) and Karva notation (:mod:`gepjax.karva`).  Problems live in
 :mod:`gepjax.problems` (registered by name, imported on first use), the
 experiment runner in :mod:`gepjax.experiments` (``gepjax.sweep``,
 ``gepjax.load_config``, ... load it lazily), test helpers in
@@ -26,6 +27,7 @@ Examples:
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 
 from gepjax import karva, problems
 from gepjax.activations import ACTIVATIONS, EvalParams, activation_table, eval_params
@@ -37,7 +39,17 @@ from gepjax.program import Program, apply, decode, evaluate_population
 from gepjax.selection import roulette, transform_id
 from gepjax.task import Task, make_task, register_task, task_names
 
-__version__ = "0.2.0"
+
+def _version() -> str:
+    """The installed distribution's version (pyproject.toml is its one source);
+    a source tree run without installing has no metadata."""
+    try:
+        return importlib.metadata.version("gepjax")
+    except importlib.metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+__version__ = _version()
 
 # The experiment runner is loaded on first use (PEP 562), so that
 # ``import gepjax`` pulls in no TOML, file, plotting or simulator code.

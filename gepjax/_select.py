@@ -2,10 +2,10 @@
 
 Under ``vmap`` XLA:CPU turns ``x[idx]`` into a batched gather, a scalar loop
 over index vectors, while compare-and-select over a short axis vectorises
-(measured on the XOR sweep, ``benchmarks/xor_throughput.py``, and on the
-decoder, ``benchmarks/bench_eval.py``).  Past some length the one-hot read
-costs more than the gather; each caller passes the length up to which it
-selects, measured for its own arrays.
+(``python -m benchmarks.xor_throughput`` for the XOR sweep,
+``python -m benchmarks.bench_eval`` for the decoder).  Past some length the
+one-hot read costs more than the gather: :data:`ONE_HOT_MAX`, or the length a
+caller measured for its own arrays.
 """
 
 from __future__ import annotations
@@ -13,14 +13,18 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-
 # Axes up to this long are read with a chain of selects, which XLA:CPU fuses
 # into a vectorised loop; a one-hot sum is a reduction inside the consumer's
-# loop, which it ran scalar (the XOR sweep's 50-generation scan: 10.45 ->
-# 9.00 us per run-generation, operators and decoder together,
-# ``benchmarks/xor_throughput.py``).  Longer chains would add an HLO
+# loop, which it runs scalar (``python -m benchmarks.xor_throughput``, the
+# operators and the decoder together).  Longer chains would add an HLO
 # operation per element read, and compile time with them.
 CHAIN_MAX = 16
+
+# Arrays up to this long are read one-hot, longer ones by gather: a one-hot
+# read costs the array's length per read, a gather a fixed cost per read, and
+# the two meet about here for the decoder's arrays (the gene, a weight array,
+# ``python -m benchmarks.bench_eval``).  The values read are the same either way.
+ONE_HOT_MAX = 32
 
 
 def take(x: jax.Array, idx, one_hot_max: int) -> jax.Array:

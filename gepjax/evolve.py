@@ -40,7 +40,7 @@ from gepjax.task import Task
 
 
 class EvolveParams(NamedTuple):
-    """Traced parameters of a run.  ``eval``: ``functions.EvalParams``
+    """Traced parameters of a run.  ``eval``: ``activations.EvalParams``
     (activation id, scaling, ...); ``rates``: :class:`OperatorRates`;
     ``selection``: int32 id into ``selection.TRANSFORMS``; ``task``: the
     task's own parameter pytree (``None`` when it has none)."""
@@ -99,7 +99,7 @@ def run_keys(seed, runs) -> jax.Array:
 
 def express(spec: GenomeSpec, task: Task, pop: Population, eval_params) -> Any:
     """The population as the task reads it: ``task.express`` if set, else
-    ``vmap(evaluate.decode)`` (one decode per individual per generation)."""
+    ``vmap(program.decode)`` (one decode per individual per generation)."""
     if task.express is not None:
         return task.express(spec, pop, eval_params)
     from gepjax.program import decode  # engine core; imported late so tasks with their own express need no decoder

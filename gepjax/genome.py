@@ -28,20 +28,18 @@ import jax.numpy as jnp
 
 from gepjax import _random
 
+# Activation ids; traced parameters carry these integers so that a sweep over
+# activations is a vmapped axis (equations 4-7, plus Ferreira's step).
+from gepjax.activations import ACTIVATION_ID, ACTIVATIONS  # noqa: F401  (ACTIVATION_ID re-exported)
+from gepjax.errors import SpecError  # also re-exported here
+
 # Operation kinds a function symbol can have.  ``neuron`` is the GEP-NN unit
 # of equation (2); the others are plain GEP functions.
 OPS = ("add", "sub", "mul", "div", "sqrt", "iflte", "neuron")
 
-# Activation ids; traced parameters carry these integers so that a sweep over
-# activations is a vmapped axis (equations 4-7, plus Ferreira's step).
-from gepjax.activations import ACTIVATION_ID, ACTIVATIONS  # noqa: E402,F401  (the one activation table)
-
 COMBINES = ("multi", "link", "single")
 WEIGHT_ORDERS = ("deepest_first", "breadth_first")
 LINKERS = ("+", "-", "*", "/")
-
-
-from gepjax.errors import SpecError  # noqa: E402  (re-exported here)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -30,8 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gepjax import program as ev
-from gepjax import activations as fn
+from gepjax import activations, program
 from gepjax.genome import ACTIVATIONS, LINKERS, Function, GenomeSpec, Population, SpecError
 
 
@@ -173,7 +172,7 @@ def _signed_sum(terms, digits: int) -> str:
 
 
 def to_expression(
-    spec: GenomeSpec, individual: Population, params: fn.EvalParams | None = None, digits: int = 2
+    spec: GenomeSpec, individual: Population, params: activations.EvalParams | None = None, digits: int = 2
 ) -> list[str]:
     """Each gene of ``individual`` as a readable expression or network, as the
     engine decodes it (weights and thresholds resolved from the gene's weight
@@ -184,7 +183,7 @@ def to_expression(
     subtracted (``0.41*FL - 1.20*R``) and a negative threshold added
     (``... + 1.60``).  ``params`` defaults to
     :func:`gepjax.activations.eval_params`."""
-    params = fn.eval_params(spec=spec) if params is None else params
+    params = activations.eval_params(spec=spec) if params is None else params
     if not isinstance(individual, Population):
         genes = _gene_rows(individual)
         individual = Population(genes, np.zeros(genes.shape[:-1] + (spec.array_size,), np.float32))
@@ -192,13 +191,14 @@ def to_expression(
                           digits)[0]
 
 
-def to_expressions(spec: GenomeSpec, genes, weights, params: fn.EvalParams | None = None, digits: int = 2) -> list:
+def to_expressions(spec: GenomeSpec, genes, weights, params: activations.EvalParams | None = None,
+                   digits: int = 2) -> list:
     """:func:`to_expression` of many individuals at once: ``genes`` ``(N,
     G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call and
     read back as Python lists once, with the cycle collector paused (a
     sweep of 10 000 XOR runs writes its best chromosomes' text in 0.07-0.11
     s, against 4.5 s one at a time).  Returns ``N`` lists of strings."""
-    params = fn.eval_params(spec=spec) if params is None else params
+    params = activations.eval_params(spec=spec) if params is None else params
     genes, weights = np.asarray(genes, np.int32), np.asarray(weights, np.float32)
     if len(genes) == 0:
         return []
@@ -221,7 +221,7 @@ def _text_fields(spec: GenomeSpec, pop: Population, params) -> dict:
     population: the evaluator's tables are left out of the program, which
     traces and compiles in 0.55 s against 1.45 s for the whole decode
     (GEP-NN, 2-core CPU)."""
-    progs = ev.decode_population(spec, pop, params)
+    progs = program.decode_population(spec, pop, params)
     return {f: getattr(progs, f) for f in _TEXT_FIELDS}
 
 
@@ -278,8 +278,8 @@ def _split_genes(gene, linker):
         if not genes:
             raise GeneError("gene: an empty list has no genes")
         if len(genes) > 1 and linker is None:
-            raise SpecError("linker", f"a list of {len(genes)} genes is a multigenic chromosome and needs linker, one of {LINKERS}"
-            )
+            raise SpecError("linker", f"a list of {len(genes)} genes is a multigenic chromosome and needs linker, "
+                            f"one of {LINKERS}")
     else:
         genes = [gene]
     if linker is not None and linker not in LINKERS:
@@ -295,7 +295,8 @@ def _split_weights(weights, n_genes: int, multigenic: bool):
             weights = list(weights)
         if not (isinstance(weights, (list, tuple)) and len(weights) == n_genes
                 and all(np.ndim(w) == 1 for w in weights)):
-            raise SpecError("weights", f"a list of {n_genes} genes needs a list of {n_genes} weight arrays, one per gene")
+            raise SpecError("weights",
+                            f"a list of {n_genes} genes needs a list of {n_genes} weight arrays, one per gene")
         return [np.asarray(w, np.float64) for w in weights]
     if np.ndim(weights) != 1:
         raise SpecError("weights", "one gene takes one weight array (a sequence of floats)")
@@ -333,11 +334,11 @@ def _functions(arity: Mapping[str, int], neural: bool) -> tuple[Function, ...]:
             out.append(Function(sym, int(a), "neuron"))
             continue
         if sym not in ARITHMETIC_SYMBOLS:
-            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {sym!r}"
-            )
+            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, "
+                            f"got {sym!r}")
         op = ARITHMETIC_SYMBOLS[sym]
-        if int(a) != fn.OP_ARITY[op]:
-            raise SpecError("arity", f"{sym!r} ({op}) has arity {fn.OP_ARITY[op]}, got {a}")
+        if int(a) != activations.OP_ARITY[op]:
+            raise SpecError("arity", f"{sym!r} ({op}) has arity {activations.OP_ARITY[op]}, got {a}")
         out.append(Function(sym, int(a), op))
     return tuple(out)
 
@@ -363,8 +364,8 @@ def _check_float32(name: str, values) -> None:
 
 @functools.partial(jax.jit, static_argnums=0)
 def _engine_eval(spec, genes, weights, params, x):
-    prog = ev.decode(spec, Population(genes, weights), params)
-    return ev.apply(spec, prog, x)
+    prog = program.decode(spec, Population(genes, weights), params)
+    return program.apply(spec, prog, x)
 
 
 def evaluate(
@@ -439,6 +440,6 @@ def evaluate(
             W[gi, : len(w)] = w
     else:
         W = np.zeros((G, 0), np.float32)
-    params = fn.eval_params(activation=activation, spec=spec)
+    params = activations.eval_params(activation=activation, spec=spec)
     x = np.asarray([inputs[t] for t in spec.terminals], np.float32)
     return float(_engine_eval(spec, jnp.asarray(genes), jnp.asarray(W), params, jnp.asarray(x))[0])

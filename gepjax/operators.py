@@ -5,29 +5,25 @@ Using Gene Expression Programming", 2006).
 Every operator is a pure function of ONE individual (a :class:`Population`
 with ``genes (G, L)`` and ``weights (G, A)``), or of a pair, and a PRNG key;
 :func:`vary` vmaps them over a population in Ferreira's order (docs/design.md
-section 1: "write for one, vmap for many").  Rates are traced floats in
-:class:`OperatorRates`, so a sweep over rates is a vmapped axis; what fixes
-shapes (the spec, the transposon length sets) is static.
+section 1: "write for one, vmap for many").  Rates (:mod:`gepjax.rates`,
+re-exported here) are traced floats in :class:`OperatorRates`, so a sweep over
+rates is a vmapped axis; what fixes shapes (the spec, the transposon length
+sets) is static.
 
 Abbreviations (as in ``genome.py``): ``G`` genes per chromosome, ``L`` gene
 length, ``h`` head length, ``A`` weight-array size, ``IS`` insertion sequence,
 ``RIS`` root insertion sequence, ``Dw``/``Dt`` weight/threshold domains.
 
-Rate semantics (Ferreira's): ``mutation`` and ``weight_mutation`` are
-per-position / per-value probabilities; every other rate is the probability
-that an individual (for recombination: a pair) undergoes one event of that
-operator in this generation.
-
 Randomness: an operator's ``key`` is a PRNG key, or a vector of
 ``OPERATORS[name].n_uniforms(spec)`` uniforms in ``[0, 1)``; :func:`vary`
 uses the latter, handing each operator its slice of two draws for the whole
-population, because every random-number call site costs XLA compile time
-(about 5 s against 1.3 s for ``vary`` of the paper's GEP-NN on this CPU).
+population, because every random-number call site costs XLA compile time.
 The draws are :func:`uniform`, bit for bit ``jax.random.uniform`` with the
 hash unrolled (faster on XLA:CPU).  In :func:`vary` each operator runs behind
 a fusion fence (``_fence``) on its own materialised input, and operators that
-are the identity for the spec are skipped (their draws still consumed):
-together 3x faster for the XOR sweep, the same results.
+are the identity for the spec are skipped (their draws still consumed); both
+make the XOR sweep faster with the same results
+(``python -m benchmarks.xor_throughput``).
 
 Each deterministic core (``move_segment``, ``is_transpose_at``, ...) takes
 every choice as an argument so that worked examples are tested exactly.
@@ -35,7 +31,6 @@ every choice as an argument so that worked examples are tested exactly.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import Callable, NamedTuple
 
@@ -46,115 +41,28 @@ from gepjax import _random
 from gepjax._random import fence as _fence
 from gepjax._random import uniform
 from gepjax._select import lookup, take
-from gepjax.genome import GenomeSpec, Population, SpecError
-
-
-class OperatorRates(NamedTuple):
-    """Operator probabilities, traced f32 scalars (sweepable).
-
-    ``dw_transposition`` is the paper's "Weights/Threshold IS transposition"
-    (Ferreira's Dw-specific transposition, extended to Dt when present).
-    Ferreira's intragenic two-point recombination is ``two_point`` (paper
-    III-A: the paper takes it to be plain two-point recombination)."""
-
-    mutation: jax.Array
-    weight_mutation: jax.Array
-    inversion: jax.Array
-    is_transposition: jax.Array
-    ris_transposition: jax.Array
-    gene_transposition: jax.Array
-    dw_transposition: jax.Array
-    one_point: jax.Array
-    two_point: jax.Array
-    gene_recombination: jax.Array
-
-
-@dataclasses.dataclass(frozen=True)
-class TransposonLengths:
-    """Static sets of transposon lengths, each drawn uniformly.
-
-    Ferreira's defaults: IS and RIS elements of length 1, 2 or 3; Dw/Dt
-    elements of length 2, 3 or 5 (clipped to the domain length, docs/design.md
-    section 2).  Her XOR experiment uses IS/RIS length 1 only."""
-
-    is_lengths: tuple[int, ...] = (1, 2, 3)
-    ris_lengths: tuple[int, ...] = (1, 2, 3)
-    domain_lengths: tuple[int, ...] = (2, 3, 5)
-
-    def __post_init__(self):
-        for name in ("is_lengths", "ris_lengths", "domain_lengths"):
-            v = getattr(self, name)
-            if not v or any((not isinstance(x, int)) or x < 1 for x in v):
-                raise SpecError(name, f"must be a non-empty tuple of integers >= 1, got {v!r}")
-
-
-DEFAULT_LENGTHS = TransposonLengths()
-
-# Table III of the paper (identical for GEP-NN and moGEP, except that moGEP
-# has no Dw/Dt domain, where the operator is a no-op anyway); point mutation
-# is 2/L (MUTATION_DEFAULT).  The config takes its defaults from here.
-MUTATION_DEFAULT = "2/L"
-TABLE_III_RATES = dict(
-    weight_mutation=0.01,
-    inversion=0.0,
-    is_transposition=0.1,
-    ris_transposition=0.1,
-    gene_transposition=0.1,
-    dw_transposition=0.1,
-    one_point=0.7,
-    two_point=0.2,
-    gene_recombination=0.1,
+from gepjax.genome import GenomeSpec, Population
+from gepjax.rates import (
+    DEFAULT_LENGTHS,
+    MUTATION_DEFAULT,
+    TABLE_III_RATES,
+    OperatorRates,
+    TransposonLengths,
+    default_rates,
+    make_rates,
+    paper_rates,
+    validate_rates,
+    zero_rates,
 )
 
-
-def validate_rates(rates: OperatorRates) -> OperatorRates:
-    """Raise :class:`SpecError` naming the first field outside ``[0, 1]``.
-    Traced values cannot be checked and are passed through."""
-    for name, value in zip(OperatorRates._fields, rates):
-        if isinstance(value, jax.core.Tracer):
-            continue
-        arr = jnp.asarray(value)
-        if not bool(jnp.all((arr >= 0.0) & (arr <= 1.0))):
-            raise SpecError(name, f"must lie in [0, 1], got {value!r}")
-    return rates
-
-
-def make_rates(**values: float) -> OperatorRates:
-    """:class:`OperatorRates` from keyword values (all fields required),
-    validated and cast to f32."""
-    unknown = set(values) - set(OperatorRates._fields)
-    if unknown:
-        raise SpecError("rates", f"unknown operator rate field(s) {sorted(unknown)}; fields are {OperatorRates._fields}")
-    missing = set(OperatorRates._fields) - set(values)
-    if missing:
-        raise SpecError("rates", f"missing operator rate field(s) {sorted(missing)}")
-    rates = OperatorRates(**{k: values[k] for k in OperatorRates._fields})
-    validate_rates(rates)
-    return OperatorRates(*(jnp.asarray(v, jnp.float32) for v in rates))
-
-
-def default_rates(spec: GenomeSpec, **overrides: float) -> OperatorRates:
-    """Default rates: point mutation ``2/L`` with ``L = spec.chromosome_len``
-    (Dw and Dt included: 2/74 for the paper's GEP-NN, 2/34 for its moGEP),
-    weight-value mutation 0.01 per value, inversion 0, and Table III of the
-    paper for everything else.  ``overrides`` replace single fields."""
-    values = dict(TABLE_III_RATES, mutation=2.0 / spec.chromosome_len)
-    for k in overrides:
-        if k not in OperatorRates._fields:
-            raise SpecError(k, f"unknown operator rate field {k!r}; fields are {OperatorRates._fields}")
-    values.update(overrides)
-    return make_rates(**values)
-
-
-def paper_rates(spec: GenomeSpec, **overrides: float) -> OperatorRates:
-    """Table III of the paper (section IV-B-7), for the GEP-NN and moGEP
-    configs; the same as :func:`default_rates`, named for the reader."""
-    return default_rates(spec, **overrides)
-
-
-def zero_rates() -> OperatorRates:
-    """Every operator off (``vary`` is then the identity)."""
-    return make_rates(**{k: 0.0 for k in OperatorRates._fields})
+__all__ = [
+    "DEFAULT_LENGTHS", "MUTATION_DEFAULT", "OPERATORS", "TABLE_III_RATES", "Operator", "OperatorRates",
+    "TransposonLengths", "apply_operator", "default_rates", "dw_transposition", "gene_recombination",
+    "gene_recombine_at", "gene_transpose_at", "gene_transposition", "inversion", "invert_at", "is_transpose_at",
+    "is_transposition", "make_rates", "move_segment", "one_point", "one_point_at", "paper_rates", "point_mutation",
+    "ris_transpose_at", "ris_transposition", "two_point", "two_point_at", "uniform", "validate_rates", "vary",
+    "weight_mutation", "zero_rates",
+]
 
 
 # --------------------------------------------------------------------------
@@ -162,14 +70,17 @@ def zero_rates() -> OperatorRates:
 # --------------------------------------------------------------------------
 
 
-# Reads at a traced index from axes up to this long are selects (a chain up
-# to gepjax._select.CHAIN_MAX values, a one-hot sum beyond); longer ones (a
-# long Dw) are gathers.
-_ONE_HOT_MAX = 64
+# The operators read a gene, or one of its domains, at a traced index as
+# selects (a chain up to gepjax._select.CHAIN_MAX values, a one-hot sum
+# beyond) up to this length, longer than the decoder's ONE_HOT_MAX: their
+# reads sit inside vary's fused per-individual loops, where a batched gather
+# runs as a scalar loop (``python -m benchmarks.xor_throughput``).  Longer
+# arrays (a long Dw) are gathers.
+OPERATOR_ONE_HOT_MAX = 64
 
 
 def _take(x: jax.Array, idx) -> jax.Array:
-    return take(x, idx, _ONE_HOT_MAX)
+    return take(x, idx, OPERATOR_ONE_HOT_MAX)
 
 
 def _row(x: jax.Array, i) -> jax.Array:
@@ -188,10 +99,9 @@ def _put(x: jax.Array, i, start: int, n: int, values_at: Callable) -> jax.Array:
     ``values_at(q)`` gives the new values at the segment's positions ``q``
     (an int vector).  It is called once, with every column's position
     clipped into the segment, so the new values come out at the row's full
-    width: a segment written into a padded row made XLA:CPU fuse a ``pad``
-    into the operator's loop, which then ran scalar (the XOR sweep's
-    50-generation scan: 8.48 -> 6.96 us per run-generation with the values
-    at full width, ``benchmarks/xor_throughput.py``)."""
+    width: a segment written into a padded row makes XLA:CPU fuse a ``pad``
+    into the operator's loop, which then runs scalar
+    (``python -m benchmarks.xor_throughput``)."""
     G, L = x.shape
     cols = jnp.arange(L)
     inside = (cols >= start) & (cols < start + n)
@@ -613,7 +523,8 @@ def apply_operator(name: str, key, pop: Population, spec: GenomeSpec, rate, leng
     return _apply_drawn(name, u, pop, spec, rate, lengths)
 
 
-def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates, lengths: TransposonLengths = DEFAULT_LENGTHS) -> Population:
+def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates,
+         lengths: TransposonLengths = DEFAULT_LENGTHS) -> Population:
     """All operators on a (selected, replicated) population ``(P, G, L)``,
     in Ferreira's order: point mutation, weight-value mutation, inversion,
     IS, RIS, gene transposition, Dw/Dt transposition, one-point, two-point,

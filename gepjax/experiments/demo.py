@@ -22,8 +22,7 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=20)
     args = ap.parse_args(argv)
 
-    from gepjax import karva
-    from gepjax import program as evaluate
+    from gepjax import karva, program
     from gepjax.genome import Population
     from gepjax.problems import boolean
     from gepjax.task import succeeded
@@ -51,9 +50,9 @@ def main(argv=None) -> int:
     print("  chromosome:", karva.to_karva(spec, ind)[0])
     print("  weights:   ", "{" + ", ".join(f"{w:.3f}" for w in np.asarray(ind.weights[0])) + "}")
     print("  network:   ", karva.to_expression(spec, ind, problem.params.eval)[0])
-    prog = evaluate.decode(spec, ind, problem.params.eval)
+    prog = program.decode(spec, ind, problem.params.eval)
     X = problem.params.task.X
-    out = np.asarray(jax.vmap(lambda x: evaluate.apply(spec, prog, x))(X))[:, 0]
+    out = np.asarray(jax.vmap(lambda x: program.apply(spec, prog, x))(X))[:, 0]
     print("  a b | out")
     for (a, b), o in zip(np.asarray(X).astype(int), out):
         print(f"  {a} {b} |  {o:g}")

@@ -13,16 +13,19 @@ from typing import Mapping
 
 import numpy as np
 
-from gepjax import activations as fn
+from gepjax.activations import LINKER_OP, OP_ARITY, PROTECTED_DIV_EPS, SATURATION
 from gepjax.genome import ACTIVATIONS, SpecError
 from gepjax.karva import (  # the notation's own parsing helpers
-    ARITHMETIC_SYMBOLS, GeneError, _has_dt, _split_genes, _split_weights, _tokens,
+    ARITHMETIC_SYMBOLS,
+    GeneError,
+    _has_dt,
+    _split_genes,
+    _split_weights,
 )
 
-
 _U = 2.0**-24  # float32 unit roundoff
-_S = fn.SATURATION
-_DIV_EPS = float(np.float32(fn.PROTECTED_DIV_EPS))  # the engine compares in float32
+_S = SATURATION
+_DIV_EPS = float(np.float32(PROTECTED_DIV_EPS))  # the engine compares in float32
 
 
 def _clamp(v: float) -> float:
@@ -79,7 +82,7 @@ def _ref_op(op, args):
         k = 2 if vs[0] <= vs[1] else 3
         v, e = vs[k], es[k]
     else:
-        raise SpecError("op", f"must be one of {tuple(fn.OP_ARITY)}, got {op!r}")
+        raise SpecError("op", f"must be one of {tuple(OP_ARITY)}, got {op!r}")
     return _clamp(v), _cap(e), amb
 
 
@@ -195,7 +198,7 @@ def reference_evaluate(
     ``D-ramp`` -> ``neuron``), ``activations`` (symbol -> fixed activation),
     ``scaled`` and the ramp/scaling parameters of equations (5) and (9).
 
-    Same saturation convention as the engine (``functions.SATURATION``).
+    Same saturation convention as the engine (``activations.SATURATION``).
     With ``with_error`` returns ``(value, error, ambiguous)``: a first-order
     bound on the error a float32 evaluation may make, and whether some
     discontinuity (step, ramp, IFLTE, protected division) is within that
@@ -209,8 +212,8 @@ def reference_evaluate(
     if ops is None:
         unknown = [s for s in arity if not neural and s not in ARITHMETIC_SYMBOLS]
         if unknown:
-            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {unknown[0]!r}"
-            )
+            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, "
+                            f"got {unknown[0]!r}")
         ops = {s: ("neuron" if neural else ARITHMETIC_SYMBOLS[s]) for s in arity}
     cfg = dict(activation=activation, scaled=scaled, ramp_lambda=ramp_lambda, ramp_eps=ramp_eps,
                scale_range=scale_range)
@@ -222,5 +225,5 @@ def reference_evaluate(
     ]
     out = vals[0]
     for v in vals[1:]:
-        out = _ref_op(fn.LINKER_OP[linker], [out, v])
+        out = _ref_op(LINKER_OP[linker], [out, v])
     return out if with_error else out[0]

@@ -8,15 +8,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gepjax import activations as fn
+from gepjax import activations
 from gepjax.genome import ACTIVATION_ID, ACTIVATIONS, GenomeSpec, SpecError, function_set
 
 XS = np.array([-100.0, -3.0, -1.5, -1.4999, -0.5, 0.0, 1e-7, 0.5, 1.4999, 1.5, 3.0, 100.0], np.float32)
 
 
 def _act(name, x, **kw):
-    p = fn.eval_params(activation=name, **kw)
-    return np.asarray(fn.activate(p.activation, jnp.asarray(x), p))
+    p = activations.eval_params(activation=name, **kw)
+    return np.asarray(activations.activate(p.activation, jnp.asarray(x), p))
 
 
 def _sig(x):
@@ -84,9 +84,9 @@ def test_ramp_natural_range_follows_lambda():
 def test_per_node_traced_activation_ids_select_without_branching():
     ids = jnp.array([ACTIVATION_ID[a] for a in ACTIVATIONS] * 2, jnp.int32)
     scaled = jnp.array([False] * 5 + [True] * 5)
-    p = fn.eval_params()
+    p = activations.eval_params()
     x = jnp.float32(0.7)
-    got = jax.jit(lambda i, s: fn.activate(i, x, p, scaled=s))(ids, scaled)
+    got = jax.jit(lambda i, s: activations.activate(i, x, p, scaled=s))(ids, scaled)
     want = [float(_act(a, np.float32(0.7))) for a in ACTIVATIONS]
     want += [0.7] + [float(_act(a, np.float32(0.7), scaled=True)) for a in ACTIVATIONS[1:]]
     np.testing.assert_allclose(np.asarray(got), want, rtol=1e-6)
@@ -94,7 +94,7 @@ def test_per_node_traced_activation_ids_select_without_branching():
 
 def test_raw_activation_candidates_restrict_the_computed_set():
     x = jnp.array([-2.0, 0.3, 2.0])
-    got = fn.raw_activation(jnp.array([1, 0, 1]), x, 2.0, 1.5, candidates=(0, 1))
+    got = activations.raw_activation(jnp.array([1, 0, 1]), x, 2.0, 1.5, candidates=(0, 1))
     np.testing.assert_allclose(np.asarray(got), [-2.0, 0.3, 2.0])
 
 
@@ -103,22 +103,22 @@ def test_raw_activation_candidates_restrict_the_computed_set():
 
 def test_unknown_activation_names_the_field_and_the_choices():
     with pytest.raises(SpecError, match=r"activation.*linear.*ramp.*logistic.*hyperbolic.*step.*'relu'"):
-        fn.eval_params(activation="relu")
+        activations.eval_params(activation="relu")
 
 
 def test_scaling_linear_is_a_config_error():
     with pytest.raises(SpecError, match="scaled.*linear"):
-        fn.eval_params(activation="linear", scaled=True)
+        activations.eval_params(activation="linear", scaled=True)
     neural = GenomeSpec(head=3, n_genes=1, functions=function_set("neural"), terminals=("a",), neural=True)
     with pytest.raises(SpecError, match="scaled"):
-        fn.eval_params(activation="linear", scaled=True, spec=neural)
+        activations.eval_params(activation="linear", scaled=True, spec=neural)
 
 
 def test_scaling_is_allowed_in_the_mixed_set_where_linear_stays_unscaled():
     mixed = GenomeSpec(head=3, n_genes=1, functions=function_set("mixed"), terminals=("a",), neural=True)
-    p = fn.eval_params(activation="linear", scaled=True, spec=mixed)
+    p = activations.eval_params(activation="linear", scaled=True, spec=mixed)
     # linear nodes stay unscaled even when the flag is on
-    assert float(fn.activate(jnp.int32(fn.LINEAR), jnp.float32(5.0), p)) == 5.0
+    assert float(activations.activate(jnp.int32(activations.LINEAR), jnp.float32(5.0), p)) == 5.0
 
 
 @pytest.mark.parametrize(
@@ -133,14 +133,15 @@ def test_scaling_is_allowed_in_the_mixed_set_where_linear_stays_unscaled():
 )
 def test_bad_values_name_the_field(kw, field):
     with pytest.raises(SpecError, match=field):
-        fn.eval_params(**kw)
+        activations.eval_params(**kw)
 
 
 def test_eval_params_are_traced_pytrees():
-    p = fn.eval_params("hyperbolic", scaled=True)
+    p = activations.eval_params("hyperbolic", scaled=True)
     assert p.activation.dtype == jnp.int32 and p.scaled.dtype == jnp.bool_
-    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), fn.eval_params("ramp"), fn.eval_params("logistic"))
-    out = jax.vmap(lambda q: fn.activate(q.activation, jnp.float32(0.0), q))(stacked)
+    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), activations.eval_params("ramp"),
+                                     activations.eval_params("logistic"))
+    out = jax.vmap(lambda q: activations.activate(q.activation, jnp.float32(0.0), q))(stacked)
     np.testing.assert_allclose(np.asarray(out), [0.0, 0.5])
 
 
@@ -150,46 +151,46 @@ def test_eval_params_are_traced_pytrees():
 def test_protected_division_returns_one_on_tiny_denominators():
     a = jnp.array([3.0, 3.0, 0.0, 3.0, 3.0, -4.0])
     b = jnp.array([0.0, 5e-7, 0.0, -5e-7, 1e-5, 2.0])
-    out = np.asarray(fn.protected_div(a, b))
+    out = np.asarray(activations.protected_div(a, b))
     np.testing.assert_allclose(out, [1.0, 1.0, 1.0, 1.0, 3e5, -2.0], rtol=1e-6)
     assert np.all(np.isfinite(out))
 
 
 def test_protected_division_has_finite_gradient_at_zero():
-    g = jax.grad(lambda b: fn.protected_div(2.0, b))(0.0)
+    g = jax.grad(lambda b: activations.protected_div(2.0, b))(0.0)
     assert np.isfinite(g)
 
 
 def test_q_is_sqrt_of_absolute_value():
-    out = np.asarray(fn.protected_sqrt(jnp.array([16.0, -16.0, 0.0])))
+    out = np.asarray(activations.protected_sqrt(jnp.array([16.0, -16.0, 0.0])))
     np.testing.assert_array_equal(out, [4.0, 4.0, 0.0])
 
 
 def test_iflte_is_kozas_a_le_b():
     a = jnp.array([1.0, 2.0, 3.0])
     b = jnp.array([2.0, 2.0, 2.0])
-    out = fn.iflte(a, b, jnp.full(3, 10.0), jnp.full(3, 20.0))
+    out = activations.iflte(a, b, jnp.full(3, 10.0), jnp.full(3, 20.0))
     np.testing.assert_array_equal(np.asarray(out), [10.0, 10.0, 20.0])
 
 
 def test_apply_op_dispatches_every_op():
     a, b, c, d = (jnp.float32(v) for v in (6.0, 3.0, 1.0, 2.0))
-    got = {op: float(fn.apply_op(op, (a, b, c, d)[: fn.OP_ARITY[op]])) for op in fn.OP_ARITY}
+    got = {op: float(activations.apply_op(op, (a, b, c, d)[: activations.OP_ARITY[op]])) for op in activations.OP_ARITY}
     sqrt6 = float(np.float32(math.sqrt(6.0)))
     assert got == {"add": 9.0, "sub": 3.0, "mul": 18.0, "div": 2.0, "sqrt": sqrt6, "iflte": 2.0}
     with pytest.raises(SpecError, match="op"):
-        fn.apply_op("pow", (a, b))
+        activations.apply_op("pow", (a, b))
 
 
 def test_saturation_keeps_infinities_out_and_nan_visible():
-    out = np.asarray(fn.saturate(jnp.array([np.inf, -np.inf, np.nan, 1.0])))
-    assert out[0] == fn.SATURATION and out[1] == -fn.SATURATION and np.isnan(out[2]) and out[3] == 1.0
-    assert float(np.float32(fn.SATURATION)) == fn.SATURATION  # exact in float32
+    out = np.asarray(activations.saturate(jnp.array([np.inf, -np.inf, np.nan, 1.0])))
+    assert out[0] == activations.SATURATION and out[1] == -activations.SATURATION and np.isnan(out[2]) and out[3] == 1.0
+    assert float(np.float32(activations.SATURATION)) == activations.SATURATION  # exact in float32
 
 
 def test_linkers():
     a, b = jnp.float32(6.0), jnp.float32(0.0)
-    assert [float(fn.link(s, a, b)) for s in "+-*/"] == [6.0, 6.0, 0.0, 1.0]
-    assert float(fn.link("*", jnp.float32(1e30), jnp.float32(1e30))) == fn.SATURATION
+    assert [float(activations.link(s, a, b)) for s in "+-*/"] == [6.0, 6.0, 0.0, 1.0]
+    assert float(activations.link("*", jnp.float32(1e30), jnp.float32(1e30))) == activations.SATURATION
     with pytest.raises(SpecError, match="linker"):
-        fn.link("^", a, b)
+        activations.link("^", a, b)

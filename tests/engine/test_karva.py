@@ -10,10 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gepjax import activations as fn
-from gepjax import karva
-from gepjax.testing import reference_evaluate
+from gepjax import activations, karva
 from gepjax.genome import FUNCTION_SETS, GenomeSpec, Population, SpecError, function_set, random_population
+from gepjax.testing import reference_evaluate
 
 ARITH = {"+": 2, "-": 2, "*": 2, "/": 2, "Q": 1}
 XOR_W = [-1.978, 0.514, -0.465, 1.22, -1.686, -1.797, 0.197, 1.606, 0.0, 1.753]
@@ -60,7 +59,7 @@ def test_paper_gene_with_dt_as_a_network():
     spec = GenomeSpec(head=3, n_genes=1, functions=function_set("xor"), terminals=("a", "b"), neural=True,
                       has_dt=True, weight_array_size=9)
     ind = Population(karva.parse_gene(spec, "DDDbaba012387456")[None], np.asarray([w], np.float32))
-    expr = karva.to_expression(spec, ind, fn.eval_params("logistic"), digits=3)
+    expr = karva.to_expression(spec, ind, activations.eval_params("logistic"), digits=3)
     # root <- (D1: w8, D2: w7) - w6; D1 <- (b: w0, a: w1) - w4; D2 <- (b: w2, a: w3) - w5
     # (every sign written once: the threshold w4 = -0.253 is added)
     assert expr == [
@@ -98,8 +97,8 @@ def test_pretty_printer_neuron_format():
     w = np.zeros((1, 12), np.float32)
     w[0, 10], w[0, 11], w[0, 3] = 0.41, -1.20, 0.33
     ind = Population(karva.parse_gene(spec, ("D", "FL", "R", "R", "R", 10, 11, 4, 5, 3))[None], w)
-    assert karva.to_expression(spec, ind, fn.eval_params("ramp")) == ["D[ramp](0.41*FL - 1.20*R - 0.33)"]
-    assert karva.to_expression(spec, ind, fn.eval_params("hyperbolic", scaled=True)) == [
+    assert karva.to_expression(spec, ind, activations.eval_params("ramp")) == ["D[ramp](0.41*FL - 1.20*R - 0.33)"]
+    assert karva.to_expression(spec, ind, activations.eval_params("hyperbolic", scaled=True)) == [
         "D[hyperbolic, scaled](0.41*FL - 1.20*R - 0.33)"]
     assert karva.to_karva(spec, ind) == ["D FL R R R 10 11 4 5 3"]
 
@@ -120,7 +119,7 @@ def test_pretty_printer_mixed_set_shows_each_functions_activation():
                       weight_array_size=4)
     gene = ("D-linear", "D-logistic", "a", "b", "a", "b", "a", "b", "a") + (0, 1, 2, 3, 0, 1, 2, 3)
     ind = Population(karva.parse_gene(spec, gene)[None], np.asarray([[0.5, -0.5, 1.0, 2.0]], np.float32))
-    expr = karva.to_expression(spec, ind, fn.eval_params("ramp", scaled=True, spec=spec))
+    expr = karva.to_expression(spec, ind, activations.eval_params("ramp", scaled=True, spec=spec))
     # deepest first: D-logistic takes Dw 0, 1 (w 0.5, -0.5), the root Dw 2, 3 (w 1.0, 2.0); linear stays unscaled
     assert expr == ["D[linear](1.00*D[logistic, scaled](0.50*b - 0.50*a - 1.00) + 2.00*a - 1.00)"]
 
@@ -279,7 +278,7 @@ def test_expressions_of_many_match_one_at_a_time():
     checked against fixed texts above)."""
     spec = GenomeSpec(head=4, n_genes=2, functions=function_set("mixed"), terminals=("a", "b", "c"), neural=True,
                       has_dt=True, weight_array_size=10)
-    params = fn.eval_params("ramp", scaled=True, spec=spec)
+    params = activations.eval_params("ramp", scaled=True, spec=spec)
     pop = random_population(jax.random.key(3), spec, 6)
     genes, weights = np.asarray(pop.genes), np.asarray(pop.weights)
     many = karva.to_expressions(spec, genes, weights, params)

@@ -17,10 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from gepjax import activations, karva
 from gepjax import program as ev
-from gepjax import activations as fn
-from gepjax import karva
-from gepjax.testing import reference_evaluate
 from gepjax.genome import (
     ACTIVATIONS,
     FUNCTION_SETS,
@@ -29,6 +27,7 @@ from gepjax.genome import (
     SpecError,
     function_set,
 )
+from gepjax.testing import reference_evaluate
 
 SENSORS = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
 XOR_W = [-1.978, 0.514, -0.465, 1.22, -1.686, -1.797, 0.197, 1.606, 0.0, 1.753]
@@ -59,20 +58,21 @@ def xor_spec(**kw):
 def test_design_xor_gene_decodes_deepest_level_first_and_computes_xor():
     spec = xor_spec()
     ind = one(spec, "DDDabab752393", XOR_W)
-    prog = decode(spec, ind, fn.eval_params("step"))
+    prog = decode(spec, ind, activations.eval_params("step"))
     # D1 <- (a: w7, b: w5), D2 <- (a: w2, b: w3), root <- (D1: w9, D2: w3)
     np.testing.assert_array_equal(prog.child_widx[0], [[9, 3], [7, 5], [2, 3]])
     np.testing.assert_array_equal(prog.child_pos[0], [[1, 2], [3, 4], [5, 6]])
     np.testing.assert_allclose(prog.theta[0], [1.0, 1.0, 1.0])  # no Dt: Ferreira's fixed threshold
     X = jnp.array([[0, 0], [0, 1], [1, 0], [1, 1]], jnp.float32)
-    out = ev.evaluate_population(spec, jax.tree_util.tree_map(lambda a: a[None], ind), fn.eval_params("step"), X)
+    batch = jax.tree_util.tree_map(lambda a: a[None], ind)
+    out = ev.evaluate_population(spec, batch, activations.eval_params("step"), X)
     np.testing.assert_array_equal(np.asarray(out)[0, :, 0], [0.0, 1.0, 1.0, 0.0])
 
 
 def test_design_xor_gene_is_not_xor_in_top_down_order():
     spec = xor_spec(weight_order="breadth_first")
     ind = one(spec, "DDDabab752393", XOR_W)
-    prog = decode(spec, ind, fn.eval_params("step"))
+    prog = decode(spec, ind, activations.eval_params("step"))
     np.testing.assert_array_equal(prog.child_widx[0], [[7, 5], [2, 3], [9, 3]])
     X = jnp.array([[0, 0], [0, 1], [1, 0], [1, 1]], jnp.float32)
     outs = [float(apply(spec, prog, x)[0]) for x in X]
@@ -91,7 +91,7 @@ def test_design_xor_gene_is_not_xor_in_top_down_order():
 def test_paper_gene_weights_and_thresholds(order, widx, tidx):
     spec = xor_spec(has_dt=True, weight_array_size=9, weight_order=order)
     ind = one(spec, "DDDbaba012387456", PAPER_W)
-    prog = decode(spec, ind, fn.eval_params("logistic"))
+    prog = decode(spec, ind, activations.eval_params("logistic"))
     np.testing.assert_array_equal(prog.child_widx[0], widx)
     np.testing.assert_array_equal(prog.theta_idx[0], tidx)
     np.testing.assert_allclose(prog.child_w[0], np.asarray(PAPER_W, np.float32)[widx])
@@ -105,7 +105,7 @@ def test_orf_lengths_depths_and_first_children_of_the_literature_genes():
     spec = GenomeSpec(head=6, n_genes=3, functions=function_set("arithmetic_sqrt"), terminals=("a", "b"),
                       combine="link", linker="+")
     ind = one(spec, ["QaQ+-Qbbaaaba", "+Q+ab+abababa", "*-**b+aabbaba"])
-    prog = decode(spec, ind, fn.eval_params())
+    prog = decode(spec, ind, activations.eval_params())
     np.testing.assert_array_equal(prog.orf_len, [2, 8, 11])  # ORFs end at positions 1, 7, 10
     np.testing.assert_array_equal(prog.in_orf.sum(-1), [2, 8, 11])
     np.testing.assert_array_equal(prog.depth[2][:11], [0, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3])
@@ -118,7 +118,7 @@ def test_orf_lengths_depths_and_first_children_of_the_literature_genes():
 def test_unbalanced_tree_depths():
     spec = GenomeSpec(head=4, n_genes=1, functions=function_set("arithmetic_sqrt"), terminals=tuple("abcd"),
                       combine="single")
-    prog = decode(spec, one(spec, "Q*-+abcda"), fn.eval_params())
+    prog = decode(spec, one(spec, "Q*-+abcda"), activations.eval_params())
     np.testing.assert_array_equal(prog.depth[0], [0, 1, 2, 2, 3, 3, 3, 3, -1])
     np.testing.assert_allclose(np.asarray(apply(spec, prog, jnp.array([5.0, 2.0, 3.0, 1.0]))), [3.464102],
                                rtol=1e-6)
@@ -132,7 +132,7 @@ def test_noncoding_region_is_ignored():
     for tail_sym in "abcd":
         g = base.copy()
         g[8] = spec.symbols.index(tail_sym)  # position 8 is outside the ORF
-        prog = decode(spec, Population(jnp.asarray(g[None]), jnp.zeros((1, 0))), fn.eval_params())
+        prog = decode(spec, Population(jnp.asarray(g[None]), jnp.zeros((1, 0))), activations.eval_params())
         np.testing.assert_allclose(np.asarray(apply(spec, prog, x)), [3.464102], rtol=1e-6)
 
 
@@ -141,7 +141,7 @@ def test_mixing_neurons_and_arithmetic_is_refused():
     spec = GenomeSpec(head=2, n_genes=1, functions=funcs, terminals=("a",), neural=True, combine="single")
     ind = Population(jnp.zeros((1, spec.gene_len), jnp.int32), jnp.zeros((1, spec.array_size)))
     with pytest.raises(SpecError, match="functions"):
-        decode(spec, ind, fn.eval_params())
+        decode(spec, ind, activations.eval_params())
 
 
 # --- non-finite handling ------------------------------------------------------
@@ -150,20 +150,20 @@ def test_mixing_neurons_and_arithmetic_is_refused():
 def test_linear_networks_saturate_instead_of_overflowing():
     spec = xor_spec(head=6, has_dt=False, weight_array_size=1)
     ind = one(spec, "DDDDDD" + "a" * 7 + "0" * 12, [2.0])  # weight 2 everywhere: value ~ 2^6 * a
-    prog = decode(spec, ind, fn.eval_params("linear"))
+    prog = decode(spec, ind, activations.eval_params("linear"))
     out = float(apply(spec, prog, jnp.array([1e36, 1.0]))[0])  # inputs are saturated too
-    assert out == fn.SATURATION
+    assert out == activations.SATURATION
     out = float(apply(spec, prog, jnp.array([np.inf, 1.0]))[0])
-    assert out == fn.SATURATION
+    assert out == activations.SATURATION
 
 
 def test_protected_arithmetic_never_makes_nan_or_inf():
     spec = GenomeSpec(head=6, n_genes=2, functions=function_set("arithmetic_sqrt"), terminals=("a", "b"))
     ind = one(spec, ["/-/aaaabbaaaa", "******ababbab"])
-    prog = decode(spec, ind, fn.eval_params())
+    prog = decode(spec, ind, activations.eval_params())
     out = np.asarray(apply(spec, prog, jnp.array([1e20, 1e20])))
     # (a - a) / (a / a) = 0 / 1; a*b*... saturates
-    np.testing.assert_array_equal(out, [0.0, fn.SATURATION])
+    np.testing.assert_array_equal(out, [0.0, activations.SATURATION])
     out = np.asarray(apply(spec, prog, jnp.array([0.0, 0.0])))
     np.testing.assert_array_equal(out, [0.0, 0.0])
     assert np.all(np.isfinite(out))
@@ -231,7 +231,7 @@ def _random_params(rng, spec, n):
         scaled &= acts != ACTIVATIONS.index("linear")
     lam_eps = np.asarray(RAMP)[rng.integers(0, len(RAMP), n)]
     ranges = np.asarray(RANGES)[rng.integers(0, len(RANGES), n)]
-    return fn.EvalParams(
+    return activations.EvalParams(
         activation=jnp.asarray(acts, jnp.int32), scaled=jnp.asarray(scaled),
         ramp_lambda=jnp.asarray(lam_eps[:, 0], jnp.float32), ramp_eps=jnp.asarray(lam_eps[:, 1], jnp.float32),
         scale_low=jnp.asarray(ranges[:, 0], jnp.float32), scale_high=jnp.asarray(ranges[:, 1], jnp.float32))
@@ -329,10 +329,10 @@ def test_evaluate_population_compiles_once_for_many_populations():
     chex.clear_trace_counter()
     f = jax.jit(chex.assert_max_traces(ev._evaluate_population, n=1), static_argnums=0)
     X = jnp.ones((4, spec.n_terminals))
-    params = fn.eval_params("ramp")
+    params = activations.eval_params("ramp")
     outs = [f(spec, _random_genomes(np.random.default_rng(k), spec, 64), params, X) for k in range(3)]
     pop = _random_genomes(np.random.default_rng(9), spec, 64)
-    outs.append(f(spec, pop, fn.eval_params("logistic", scaled=True), X))
+    outs.append(f(spec, pop, activations.eval_params("logistic", scaled=True), X))
     assert not np.allclose(outs[0], outs[1])
     chex.assert_shape(outs, (64, 4, 2))
     # the public entry point caches per (spec, shapes) in the same way
@@ -346,7 +346,7 @@ def test_evaluate_population_compiles_once_for_many_populations():
 def test_output_shapes_per_combine(combine, linker, n_out):
     spec = GenomeSpec(head=3, n_genes=3, functions=function_set("arithmetic"), terminals=("a", "b"),
                       combine=combine, linker=linker)
-    out = ev.evaluate_population(spec, _random_genomes(np.random.default_rng(0), spec, 5), fn.eval_params(),
+    out = ev.evaluate_population(spec, _random_genomes(np.random.default_rng(0), spec, 5), activations.eval_params(),
                                  jnp.ones((7, 2)))
     chex.assert_shape(out, (5, 7, n_out))
 
@@ -354,7 +354,7 @@ def test_output_shapes_per_combine(combine, linker, n_out):
 def test_decode_is_vmappable_and_matches_a_python_loop():
     spec = SPECS["xor-breadth-dt"]
     pop = _random_genomes(np.random.default_rng(3), spec, 6)
-    params = fn.eval_params("logistic", scaled=True, spec=spec)
+    params = activations.eval_params("logistic", scaled=True, spec=spec)
     to_np = lambda tree: jax.tree_util.tree_map(np.asarray, tree)  # noqa: E731 (index on the host)
     batched, pop = to_np(ev.decode_population(spec, pop, params)), to_np(pop)
     for i in range(6):
@@ -364,6 +364,6 @@ def test_decode_is_vmappable_and_matches_a_python_loop():
 
 def test_kernel_leaves_are_scalars_per_program():
     spec = SPECS["iflte"]
-    progs = ev.decode_population(spec, _random_genomes(np.random.default_rng(0), spec, 11), fn.eval_params())
+    progs = ev.decode_population(spec, _random_genomes(np.random.default_rng(0), spec, 11), activations.eval_params())
     leaves = jax.tree_util.tree_leaves(progs.kernel)
     assert leaves and all(leaf.shape == (11,) for leaf in leaves)

@@ -1,4 +1,4 @@
-"""The loop evaluator of long heads (``gepjax.program.LoopKernel``): the
+"""The loop evaluator of long heads (``gepjax.head_loop.LoopKernel``): the
 switch on the head length, agreement with the float64 reference evaluator on
 random genomes of every function set, and with the unrolled evaluator on the
 same genomes."""
@@ -10,8 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gepjax import activations as fn
-from gepjax import karva
+from gepjax import activations, head_loop, karva
 from gepjax import program as ev
 from gepjax.genome import Population
 from tests.engine.test_program import SPECS, _random_genomes, _random_inputs, _random_params, _reference
@@ -29,10 +28,11 @@ def _evaluator(spec, loop: bool):
 
 def test_the_head_length_picks_the_evaluator():
     spec = SPECS["iflte"]
-    short = ev.decode_population(spec, _random_genomes(np.random.default_rng(0), spec, 3), fn.eval_params())
+    short = ev.decode_population(spec, _random_genomes(np.random.default_rng(0), spec, 3), activations.eval_params())
     assert isinstance(short.kernel, ev.Kernel) and not ev.uses_loop(spec)
     long_spec = dataclasses.replace(spec, head=LONG)
-    long = ev.decode_population(long_spec, _random_genomes(np.random.default_rng(0), long_spec, 3), fn.eval_params())
+    long_pop = _random_genomes(np.random.default_rng(0), long_spec, 3)
+    long = ev.decode_population(long_spec, long_pop, activations.eval_params())
     assert isinstance(long.kernel, ev.LoopKernel) and ev.uses_loop(long_spec)
     assert all(leaf.shape[0] == 3 for leaf in jax.tree_util.tree_leaves(long.kernel))
     # The boundary: heads up to 8 are unrolled (their compile stays short),
@@ -51,10 +51,10 @@ def test_loop_blocks_carry_every_push(name, monkeypatch):
     """Blocks of 3 (neurons) and 4 (other sets) positions over a head of 11:
     pushes cross from every block into the next ones, and the last block is
     a short one (a head not divisible by the block)."""
-    monkeypatch.setattr(ev, "LOOP_BLOCK", (3, 4))
+    monkeypatch.setattr(head_loop, "LOOP_BLOCK", (3, 4))
     spec = dataclasses.replace(SPECS[name], head=11)  # a spec no other test traces (apply caches per spec)
     one = jax.tree_util.tree_map(lambda a: a[0], _random_genomes(np.random.default_rng(0), spec, 1))
-    prog = ev.decode(spec, one, fn.eval_params())
+    prog = ev.decode(spec, one, activations.eval_params())
     jaxpr = str(jax.make_jaxpr(lambda p, x: ev.apply(spec, p, x))(prog, jnp.zeros(spec.n_terminals)))
     # the traced evaluator is the blocked one (not a cached default trace)
     loops = jaxpr.count(" while[") + jaxpr.count(" scan[")  # fori_loop with static bounds is a scan
@@ -120,18 +120,18 @@ def test_a_very_long_head_warns_before_compiling():
     spec = GenomeSpec(head=ev.WARN_HEAD + 1, n_genes=1, functions=function_set("iflte"), terminals=("a", "b"))
     pop = jax.eval_shape(lambda: _random_genomes(np.random.default_rng(0), spec, 2))
     with pytest.warns(UserWarning, match=f"head {ev.WARN_HEAD + 1}"):
-        jax.eval_shape(lambda p: ev.decode_population(spec, p, fn.eval_params()), pop)
+        jax.eval_shape(lambda p: ev.decode_population(spec, p, activations.eval_params()), pop)
 
 
 @pytest.mark.parametrize("name", ["neural-deepest-dt", "iflte"])
 def test_programs_minor_loop_equals_a_plain_vmap_bit_for_bit(name, monkeypatch):
     """Under ``vmap`` over programs the loop evaluator runs with the programs
-    on the minor axis (``program._minor_loop``, from ``MINOR_HEAD``); its
+    on the minor axis (``head_loop._minor_loop``, from ``MINOR_HEAD``); its
     outputs equal a plain ``vmap`` of the one-program loop bit for bit:
     programs innermost under another vmap (rooms outside, as the simulator
     nests them), programs alone with one shared input, and one program over
     many inputs (the plain path)."""
-    spec = dataclasses.replace(SPECS[name], head=max(ev.MINOR_HEAD) + 2)  # a head no other test traces
+    spec = dataclasses.replace(SPECS[name], head=max(head_loop.MINOR_HEAD) + 2)  # a head no other test traces
     rng = np.random.default_rng(5)
     n = 37
     progs = jax.vmap(lambda ind, p: ev._decode(spec, ind, p, True))(_random_genomes(rng, spec, n),
@@ -147,7 +147,7 @@ def test_programs_minor_loop_equals_a_plain_vmap_bit_for_bit(name, monkeypatch):
 
     minor = outputs()
     jaxpr = str(jax.make_jaxpr(lambda ps, x: jax.vmap(lambda p: one(spec, p, x))(ps))(progs, X[0, 0]))
-    monkeypatch.setattr(ev, "MINOR_HEAD", (10**9, 10**9))
+    monkeypatch.setattr(head_loop, "MINOR_HEAD", (10**9, 10**9))
     plain = outputs()
     # the minor path traced its carries as (positions, programs), the plain one as (programs, positions)
     width = 1 if name.startswith("neural") else spec.max_arity
