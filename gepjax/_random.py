@@ -12,11 +12,10 @@ formulas on those bits.  Any other key type or setting calls
 
 Why: XLA:CPU lowers ``jax.random``'s hash as a loop of 5 iterations over
 the whole output, which writes and reads the arrays once per iteration and
-compiles slowly: a run's initial population (GEP-NN, 100 individuals) took
-3.8 s to compile with ``jax.random`` (bernoulli 0.8 s, randint 1.5 s,
-uniform 0.9 s, each alone).  The unrolled hash fuses into one pass, and
-the result is materialised once: 5-7x faster for the ``(30, 95)`` draws per
-run of the XOR sweep's variation, whose generation they dominated.
+compiles slowly (a run's initial population, bernoulli, randint and
+uniform alike).  The unrolled hash fuses into one pass, and the result is
+materialised once, which matters most for the small draws of the XOR
+sweep's variation (``python -m benchmarks.xor_throughput``).
 """
 
 from __future__ import annotations
@@ -173,8 +172,8 @@ def fence(fn, x, tag):
 
     ``fn`` is traced once, into a jaxpr; the branch and every ``vmap``
     level replay that jaxpr's primitives instead of running ``fn``'s
-    Python again (which, for the operators, was half of a generation's
-    trace time)."""
+    Python again (for the operators, a large part of a generation's trace
+    time)."""
     if jax.default_backend() != "cpu":
         return fn(x)
     closed, out_shape = jax.make_jaxpr(fn, return_shape=True)(x)

@@ -4,7 +4,7 @@ of the paper, Ferreira's Heaviside step, and protected arithmetic.
 Everything here is elementwise and traceable, so that one compiled evaluator
 serves every activation of a sweep (docs/design.md).
 
-Conventions fixed here (README "Reproduction notes" should repeat them):
+Conventions fixed here (the reproduction notes in docs/reproduction.md repeat them):
 
 - Logistic (equation 6). The paper prints ``1/(1+e^(s-theta))``, a *decreasing*
   function of the weighted sum; that is a sign typo (its stated range (0, 1)
@@ -29,14 +29,7 @@ Conventions fixed here (README "Reproduction notes" should repeat them):
   so it never creates NaN.
 - IFLTE (Koza): ``c if a <= b else d``.
 - Saturation: every node value (and every input) is clamped to
-  ``[-SATURATION, SATURATION]`` with ``SATURATION = 2**100`` (about 1.3e30,
-  exact in float32 and float64).  Unbounded programs (linear networks,
-  products of products) therefore saturate instead of reaching ``inf``; this
-  keeps ``0 * inf = NaN`` out of the dense contractions of
-  ``gepjax.program`` and means protected arithmetic on finite inputs never
-  produces NaN.  NaN inputs still propagate (as NaN outputs), and a neuron
-  whose weighted terms overflow float32 with opposite signs is undefined
-  (NaN); selection scores NaN fitness as the worst.
+  ``[-SATURATION, SATURATION]`` (:data:`SATURATION`).
 """
 
 from __future__ import annotations
@@ -97,6 +90,13 @@ def activation_table() -> dict[str, Activation]:
     """
     return {a.name: a for a in ACTIVATION_TABLE}
 
+# 2**100 (about 1.3e30) is exact in float32 and float64.  Unbounded programs
+# (linear networks, products of products) saturate instead of reaching
+# ``inf``; this keeps ``0 * inf = NaN`` out of the dense contractions of
+# ``gepjax.program`` and means protected arithmetic on finite inputs never
+# produces NaN.  NaN inputs still propagate (as NaN outputs), and a neuron
+# whose weighted terms overflow float32 with opposite signs is undefined
+# (NaN); selection scores NaN fitness as the worst.
 SATURATION = 2.0**100
 PROTECTED_DIV_EPS = 1e-6
 

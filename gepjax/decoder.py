@@ -200,10 +200,20 @@ def child_slots(spec: GenomeSpec, st: Structure) -> Children:
     return Children(valid, cpos, c_fun, child_idx, root_slot, child_pos, node_fun, node_op)
 
 
-def push_links(spec: GenomeSpec, ch: Children):
-    """The loop evaluator's tables: each head node's parent (-1: none), the
-    parent's argument slot it fills, the terminal of each argument (-1: a
-    node or none), and ``link`` (parent i, slot k, child j) bool."""
+class PushLinks(NamedTuple):
+    """The loop evaluator's links (:func:`push_links`): each head node's
+    ``parent`` (h,) (-1: none), the parent's argument ``slot`` (h,) it fills
+    (``parent * n + k``), the terminal each argument reads ``term_slot``
+    (h, n) (-1: a node or none), and ``link`` (parent i, slot k, child j) bool."""
+
+    parent: jax.Array
+    slot: jax.Array
+    term_slot: jax.Array
+    link: jax.Array
+
+
+def push_links(spec: GenomeSpec, ch: Children) -> PushLinks:
+    """Which parent, and which of its argument slots, each head node feeds."""
     h, n = spec.head, spec.max_arity
     hpos = jnp.arange(h)
     k = jnp.arange(n)
@@ -215,7 +225,7 @@ def push_links(spec: GenomeSpec, ch: Children):
     loop_slot = jnp.where(has_parent, parent * n + pslot, -1).astype(jnp.int32)
     reads_terminal = (ch.valid & ~ch.c_fun) | ch.root_slot
     loop_term_slot = jnp.where(reads_terminal, ch.child_idx, -1).astype(jnp.int32)
-    return loop_parent, loop_slot, loop_term_slot, link
+    return PushLinks(loop_parent, loop_slot, loop_term_slot, link)
 
 
 class NeuronParameters(NamedTuple):
@@ -284,24 +294,35 @@ def neuron_parameters(spec: GenomeSpec, gene, warr, params: activations.EvalPara
                             theta.astype(jnp.float32), act, scaled, gain, offset)
 
 
-def dense_tables(spec: GenomeSpec, st: Structure, ch: Children, np_: NeuronParameters, link):
-    """``term_w`` A (h, T) by terminal, ``head_w`` B (h, h) by head node with
-    the child's scaling gain folded in, the threshold with the children's
-    offsets folded in, and the loop evaluator's edge weights (gain folded in
-    as in B)."""
+class DenseTables(NamedTuple):
+    """A neuron gene's dense tables (:func:`dense_tables`): ``term_w`` A
+    (h, T) by terminal, ``head_w`` B (h, h) by head node with the child's
+    scaling gain folded in, ``folded_theta`` (h,) the threshold with the
+    children's offsets folded in, and the loop evaluator's ``edge_w`` (h,)
+    (the gain folded in as in B)."""
+
+    term_w: jax.Array
+    head_w: jax.Array
+    folded_theta: jax.Array
+    edge_w: jax.Array
+
+
+def dense_tables(spec: GenomeSpec, st: Structure, ch: Children, neurons: NeuronParameters, link) -> DenseTables:
+    """The weights of each neuron's inputs summed per terminal and per head
+    node, the way the evaluators read them."""
     h, F, T = spec.head, spec.n_functions, spec.n_terminals
     hpos = jnp.arange(h)
     onehot_t = (ch.valid & ~ch.c_fun)[..., None] & (ch.child_idx[..., None] == jnp.arange(T))
     onehot_h = (ch.valid & ch.c_fun)[..., None] & (ch.cpos[..., None] == hpos)
-    A = jnp.einsum("ik,ikt->it", np_.child_w, onehot_t.astype(jnp.float32))
+    A = jnp.einsum("ik,ikt->it", neurons.child_w, onehot_t.astype(jnp.float32))
     # A[0] += the root terminal's one-hot (zeros too: -0.0 + 0.0 is +0.0), as
     # a mask (see child_slots).
     root_term = ~st.is_fun[0]
     root_row = jnp.where(root_term, (st.sym[0] - F) == jnp.arange(T), False).astype(jnp.float32)
     A = jnp.where((hpos == 0)[:, None], A + root_row[None, :], A)
-    B = jnp.einsum("ik,ikj->ij", np_.child_w, onehot_h.astype(jnp.float32))
-    edge_w = jnp.sum(jnp.where(link, (np_.child_w[..., None] * np_.gain[None, None, :]), 0.0), axis=(0, 1))
-    return A, B * np_.gain[None, :], np_.theta - B @ np_.offset, edge_w
+    B = jnp.einsum("ik,ikj->ij", neurons.child_w, onehot_h.astype(jnp.float32))
+    edge_w = jnp.sum(jnp.where(link, (neurons.child_w[..., None] * neurons.gain[None, None, :]), 0.0), axis=(0, 1))
+    return DenseTables(A, B * neurons.gain[None, :], neurons.theta - B @ neurons.offset, edge_w)
 
 
 def decode_gene(spec: GenomeSpec, gene, warr, params: activations.EvalParams) -> GeneTables:
@@ -309,15 +330,15 @@ def decode_gene(spec: GenomeSpec, gene, warr, params: activations.EvalParams) ->
     (A,) f32 (vmapped over the genes by :func:`gepjax.program.decode`)."""
     st = karva_structure(spec, gene)
     ch = child_slots(spec, st)
-    loop_parent, loop_slot, loop_term_slot, link = push_links(spec, ch)
+    links = push_links(spec, ch)
     common = dict(symbols=st.sym.astype(jnp.int32), in_orf=st.in_orf, orf_len=st.orf_len,
                   depth=st.depth.astype(jnp.int32),
                   first_child=jnp.where(st.in_orf & st.is_fun, st.first_child, -1).astype(jnp.int32),
                   child_pos=ch.child_pos.astype(jnp.int32), child_idx=ch.child_idx.astype(jnp.int32),
-                  node_op=ch.node_op, loop_parent=loop_parent, loop_slot=loop_slot, loop_term_slot=loop_term_slot)
+                  node_op=ch.node_op, loop_parent=links.parent, loop_slot=links.slot, loop_term_slot=links.term_slot)
     if not is_neural_set(spec):
         return GeneTables(**common, **plain_parameters(spec)._asdict())
     nparams = neuron_parameters(spec, gene, warr, params, st, ch)
-    A, B, folded_theta, edge_w = dense_tables(spec, st, ch, nparams, link)
-    return GeneTables(**common, **nparams._asdict(), loop_edge_w=edge_w, term_w=A, head_w=B,
-                      folded_theta=folded_theta)
+    dense = dense_tables(spec, st, ch, nparams, links.link)
+    return GeneTables(**common, **nparams._asdict(), loop_edge_w=dense.edge_w, term_w=dense.term_w,
+                      head_w=dense.head_w, folded_theta=dense.folded_theta)

@@ -38,8 +38,8 @@ from gepjax.genome import ACTIVATIONS, LINKERS, Function, GenomeSpec, Population
 def _gc_paused():
     """Python's cycle collector off while many small lists and strings are
     built: each of its passes walks every live object, JAX's included, and
-    it passed often enough to take 0.09-0.16 s of the 0.17-0.27 s that
-    10 000 XOR expressions took (2-core CPU).  What is built is lists and
+    it runs often enough to take about half the time of writing a sweep's
+    XOR expressions.  What is built is lists and
     strings; the few cycles (each program's recursive ``node`` closure) are
     freed at the next collection after it."""
     enabled = gc.isenabled()
@@ -147,8 +147,8 @@ def to_karva(spec: GenomeSpec, individual) -> list[str]:
 
 def to_karvas(spec: GenomeSpec, genes) -> list[list[str]]:
     """:func:`to_karva` of many chromosomes, ``genes`` ``(N, G, L)``, read
-    back from numpy once (a sweep's 10 000 best chromosomes in 0.05 s
-    instead of 0.16 s of 10 000 calls)."""
+    back from numpy once (for a sweep's many best chromosomes, one read
+    back instead of one per call)."""
     sep, E, syms = _separator(spec), spec.expr_len, spec.symbols
     with _gc_paused():
         return [[sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
@@ -196,8 +196,8 @@ def to_expressions(spec: GenomeSpec, genes, weights, params: activations.EvalPar
     """:func:`to_expression` of many individuals at once: ``genes`` ``(N,
     G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call and
     read back as Python lists once, with the cycle collector paused (a
-    sweep of 10 000 XOR runs writes its best chromosomes' text in 0.07-0.11
-    s, against 4.5 s one at a time).  Returns ``N`` lists of strings."""
+    sweep of thousands of XOR runs writes its best chromosomes' text this
+    way, far faster than one at a time).  Returns ``N`` lists of strings."""
     params = activations.eval_params(spec=spec) if params is None else params
     genes, weights = np.asarray(genes, np.int32), np.asarray(weights, np.float32)
     if len(genes) == 0:
@@ -211,7 +211,7 @@ def to_expressions(spec: GenomeSpec, genes, weights, params: activations.EvalPar
 
 
 # The decoded fields an expression's text reads (as nested Python lists:
-# indexing them is 10x cheaper than indexing numpy arrays element by element).
+# indexing them is much cheaper than indexing numpy arrays element by element).
 _TEXT_FIELDS = ("symbols", "first_child", "activation", "scaled", "child_w", "theta")
 
 
@@ -219,8 +219,7 @@ _TEXT_FIELDS = ("symbols", "first_child", "activation", "scaled", "child_w", "th
 def _text_fields(spec: GenomeSpec, pop: Population, params) -> dict:
     """:data:`_TEXT_FIELDS` of :func:`gepjax.program.decode` over a
     population: the evaluator's tables are left out of the program, which
-    traces and compiles in 0.55 s against 1.45 s for the whole decode
-    (GEP-NN, 2-core CPU)."""
+    then traces and compiles in a fraction of the whole decode's time."""
     progs = program.decode_population(spec, pop, params)
     return {f: getattr(progs, f) for f in _TEXT_FIELDS}
 

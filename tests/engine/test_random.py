@@ -57,7 +57,7 @@ def test_every_draw_equals_jax_random():
 
 
 def test_initial_population_equals_jax_random():
-    # genome.random_individual written with jax.random itself, as it was.
+    # The reference: genome.random_individual written with jax.random itself.
     from gepjax.experiments.sweep import resolve
     from gepjax.genome import random_individual
 
