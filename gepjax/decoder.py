@@ -100,14 +100,19 @@ class GeneTables(NamedTuple):
 class Structure(NamedTuple):
     """The tree of one gene (:func:`karva_structure`): symbols ``sym`` (E,),
     ``is_fun`` (E,) bool, ``fsym`` (E,) the symbol clipped to a function
-    index, ``arity`` (E,), first-child positions ``fc_h`` (h,) and
-    ``fc_tail`` (the head's total arity plus 1), ``first_child`` (E,),
-    ``in_orf`` (E,) bool, ``orf_len`` and ``depth`` (E,) (-1 outside)."""
+    index, ``arity`` (E,) and ``head_arity`` (h,), first-child positions
+    ``fc_h`` (h,) and ``fc_tail`` (the head's total arity plus 1),
+    ``first_child`` (E,), ``in_orf`` (E,) bool, ``orf_len`` and ``depth``
+    (E,) (-1 outside).  ``pos`` (E,) and ``hpos`` (h,) are the positions,
+    made once so that the later steps share them."""
 
+    pos: jax.Array
+    hpos: jax.Array
     sym: jax.Array
     is_fun: jax.Array
     fsym: jax.Array
     arity: jax.Array
+    head_arity: jax.Array
     fc_h: jax.Array
     fc_tail: jax.Array
     first_child: jax.Array
@@ -152,7 +157,7 @@ def karva_structure(spec: GenomeSpec, gene) -> Structure:
         bounds.append(_take(fc_ext, jnp.minimum(bounds[-1], h)))
     depth = sum((pos >= b).astype(jnp.int32) for b in bounds)
     depth = jnp.where(in_orf, depth, -1)
-    return Structure(sym, is_fun, fsym, ar, fc_h, fc_tail, first_child, in_orf, orf_len, depth)
+    return Structure(pos, hpos, sym, is_fun, fsym, ar, ar_h, fc_h, fc_tail, first_child, in_orf, orf_len, depth)
 
 
 class Children(NamedTuple):
@@ -160,13 +165,16 @@ class Children(NamedTuple):
     (h, n): ``valid`` (the node is an ORF function with that many children),
     ``cpos`` the child's position (clipped into the gene), ``c_fun`` the
     child is a function, ``child_idx`` terminal ``t`` or head node ``T+j``,
-    ``root_slot`` the slot a terminal root reads its terminal through;
-    ``node_fun`` (h,) the node is an ORF function, ``node_op`` (h,)."""
+    ``root_slot`` the slot a terminal root reads its terminal through
+    (``root_term``: the root is a terminal); ``node_fun`` (h,) the node is
+    an ORF function, ``node_op`` (h,); ``k`` (n,) the slots."""
 
+    k: jax.Array
     valid: jax.Array
     cpos: jax.Array
     c_fun: jax.Array
     child_idx: jax.Array
+    root_term: jax.Array
     root_slot: jax.Array
     child_pos: jax.Array
     node_fun: jax.Array
@@ -177,11 +185,11 @@ def child_slots(spec: GenomeSpec, st: Structure) -> Children:
     """Where each head node's children are, and what each node computes."""
     h, n, E = spec.head, spec.max_arity, spec.expr_len
     F, T = spec.n_functions, spec.n_terminals
-    hpos = jnp.arange(h)
+    hpos = st.hpos
     # Child slot k of head node i is position first_child[i] + k.
     node_fun = st.is_fun[:h] & st.in_orf[:h]
     k = jnp.arange(n)
-    valid = node_fun[:, None] & (k[None, :] < st.arity[:h][:, None])  # (h, n)
+    valid = node_fun[:, None] & (k[None, :] < st.head_arity[:, None])  # (h, n)
     cpos = jnp.clip(st.fc_h[:, None] + k[None, :], 0, E - 1)
     c_fun = (cpos < h) & _take(st.is_fun[:h], jnp.minimum(cpos, h - 1))  # functions only in the head
     child_idx = jnp.where(c_fun, T + cpos, _take(st.sym, cpos) - F)
@@ -197,7 +205,7 @@ def child_slots(spec: GenomeSpec, st: Structure) -> Children:
     ops = node_ops(spec)
     op_of_fun = tuple(ops.index(f.op) for f in spec.functions)
     node_op = jnp.where(node_fun, lookup(op_of_fun, st.fsym[:h]), len(ops) - 1).astype(jnp.int32)
-    return Children(valid, cpos, c_fun, child_idx, root_slot, child_pos, node_fun, node_op)
+    return Children(k, valid, cpos, c_fun, child_idx, root_term, root_slot, child_pos, node_fun, node_op)
 
 
 class PushLinks(NamedTuple):
@@ -212,11 +220,10 @@ class PushLinks(NamedTuple):
     link: jax.Array
 
 
-def push_links(spec: GenomeSpec, ch: Children) -> PushLinks:
+def push_links(spec: GenomeSpec, st: Structure, ch: Children) -> PushLinks:
     """Which parent, and which of its argument slots, each head node feeds."""
-    h, n = spec.head, spec.max_arity
-    hpos = jnp.arange(h)
-    k = jnp.arange(n)
+    n = spec.max_arity
+    hpos, k = st.hpos, ch.k
     link = (ch.valid & ch.c_fun)[..., None] & (ch.cpos[..., None] == hpos)  # (parent i, slot k, child j)
     has_parent = jnp.any(link, axis=(0, 1))
     parent = jnp.sum(jnp.where(link, hpos[:, None, None], 0), axis=(0, 1))
@@ -257,9 +264,8 @@ def neuron_parameters(spec: GenomeSpec, gene, warr, params: activations.EvalPara
     """Weights and thresholds (docs/design.md): the ORF's neurons take their
     Dw entries (and Dt entry) in ``spec.weight_order``; activations and
     equation (9)'s scaling from the function set and ``params``."""
-    h, n = spec.head, spec.max_arity
-    hpos = jnp.arange(h)
-    k = jnp.arange(n)
+    h = spec.head
+    hpos, k = st.hpos, ch.k
     node_fun, valid = ch.node_fun, ch.valid
     # before[j, i]: neuron j takes its Dw entries (and its Dt entry) before
     # neuron i does.
@@ -310,19 +316,20 @@ class DenseTables(NamedTuple):
 def dense_tables(spec: GenomeSpec, st: Structure, ch: Children, neurons: NeuronParameters, link) -> DenseTables:
     """The weights of each neuron's inputs summed per terminal and per head
     node, the way the evaluators read them."""
-    h, F, T = spec.head, spec.n_functions, spec.n_terminals
-    hpos = jnp.arange(h)
+    F, T = spec.n_functions, spec.n_terminals
+    hpos = st.hpos
     onehot_t = (ch.valid & ~ch.c_fun)[..., None] & (ch.child_idx[..., None] == jnp.arange(T))
     onehot_h = (ch.valid & ch.c_fun)[..., None] & (ch.cpos[..., None] == hpos)
     A = jnp.einsum("ik,ikt->it", neurons.child_w, onehot_t.astype(jnp.float32))
     # A[0] += the root terminal's one-hot (zeros too: -0.0 + 0.0 is +0.0), as
     # a mask (see child_slots).
-    root_term = ~st.is_fun[0]
-    root_row = jnp.where(root_term, (st.sym[0] - F) == jnp.arange(T), False).astype(jnp.float32)
+    root_row = jnp.where(ch.root_term, (st.sym[0] - F) == jnp.arange(T), False).astype(jnp.float32)
     A = jnp.where((hpos == 0)[:, None], A + root_row[None, :], A)
     B = jnp.einsum("ik,ikj->ij", neurons.child_w, onehot_h.astype(jnp.float32))
+    head_w = B * neurons.gain[None, :]
+    folded_theta = neurons.theta - B @ neurons.offset
     edge_w = jnp.sum(jnp.where(link, (neurons.child_w[..., None] * neurons.gain[None, None, :]), 0.0), axis=(0, 1))
-    return DenseTables(A, B * neurons.gain[None, :], neurons.theta - B @ neurons.offset, edge_w)
+    return DenseTables(A, head_w, folded_theta, edge_w)
 
 
 def decode_gene(spec: GenomeSpec, gene, warr, params: activations.EvalParams) -> GeneTables:
@@ -330,12 +337,13 @@ def decode_gene(spec: GenomeSpec, gene, warr, params: activations.EvalParams) ->
     (A,) f32 (vmapped over the genes by :func:`gepjax.program.decode`)."""
     st = karva_structure(spec, gene)
     ch = child_slots(spec, st)
-    links = push_links(spec, ch)
     common = dict(symbols=st.sym.astype(jnp.int32), in_orf=st.in_orf, orf_len=st.orf_len,
                   depth=st.depth.astype(jnp.int32),
                   first_child=jnp.where(st.in_orf & st.is_fun, st.first_child, -1).astype(jnp.int32),
                   child_pos=ch.child_pos.astype(jnp.int32), child_idx=ch.child_idx.astype(jnp.int32),
-                  node_op=ch.node_op, loop_parent=links.parent, loop_slot=links.slot, loop_term_slot=links.term_slot)
+                  node_op=ch.node_op)
+    links = push_links(spec, st, ch)
+    common.update(loop_parent=links.parent, loop_slot=links.slot, loop_term_slot=links.term_slot)
     if not is_neural_set(spec):
         return GeneTables(**common, **plain_parameters(spec)._asdict())
     nparams = neuron_parameters(spec, gene, warr, params, st, ch)
