@@ -22,12 +22,10 @@ Conventions fixed here (the reproduction notes in docs/reproduction.md repeat th
   natural ranges ramp ``[-lambda, lambda]``, logistic ``[0, 1]``, hyperbolic
   ``[-1, 1]``, step ``[0, 1]``.  Linear has no range: asking to scale it is a
   config error, except in the mixed set, where linear nodes stay unscaled.
-- Protected division: ``a / b``, but 1 when ``|b| < 1e-6``.  Returning 1 on a
-  (near-)zero denominator is Koza's convention, used by ECJ and by geppy's
-  GEP examples (which also use the 1e-6 guard).
-- ``Q`` (square root) is protected as ``sqrt(|x|)``, the usual GP convention,
-  so it never creates NaN.
-- IFLTE (Koza): ``c if a <= b else d``.
+- Protected division: ``a / b``, but 1 when ``|b| < 1e-6`` (Koza's
+  convention, used by ECJ and by geppy's GEP examples with the same guard).
+- ``Q`` is protected as ``sqrt(|x|)``, the usual GP convention; IFLTE
+  (Koza): ``c if a <= b else d``.
 - Saturation: every node value (and every input) is clamped to
   ``[-SATURATION, SATURATION]`` (:data:`SATURATION`).
 """
