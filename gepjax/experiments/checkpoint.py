@@ -36,6 +36,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from gepjax.experiments._text import fmt_value
 from gepjax.experiments.fields import ConfigError
 from gepjax.experiments.safeio import atomic_write_bytes, npz_bytes
 
@@ -112,10 +113,6 @@ def fingerprint(configs, labels, runs: int, params) -> dict[str, Any]:
                   "params": digest(params)})
 
 
-def _fmt(v) -> str:
-    return json.dumps(v) if not isinstance(v, str) else repr(v)
-
-
 def check_fingerprint(stored: dict, current: dict, where: pathlib.Path) -> None:
     """Refuse a checkpoint written by other code or another config.
 
@@ -142,7 +139,7 @@ def check_fingerprint(stored: dict, current: dict, where: pathlib.Path) -> None:
         for key in list(c) + [k for k in s if k not in c]:
             if s.get(key) != c.get(key):
                 raise ConfigError(key, f"the checkpoint in {where} holds another config ({label}: {key} = "
-                                  f"{_fmt(s.get(key))} there, {_fmt(c.get(key))} here){other}")
+                                  f"{fmt_value(s.get(key))} there, {fmt_value(c.get(key))} here){other}")
     if stored.get("instances") != current["instances"]:
         raise ConfigError("runs", f"the checkpoint in {where} holds {stored.get('instances')} runs, "
                           f"the config {current['instances']}{other}")

@@ -32,8 +32,6 @@ Examples:
 
 from __future__ import annotations
 
-import csv
-import io
 import os
 import pathlib
 from typing import Any, Sequence
@@ -41,7 +39,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from gepjax.errors import UserError
-from gepjax.experiments.export import Controller, ResultsFolder, load_controller
+from gepjax.experiments._text import csv_text, md_table
+from gepjax.experiments.export import Controller, load_controller
+from gepjax.experiments.results import ResultsFolder
 
 CSV_COLUMNS = ("variant", "train_rooms", "run", "test_room", "start", "fitness", "max_fitness", "normalised_fitness",
                "covered", "wall_adjacent", "collisions", "wandering")
@@ -52,7 +52,8 @@ def load_controllers(source, *, variant: str | None = None, train_room: str | No
     """Controllers from a JSON export or a results folder.
 
     Args:
-        source: a ``.json`` controller file, a results folder, a
+        source: a ``.json`` controller file, a results folder (or its
+            :class:`~gepjax.experiments.results.ResultsFolder`), a
             :class:`~gepjax.experiments.export.Controller` or a list of them.
         variant, train_room, run: with a results folder, pick the run (unset:
             the best, as ``gepjax export`` picks); with ``all``, restrict the
@@ -66,6 +67,8 @@ def load_controllers(source, *, variant: str | None = None, train_room: str | No
         return [source]
     if isinstance(source, (list, tuple)):
         return [c for s in source for c in load_controllers(s)]
+    if isinstance(source, ResultsFolder):
+        return _folder_controllers(source, variant, train_room, run, all)
     p = pathlib.Path(source)
     if p.is_file():
         if all or variant is not None or train_room is not None or run is not None:
@@ -74,7 +77,12 @@ def load_controllers(source, *, variant: str | None = None, train_room: str | No
         return [load_controller(p)]
     if not p.exists():
         raise UserError("controller", f"{p}: no such file or results folder")
-    folder = ResultsFolder(p)
+    return _folder_controllers(ResultsFolder(p, need_export=True), variant, train_room, run, all)
+
+
+def _folder_controllers(folder: ResultsFolder, variant, train_room, run, all: bool) -> list[Controller]:
+    p = folder.dir
+    folder.export_hook()
     if not all:
         return [Controller(folder.document(*folder.select(variant, train_room, run)), source=str(p))]
     res = folder.result
@@ -142,12 +150,7 @@ class Evaluation:
 
     def csv(self) -> str:
         """The records as CSV text (:data:`CSV_COLUMNS`)."""
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, CSV_COLUMNS, lineterminator="\n", extrasaction="ignore")
-        w.writeheader()
-        for rec in self.records:
-            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()})
-        return buf.getvalue()
+        return csv_text(CSV_COLUMNS, self.records)
 
     def summary(self, measure: str = "normalised") -> tuple[list[tuple[str, str]], list[str], np.ndarray]:
         """``(rows, test_rooms, mean)``: rows are (variant, train rooms),
@@ -182,12 +185,12 @@ class Evaluation:
         rows, cols, mean = self.summary()
         _, _, reached = self.summary("reached")
         _, _, covered = self.summary("covered")
-        head = "| variant | trained in | " + " | ".join(f"{c}: reached | {c}: covered | {c}: fitness / max" for c in cols) + " |"
-        rule = "|---|---|" + "---:|---:|---:|" * len(cols)
-        body = [f"| {v} | {t} | " + " | ".join(f"{reached[i, j]:.2f} | {covered[i, j]:.2f} | {mean[i, j]:.3f}"
-                                               for j in range(len(cols))) + " |"
+        head = ["variant", "trained in",
+                *(f"{c}: {what}" for c in cols for what in ("reached", "covered", "fitness / max"))]
+        body = [(v, t, *(x for j in range(len(cols))
+                         for x in (f"{reached[i, j]:.2f}", f"{covered[i, j]:.2f}", f"{mean[i, j]:.3f}")))
                 for i, (v, t) in enumerate(rows)]
-        return ("\n".join([head, rule, *body]) + "\n\nMeans over runs and starts: reached = share of rollouts reaching "
+        return (md_table(head, body, "---|---|" + "---:|---:|---:|" * len(cols)) + "\nMeans over runs and starts: reached = share of rollouts reaching "
                 "the test room's maximum; covered = share of its wall-adjacent cells visited; fitness / max = "
                 "equation 8 over the room's maximum (penalties make it negative)\n")
 

@@ -1,10 +1,11 @@
 """Reports of a results folder: Table IV, Figures 5-7 and Figure 8 of the
 paper (section V), as Markdown, CSV and PNG.
 
-``report(dir)`` first checks the folder (:func:`check_results_folder`: a
-damaged, truncated or edited folder is refused in one line naming the file
-and row), reads what :meth:`gepjax.experiments.results.SweepResult.save`
-wrote and adds (every file written atomically):
+``report(dir)`` reads the folder with the results' one reader
+(:func:`~gepjax.experiments.results.read_results`: a damaged, truncated or
+edited folder is refused in one line naming the file and row) and adds to
+what :meth:`~gepjax.experiments.results.SweepResult.save` wrote (every file
+written atomically):
 
 - ``success.md`` / ``success.csv``: the success-rate table (Table IV).
 - ``fitness_best.png`` / ``fitness_mean.png``: best and mean population
@@ -37,12 +38,10 @@ directory) -> iterable of paths`` instead.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
 import warnings
-import zipfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
@@ -54,210 +53,11 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from gepjax.errors import UserError
 from gepjax.experiments import stats
-from gepjax.experiments.results import HISTORY_COLUMNS, SweepResult
+from gepjax.experiments.results import ResultsFolderError, SweepResult, check_results_folder, read_results
 from gepjax.experiments.safeio import atomic_path, atomic_write_text
 
 ExtraHook = Callable[[SweepResult, Path], Iterable[os.PathLike | str]]
-
-
-class ResultsFolderError(UserError):
-    """A results folder that is missing, incomplete or inconsistent;
-    ``field`` names the file (and the message its row or key)."""
-
-
-def _read_json(path: Path):
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, ValueError) as e:
-        raise ResultsFolderError(str(path), f"not valid JSON ({e}); the file is damaged: rerun the sweep") from None
-    except OSError as e:
-        raise ResultsFolderError(str(path), f"cannot be read ({e.strerror or e})") from None
-
-
-def _is_int(x) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool)
-
-
-def _check_summary(path: Path) -> dict:
-    s = _read_json(path)
-    if not isinstance(s, dict):
-        raise ResultsFolderError(str(path), "must hold a JSON object with variants, rooms, runs, generations")
-    for key in ("variants", "rooms", "runs", "generations", "max_fitness", "results"):
-        if key not in s:
-            raise ResultsFolderError(str(path), f"has no {key!r}; the file is damaged or not a gepjax summary")
-    for key in ("variants", "rooms"):
-        v = s[key]
-        if not isinstance(v, list) or not v or not all(isinstance(x, str) for x in v):
-            raise ResultsFolderError(str(path), f"{key} must be a non-empty list of names, got {v!r}")
-        if len(set(v)) != len(v):
-            raise ResultsFolderError(str(path), f"{key} repeats a name: {v!r}")
-    for key in ("runs", "generations"):
-        if not _is_int(s[key]) or s[key] < 1:
-            raise ResultsFolderError(str(path), f"{key} must be an integer >= 1, got {s[key]!r}")
-    mf = s["max_fitness"]
-    if not isinstance(mf, dict) or any(not isinstance(mf.get(r), (int, float)) or isinstance(mf.get(r), bool)
-                                       for r in s["rooms"]):
-        raise ResultsFolderError(str(path), f"max_fitness must give a number for every room {s['rooms']}")
-    res = s["results"]
-    N, G = s["runs"], s["generations"]
-    for v in s["variants"]:
-        for r in s["rooms"]:
-            cell = res.get(v) if isinstance(res, dict) else None
-            cell = cell.get(r) if isinstance(cell, dict) else None
-            first = cell.get("first_success") if isinstance(cell, dict) else None
-            if not isinstance(first, list) or len(first) != N:
-                raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].first_success must list {N} runs "
-                                         f"(runs = {N}), got {first!r}")
-            bad = [g for g in first if not _is_int(g) or not -1 <= g < G]
-            if bad:
-                raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].first_success holds {bad[0]!r}, "
-                                         f"not a generation in [0, {G}) or -1 (generations = {G})")
-    return s
-
-
-def _check_history(path: Path, s: dict) -> None:
-    variants, rooms, N, G = s["variants"], s["rooms"], s["runs"], s["generations"]
-    vi = {v: i for i, v in enumerate(variants)}
-    ri = {r: i for i, r in enumerate(rooms)}
-    seen = np.zeros((len(variants), len(rooms), N, G), bool)
-    where = f"{path}"
-    try:
-        fh = open(path, newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise ResultsFolderError(where, "missing: the results folder is incomplete (the sweep was interrupted "
-                                 "before saving, or the file was deleted); rerun the sweep") from None
-    except OSError as e:
-        raise ResultsFolderError(where, f"cannot be read ({e.strerror or e})") from None
-    try:
-        with fh:
-            reader = csv.reader(fh)
-            header = tuple(next(reader, ()))
-            if header != HISTORY_COLUMNS:
-                raise ResultsFolderError(where, f"row 1 (the header) must be {','.join(HISTORY_COLUMNS)}, "
-                                         f"got {','.join(header) or 'an empty file'}")
-            for line, row in enumerate(reader, start=2):
-                at = f"row {line}"
-                if len(row) != len(HISTORY_COLUMNS):
-                    raise ResultsFolderError(where, f"{at} has {len(row)} of {len(HISTORY_COLUMNS)} columns "
-                                             "(a truncated or edited file)")
-                v, r, run, gen, b, m = row
-                if v not in vi:
-                    raise ResultsFolderError(where, f"{at}: variant {v!r} is not one of summary.json's {variants}")
-                if r not in ri:
-                    raise ResultsFolderError(where, f"{at}: room {r!r} is not one of summary.json's {rooms}")
-                try:
-                    k, g = int(run), int(gen)
-                except ValueError:
-                    raise ResultsFolderError(where, f"{at}: run and generation must be integers, got {run!r}, "
-                                             f"{gen!r}") from None
-                if not 0 <= k < N:
-                    raise ResultsFolderError(where, f"{at}: run {k} is outside summary.json's runs = {N}")
-                if not 0 <= g < G:
-                    raise ResultsFolderError(where, f"{at}: generation {g} is outside summary.json's "
-                                             f"generations = {G} (0 to {G - 1})")
-                for name, text in (("best_fitness", b), ("mean_fitness", m)):
-                    try:
-                        float(text)
-                    except ValueError:
-                        raise ResultsFolderError(where, f"{at}, column {name}: {text!r} is not a number") from None
-                idx = (vi[v], ri[r], k, g)
-                if seen[idx]:
-                    raise ResultsFolderError(where, f"{at} repeats variant {v!r}, room {r!r}, run {k}, "
-                                             f"generation {g}")
-                seen[idx] = True
-    except UnicodeDecodeError as e:
-        raise ResultsFolderError(where, f"is not UTF-8 text (byte {e.start}); the file is damaged") from None
-    except csv.Error as e:
-        raise ResultsFolderError(where, f"not a valid CSV file ({e})") from None
-    if not seen.all():
-        v, r, k, g = (int(x) for x in np.argwhere(~seen)[0])
-        raise ResultsFolderError(where, f"holds {int(seen.sum())} of the {seen.size} rows summary.json announces "
-                                 f"({len(variants)} variants x {len(rooms)} rooms x {N} runs x {G} generations); "
-                                 f"first missing: variant {variants[v]!r}, room {rooms[r]!r}, run {k}, generation "
-                                 f"{g} (a truncated history.csv or an edited summary.json)")
-
-
-def _check_chromosomes(path: Path, s: dict) -> None:
-    c = _read_json(path)
-    runs = c.get("runs") if isinstance(c, dict) else None
-    if not isinstance(runs, list):
-        raise ResultsFolderError(str(path), "must hold a JSON object with a list 'runs'")
-    for i, rec in enumerate(runs):
-        ok = (isinstance(rec, dict) and rec.get("variant") in s["variants"] and rec.get("room") in s["rooms"]
-              and _is_int(rec.get("run")) and 0 <= rec["run"] < s["runs"]
-              and isinstance(rec.get("karva", ""), str) and isinstance(rec.get("expression", ""), str))
-        if not ok:
-            raise ResultsFolderError(str(path), f"runs[{i}] must name a variant, room and run of summary.json "
-                                     f"and hold karva and expression strings; got {rec!r:.120}")
-
-
-def _check_npz(path: Path, s: dict) -> None:
-    R, N = len(s["rooms"]), s["runs"]
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            if not {"genes", "weights"} <= names:
-                raise ResultsFolderError(str(path), f"must hold arrays genes and weights, holds {sorted(names)}")
-            for name in ("genes", "weights"):
-                shape = z[name].shape
-                if shape[:2] != (R, N):
-                    raise ResultsFolderError(str(path), f"{name} must start with (rooms, runs) = {(R, N)}, "
-                                             f"got shape {shape}")
-    except ResultsFolderError:
-        raise
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
-        raise ResultsFolderError(str(path), f"not a readable .npz file ({e}); the file is damaged: rerun the "
-                                 "sweep or delete it (the report then skips its figures)") from None
-
-
-def check_results_folder(results_dir: str | os.PathLike) -> dict:
-    """Check that a folder holds complete, consistent sweep results before a
-    report reads it.
-
-    Checks: the folder exists and is a folder; ``summary.json`` is there,
-    valid and complete (variants, rooms, runs, generations, every run's
-    ``first_success``); ``history.csv`` has the right header and exactly one
-    row per (variant, room, run, generation) that ``summary.json``
-    announces, every value a number (a truncated file, an edited generation
-    count, a foreign variant or room are found); ``best_chromosomes.json``,
-    ``run.json`` and ``best_*.npz``, when present, are readable and fit.
-
-    Args:
-        results_dir: the folder a sweep wrote.
-
-    Returns:
-        The parsed ``summary.json``.
-
-    Raises:
-        ResultsFolderError: (a :class:`~gepjax.errors.UserError`) naming the
-            file and the row, column or key that is wrong.
-    """
-    d = Path(results_dir)
-    if not d.exists():
-        raise ResultsFolderError(str(d), "no such results folder")
-    if not d.is_dir():
-        raise ResultsFolderError(str(d), "is a file, not a results folder (give the folder a sweep wrote, "
-                                 "e.g. results/quick)")
-    summary = d / "summary.json"
-    if not summary.is_file():
-        what = "is empty" if not any(d.iterdir()) else "has no summary.json"
-        raise ResultsFolderError(str(d), f"{what}: not a results folder (a sweep writes summary.json, history.csv "
-                                 "and config.toml there); give the --out folder of a finished sweep")
-    s = _check_summary(summary)
-    _check_history(d / "history.csv", s)
-    if (d / "best_chromosomes.json").exists():
-        _check_chromosomes(d / "best_chromosomes.json", s)
-    if (d / "run.json").exists() and not isinstance(_read_json(d / "run.json"), dict):
-        raise ResultsFolderError(str(d / "run.json"), "must hold a JSON object")
-    from gepjax.experiments.names import safe_name
-
-    names = {f"best_{safe_name(v)}.npz" for v in s["variants"]}
-    for p in sorted(d.glob("best_*.npz")):
-        if p.name in names:
-            _check_npz(p, s)
-    return s
 
 
 def _colors(n: int):
@@ -468,7 +268,7 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
            band: str = "iqr") -> list[Path]:
     """Write the report files of a results folder (see the module docstring).
 
-    The folder is checked first (:func:`check_results_folder`): a damaged or
+    The folder is read and checked first (:func:`check_results_folder`): a damaged or
     incomplete one is refused, naming the file and row, before anything is
     written.
 
@@ -488,8 +288,7 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
     if band not in BANDS:
         raise ValueError(f"band must be one of {tuple(BANDS)}, got {band!r}")
     d = Path(results_dir)
-    check_results_folder(d)
-    result = SweepResult.load(d)
+    result = read_results(d)
     written: list[Path] = []
     for fmt in ("md", "csv"):
         written.append(atomic_write_text(d / f"success.{fmt}", result.success_table(fmt)))

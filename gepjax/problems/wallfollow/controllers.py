@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gepjax.errors import UserError
+from gepjax.experiments._text import jsonable
 
 from . import task as _task
 
@@ -53,7 +54,7 @@ def export_fields(cfg, room: str | None = None) -> dict:
 
     from . import FIELDS
 
-    sim = {f.name: _jsonable(getattr(cfg, f.name)) for f in FIELDS}
+    sim = {f.name: jsonable(getattr(cfg, f.name)) for f in FIELDS}
     rng = DEFAULTS["sensor_range"]
     sim.update(
         n_steps=_task.n_steps(cfg),
@@ -72,10 +73,6 @@ def export_fields(cfg, room: str | None = None) -> dict:
     if room is not None:
         out["train_rooms"] = str(room).split(_task.JOIN) if _task.JOIN in str(room) else [str(room)]
     return out
-
-
-def _jsonable(v):
-    return list(v) if isinstance(v, tuple) else v
 
 
 # --- rooms and starts ------------------------------------------------------------

@@ -1,38 +1,6 @@
-"""The results of a sweep: labelled fitness histories, success (Table IV) and
-the best chromosomes, saved to and loaded from a results folder.
-
-A :class:`SweepResult` is plain numpy arrays indexed ``(variant, room, run,
-generation)``; it knows nothing of JAX, so reports and statistics read a
-results folder without compiling anything.  Generic over tasks: a toy task
-has one "room" (e.g. ``["xor"]``), its name kept for the axis.
-
-Results folder (every file written by :meth:`SweepResult.save`):
-
-- ``config.toml``: the resolved config (``Config.to_toml()``), verbatim.
-- ``history.csv``: columns ``variant, room, run, generation, best_fitness,
-  mean_fitness``, one row per (variant, room, run, generation), in that
-  nesting order; ``generation`` counts from 0 (the initial population).
-- ``summary.json``: ``variants``, ``rooms``, ``max_fitness`` (room ->
-  Table I maximum), ``runs``, ``generations`` and ``results``:
-  variant -> room -> ``success_rate`` (fraction), ``success_percent``,
-  ``successes``, ``final_best_mean``, ``final_best_std`` (sample std,
-  ``ddof=1``; ``null`` for one run), ``final_mean_mean``, ``first_success``
-  (list over runs, -1 = never).
-- ``success.md`` / ``success.csv``: Table IV's layout, rows rooms, columns
-  variants, % of runs that reached the room's maximum (one decimal).
-- ``best_chromosomes.json``: ``{"variants", "rooms", "runs": [{"variant",
-  "room", "run", "best_fitness", "karva", "expression"}, ...]}``;
-  ``best_chromosomes.md``: the same for reading.
-- ``run.json``: ``meta``, the facts of this particular run (wall and
-  compile times, date, machine, devices, processes, ``resumed_from``).
-
-Every file but ``run.json`` depends on the config alone, so two runs of the
-same command write byte-identical files (``run.json`` tells them apart).
-Each file is written atomically (a temporary name in the folder, then
-renamed), so a crash leaves the old file or the new one, never a torn one.
-A folder written before ``run.json`` existed keeps ``meta`` in
-``summary.json``; :meth:`SweepResult.load` reads both.
-"""
+"""The results of a sweep: :class:`SweepResult`, labelled fitness
+histories, success (Table IV) and the best chromosomes, and their files
+(see :mod:`gepjax.experiments.results`)."""
 
 from __future__ import annotations
 
@@ -48,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from gepjax.experiments._text import csv_text, jsonable, md_table
 from gepjax.experiments.safeio import atomic_write_text
 
 HISTORY_COLUMNS = ("variant", "room", "run", "generation", "best_fitness", "mean_fitness")
@@ -92,6 +61,11 @@ def _nested(value, shape, name) -> list:
     if arr.shape != (V, R, N):
         raise ValueError(f"{name} must be nested [variant][room][run] of shape {(V, R, N)}, got {arr.shape}")
     return [[[str(arr[v, r, n]) for n in range(N)] for r in range(R)] for v in range(V)]
+
+
+def run_best(best_fitness: np.ndarray) -> np.ndarray:
+    """The best fitness of each run over its generations (NaN never wins)."""
+    return np.max(np.where(np.isnan(best_fitness), -np.inf, best_fitness), axis=-1)
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -199,22 +173,16 @@ class SweepResult:
         ``fmt``: ``"md"`` (Markdown) or ``"csv"``."""
         pct = 100.0 * self.success_rates()  # (V, R)
         if fmt == "csv":
-            buf = io.StringIO()
-            w = csv.writer(buf, lineterminator="\n")
-            w.writerow(["room", *self.variants])
-            for r, room in enumerate(self.rooms):
-                w.writerow([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))])
-            return buf.getvalue()
+            return csv_text(["room", *self.variants],
+                            ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))]
+                             for r, room in enumerate(self.rooms)))
         if fmt != "md":
             raise ValueError(f"fmt must be 'md' or 'csv', got {fmt!r}")
-        head = "| room | " + " | ".join(_md(v) for v in self.variants) + " |"
-        rule = "|---|" + "---:|" * len(self.variants)
-        rows = [
-            f"| {_md(room)} | " + " | ".join(f"{pct[v, r]:.1f}" for v in range(len(self.variants))) + " |"
-            for r, room in enumerate(self.rooms)
-        ]
+        table = md_table(["room", *self.variants],
+                         ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))]
+                          for r, room in enumerate(self.rooms)))
         note = f"\n% of {self.n_runs} runs reaching the room's maximum fitness ({', '.join(f'{r}: {m:g}' for r, m in zip(self.rooms, self.max_fitness))}).\n"
-        return "\n".join([head, rule, *rows]) + "\n" + note
+        return table + note
 
     def summary(self) -> dict[str, Any]:
         """The content of ``summary.json``."""
@@ -305,7 +273,7 @@ class SweepResult:
         records = self._chromosome_records()
         put("best_chromosomes.json", json.dumps({"variants": self.variants, "rooms": self.rooms, "runs": records}, indent=2, allow_nan=False) + "\n")
         put("best_chromosomes.md", self._chromosomes_md(records))
-        put("run.json", json.dumps(_jsonable(self.meta), indent=2, allow_nan=False) + "\n")
+        put("run.json", json.dumps(jsonable(self.meta), indent=2, allow_nan=False) + "\n")
         return written
 
     def history_csv(self) -> str:
@@ -320,9 +288,9 @@ class SweepResult:
         for v in range(V):
             for r in range(R):
                 # The labels go through the csv writer (quoted if they need
-                # it); the numbers' fields never do, so the rest of each row
-                # is joined directly (a writerow per row was 0.4 s of a
-                # 10 000-run XOR sweep's 1.1 s of history).
+                # it); the numbers' fields never need quoting, so the rest of
+                # each row is joined directly: a writerow per row would
+                # dominate saving a sweep of many runs.
                 head = io.StringIO()
                 csv.writer(head, lineterminator="\n").writerow((self.variants[v], self.rooms[r], ""))
                 pre = head.getvalue()[:-1]  # "variant,room," as the row writer quotes them
@@ -332,7 +300,7 @@ class SweepResult:
         return "".join(parts)
 
     def _chromosome_records(self) -> list[dict]:
-        run_best = np.max(np.where(np.isnan(self.best_fitness), -np.inf, self.best_fitness), axis=-1)
+        best = run_best(self.best_fitness)
         out = []
         for v, var in enumerate(self.variants):
             for r, room in enumerate(self.rooms):
@@ -341,7 +309,7 @@ class SweepResult:
                         "variant": var,
                         "room": room,
                         "run": n,
-                        "best_fitness": _finite_or_none(float(run_best[v, r, n])),
+                        "best_fitness": _finite_or_none(float(best[v, r, n])),
                         "karva": self.best_karva[v][r][n],
                         "expression": self.best_expression[v][r][n],
                     })
@@ -369,74 +337,22 @@ class SweepResult:
 
     @classmethod
     def load(cls, directory: str | os.PathLike) -> "SweepResult":
-        """Read a results folder written by :meth:`save` (``meta`` from
-        ``run.json``, or from ``summary.json`` in a folder older than it).
+        """Read a results folder written by :meth:`save`, every file checked
+        (:func:`gepjax.experiments.results.read_results`).
 
         Args:
             directory: the results folder.
 
         Returns:
             The :class:`SweepResult`.
+
+        Raises:
+            ResultsFolderError: the folder is missing, incomplete or
+                inconsistent (one line naming the file and row).
         """
-        d = Path(directory)
-        summary = json.loads((d / "summary.json").read_text(encoding="utf-8"))
-        variants, rooms = summary["variants"], summary["rooms"]
-        N, G = int(summary["runs"]), int(summary["generations"])
-        V, R = len(variants), len(rooms)
-        vi = {v: i for i, v in enumerate(variants)}
-        ri = {r: i for i, r in enumerate(rooms)}
-        best = np.full((V, R, N, G), np.nan)
-        mean = np.full((V, R, N, G), np.nan)
-        with open(d / "history.csv", newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            header = tuple(next(reader))
-            if header != HISTORY_COLUMNS:
-                raise ValueError(f"{d / 'history.csv'}: columns must be {HISTORY_COLUMNS}, got {header}")
-            for row in reader:
-                idx = (vi[row[0]], ri[row[1]], int(row[2]), int(row[3]))
-                best[idx] = float(row[4])
-                mean[idx] = float(row[5])
-        first = np.array([[summary["results"][v][r]["first_success"] for r in rooms] for v in variants], np.int64).reshape(V, R, N)
-        karva = expression = None
-        chrom = d / "best_chromosomes.json"
-        if chrom.exists():
-            karva = [[["" for _ in range(N)] for _ in range(R)] for _ in range(V)]
-            expression = [[["" for _ in range(N)] for _ in range(R)] for _ in range(V)]
-            for rec in json.loads(chrom.read_text(encoding="utf-8"))["runs"]:
-                v, r, n = vi[rec["variant"]], ri[rec["room"]], int(rec["run"])
-                karva[v][r][n] = rec["karva"]
-                expression[v][r][n] = rec["expression"]
-        config = d / "config.toml"
-        run = d / "run.json"
-        meta = json.loads(run.read_text(encoding="utf-8")) if run.exists() else summary.get("meta", {})
-        return cls(
-            variants, rooms, best, mean, [summary["max_fitness"][r] for r in rooms],
-            first >= 0, first, karva, expression,
-            config.read_text(encoding="utf-8") if config.exists() else "",
-            meta,
-        )
+        from .reader import read_results
+
+        return read_results(directory)
 
 
-def _md(text: str) -> str:
-    return str(text).replace("|", "\\|")
-
-
-def _jsonable(o):
-    """``meta`` as strict JSON: numpy values as Python ones, non-finite
-    floats as ``null``, paths and other objects as strings."""
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, np.generic):
-        o = o.item()
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if o is None or isinstance(o, (bool, int, str)):
-        return o
-    return str(o)
-
-
-__all__ = ["SweepResult", "success_from_history", "HISTORY_COLUMNS", "TABLE_I_MAX"]
+__all__ = ["HISTORY_COLUMNS", "TABLE_I_MAX", "SweepResult", "run_best", "success_from_history"]
