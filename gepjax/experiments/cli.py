@@ -37,6 +37,8 @@ from gepjax.errors import UserError
 # parsers set ``fn`` (and the device defaults, as ``report`` does).  A
 # plugin's user errors follow the same path as the built-in commands'.
 _PLUGINS: tuple[str, ...] = ("gepjax.experiments.export", "gepjax.experiments.evaluate")
+# The module whose ``add_cli(subparsers)`` defines ``gepjax study``'s studies.
+_STUDIES = "gepjax.problems.wallfollow.studies"
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
@@ -229,6 +231,19 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    # The studies belong to the robot problem, which imports the simulator:
+    # its module loads only when a study runs, never for the generic command.
+    studies = importlib.import_module(_STUDIES)
+    parser = _Parser(prog="gepjax study", description="summaries of the robot's studies")
+    studies.add_cli(parser.add_subparsers(dest="study", required=True, metavar="STUDY"))
+    try:
+        study = parser.parse_args(["--help"] * args.study_help + args.study_args)
+    except SystemExit as e:  # --help
+        return e.code if isinstance(e.code, int) else 0
+    return study.fn(study)
+
+
 def _cmd_bench(args) -> int:
     from gepjax.experiments import bench
 
@@ -308,6 +323,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--smoke", action="store_true", help="with --gpu or --scaling: a seconds-long version")
     _device_args(p)
     p.set_defaults(fn=_cmd_bench)
+    p = sub.add_parser("study", add_help=False, help="the robot's studies: fidelity, generalisation, bench")
+    p.add_argument("-h", "--help", action="store_true", dest="study_help", help="list the studies")
+    p.add_argument("study_args", nargs=argparse.REMAINDER, metavar="STUDY ...", help="a study and its arguments")
+    _no_devices(p)
+    p.set_defaults(fn=_cmd_study)
     p = sub.add_parser("demo", help="evolve XOR with GEP-NN step units (a few seconds)")
     p.add_argument("--seed", type=_at_least(0), default=0)
     p.add_argument("--runs", type=_at_least(1), default=20)

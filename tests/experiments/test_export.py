@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import ctypes
 import json
-import math
 import pathlib
 import shutil
 import subprocess
@@ -490,3 +489,33 @@ def test_cli_lists_export_and_evaluate(capsys):
     assert cli.main(["--help"]) == 0
     helptext = capsys.readouterr().out
     assert "export" in helptext and "evaluate" in helptext
+
+
+def test_cli_lists_the_studies_without_loading_the_simulator(capsys):
+    code = ("import sys\nfrom gepjax.experiments import cli\ncli.build_parser()\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'sims' or 'wallfollow' in m))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
+    assert out.strip() == "[]"
+    assert cli.main(["study", "--help"]) == 0
+    helptext = capsys.readouterr().out
+    assert all(s in helptext for s in ("fidelity", "generalisation", "bench"))
+
+
+def test_the_export_tables_are_the_engines():
+    """The tables the export checks against and writes into Python and C
+    source are the engine's."""
+    from gepjax import activations, genome
+    from gepjax.experiments.export import csource, format as fmt
+
+    assert fmt.OPS == genome.OPS and fmt.ACTIVATIONS == activations.ACTIVATIONS
+    assert fmt.SATURATION == activations.SATURATION and fmt.PROTECTED_DIV_EPS == activations.PROTECTED_DIV_EPS
+    doc = export.example_document()
+    ns: dict = {}
+    exec(compile(export.to_python(doc), "controller.py", "exec"), ns)
+    assert float(ns["SATURATION"]) == float(np.float32(activations.SATURATION))
+    assert float(ns["DIV_EPS"]) == float(np.float32(activations.PROTECTED_DIV_EPS))
+    assert all(callable(ns[f"_{a}"]) for a in activations.ACTIVATIONS)
+    src, _ = export.to_c(doc)
+    assert f"#define GEPJAX_SATURATION {csource._cf(activations.SATURATION)}" in src
+    assert f"#define GEPJAX_DIV_EPS {csource._cf(activations.PROTECTED_DIV_EPS)}" in src
+    assert all(f"gepjax_{a}(float x" in src for a in activations.ACTIVATIONS if a not in ("linear", "ramp"))

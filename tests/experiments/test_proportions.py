@@ -84,7 +84,7 @@ def test_fidelity_report_table(tmp_path):
     Wilson intervals and Holm-adjusted Fisher tests against Table IV."""
     from gepjax.experiments.config import apply_overrides, expand_variants, load_config
     from gepjax.experiments.results import SweepResult
-    from gepjax.problems.wallfollow import studies
+    from gepjax.problems.wallfollow import paper, studies
 
     cfg = apply_overrides(load_config("configs/fidelity.toml"), ["runs=20", "generations=2"])
     labels = [v.label for v in expand_variants(cfg)]
@@ -108,7 +108,13 @@ def test_fidelity_report_table(tmp_path):
     for (s, a, room, k, n, pk), c in zip(rows, comps):
         assert k == wins[(next(lab for lab in labels if variants[lab].activation == a and lab.startswith(s)),
                           ["env1", "env2"].index(room))]
-        assert pk == studies.PAPER_SUCCESSES[(a, room)]
+        assert pk == paper.PAPER_SUCCESSES[(a, room)]
         assert f"| {s} | {a} | {room} | {k}/{n} ({100 * k / n:.0f} %) |" in text
         assert pr.format_p(c.p_holm) in text
     assert "fidelity.csv" in [p.name for p in paths]
+    # the same study through the command line (gepjax study fidelity DIR --out DIR)
+    from gepjax.experiments import cli
+
+    assert cli.main(["study", "fidelity", str(tmp_path / "res"), "--out", str(tmp_path / "cli")]) == 0
+    for name in ("fidelity.md", "fidelity.csv"):
+        assert (tmp_path / "cli" / name).read_bytes() == (tmp_path / "doc" / name).read_bytes()

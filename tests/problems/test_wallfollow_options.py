@@ -17,7 +17,7 @@ from gepjax.experiments import sweep as sweeps
 from gepjax.experiments.config import ConfigError, loads_config
 from gepjax.genome import Population
 from gepjax.program import decode
-from gepjax.problems.wallfollow import studies
+from gepjax.problems.wallfollow import reports
 from gepjax.problems.wallfollow import task as wt
 
 SMALL = 'seconds = 1.0\npopulation = 8\nrooms = ["env2"]\n'
@@ -128,21 +128,21 @@ def test_noise_is_reproducible_on_one_and_two_devices(noisy_sweep):
 
 def test_robustness_trials_come_from_their_own_stream(noisy_sweep):
     cfg, out, res = noisy_sweep
-    paths = studies.robustness(res, out, trials=4)
+    paths = reports.robustness(res, out, trials=4)
     assert [p.name for p in paths] == ["robustness.csv", "robustness.md"]
     rows = (out / "robustness.csv").read_text().splitlines()
     assert len(rows) == 1 + res.n_runs and rows[0].startswith("variant,room,run,evolved_success")
     arr = np.load(next(out.glob("best_*.npz")))
-    fit = studies.trial_fitness(cfg, arr["genes"][0], arr["weights"][0], 0, 4)
+    fit = reports.trial_fitness(cfg, arr["genes"][0], arr["weights"][0], 0, 4)
     assert fit.shape == (4, res.n_runs)
-    np.testing.assert_array_equal(fit, studies.trial_fitness(cfg, arr["genes"][0], arr["weights"][0], 0, 4))
+    np.testing.assert_array_equal(fit, reports.trial_fitness(cfg, arr["genes"][0], arr["weights"][0], 0, 4))
     # trial t of run k: fold_in(fold_in(robustness_key, k), t), not the run's own key
     from sims.wallfollow import load_room, rollout, sim_params
 
     spec = cfg.spec()
     prog = decode(spec, Population(jnp.asarray(arr["genes"][0, 1]), jnp.asarray(arr["weights"][0, 1])),
                   build.eval_params_of(cfg))
-    k = jax.random.fold_in(jax.random.fold_in(studies.robustness_key(cfg.seed, 0), 1), 2)
+    k = jax.random.fold_in(jax.random.fold_in(reports.robustness_key(cfg.seed, 0), 1), 2)
     want = rollout(wt.controller_for(spec), prog, load_room("env1").arrays(None),
                    sim_params(sensor_noise=0.05, motor_noise=0.05), wt.n_steps(cfg), key=k).fitness
     assert float(fit[2, 1]) == float(want)
@@ -156,7 +156,7 @@ def test_generalisation_of_every_run_through_the_evaluation(noisy_sweep):
     (out / "config.toml").write_text(text.replace("\ntest_rooms = []\n", '\ntest_rooms = ["env2"]\n')
                                      .replace("\ntest_starts = 10\n", "\ntest_starts = 1\n"))
     try:
-        paths = studies.generalisation(res, out)
+        paths = reports.generalisation(res, out)
     finally:
         (out / "config.toml").write_text(text)
     assert [p.name for p in paths] == ["generalisation.csv", "generalisation.md"]

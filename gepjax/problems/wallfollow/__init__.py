@@ -10,8 +10,10 @@ trajectory figures, single-controller rollouts and the bench.
 
 Modules: :mod:`.task` (controller, fitness, task parameters, rooms and
 joint training sets), :mod:`.figures` (trajectory pictures of a results
-folder), :mod:`.studies` (noise robustness, generalisation to held-out
-rooms, the fidelity and generalisation studies' summaries), :mod:`.bench`
+folder), :mod:`.reports` (noise robustness, generalisation to held-out
+rooms), :mod:`.studies` (the fidelity and generalisation studies'
+summaries, run by ``gepjax study``), :mod:`.paper` (Table IV's counts),
+:mod:`.bench`
 (the simulator's share of a generation, the NumPy reference baseline).
 """
 
@@ -152,7 +154,7 @@ class WallFollow(Problem):
 
     def instances(self, cfg):
         if cfg.test_rooms:  # held-out rooms load (and fail) before anything compiles
-            from .studies import test_room_names
+            from .reports import test_room_names
 
             test_room_names(cfg.test_rooms)
         return _task.instances(cfg)
@@ -164,15 +166,15 @@ class WallFollow(Problem):
     def hook_figures(self, result, directory):
         """The robot's part of the report: trajectory PNGs of the best run of
         each variant and room; under noise, the robustness table
-        (``robustness.md``/``.csv``, :func:`.studies.robustness`); with
+        (``robustness.md``/``.csv``, :func:`.reports.robustness`); with
         ``test_rooms``, the held-out evaluation (``generalisation.md``/``.csv``,
-        :func:`.studies.generalisation`)."""
-        from . import studies
+        :func:`.reports.generalisation`)."""
+        from . import reports
         from .figures import trajectory_figures
 
         written = list(trajectory_figures(result, directory))
-        written += studies.robustness(result, directory)
-        written += studies.generalisation(result, directory)
+        written += reports.robustness(result, directory)
+        written += reports.generalisation(result, directory)
         return written
 
     def hook_rollout(self, cfg, genes, weights, room_index: int):

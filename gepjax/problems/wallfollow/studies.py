@@ -1,51 +1,32 @@
-"""The robot's studies beyond the paper's tables: noise robustness,
-generalisation to held-out rooms, the simulator-fidelity study and the cost
-of training on several rooms.
+"""The robot's studies beyond the paper's tables, run by ``gepjax study``:
 
-Report parts (called by the problem's ``figures`` hook after every sweep
-with a report and by ``gepjax report``):
-
-- :func:`robustness`: under sensor or motor noise, each run's final best is
-  re-evaluated on :data:`ROBUSTNESS_TRIALS` fresh noise trials drawn from a
-  stream of its own (:func:`robustness_key`, never the evolution's keys);
-  ``robustness.csv``/``.md`` give the fraction of trials reaching the
-  maximum beside the usual success.
-- :func:`generalisation`: with ``test_rooms``, every run's best controller
-  is evaluated there through :func:`gepjax.experiments.evaluate.evaluate`
-  from the map's start and from ``test_starts`` random wall-adjacent
-  starts; ``generalisation.csv`` (the evaluation's columns) and
-  ``generalisation.md`` (mean and quartiles of coverage, the fraction fully
-  covered).
-
-Study summaries (``python -m gepjax.problems.wallfollow.studies ...``):
-
-- ``fidelity RESULTS_DIR [--out DIR]`` (:func:`fidelity_report`): the
-  success of every setting of ``configs/fidelity.toml`` beside Table IV of
-  the paper (GEP-NN ramp 50 % / 45 %, linear 20 % / 35 % in env1 / env2, of
-  20 runs each), with Wilson 95 % intervals and two-sided Fisher exact tests
-  against the paper's counts, Holm-corrected across all of them
-  (:mod:`gepjax.experiments.proportions`); default ``--out
+- ``gepjax study fidelity RESULTS_DIR [--out DIR]`` (:func:`fidelity_report`):
+  the success of every setting of ``configs/fidelity.toml`` beside Table IV
+  of the paper (GEP-NN ramp 50 % / 45 %, linear 20 % / 35 % in env1 / env2,
+  of 20 runs each, :mod:`.paper`), with Wilson 95 % intervals and two-sided
+  Fisher exact tests against the paper's counts, Holm-corrected across all
+  of them (:mod:`gepjax.experiments.proportions`); default ``--out
   docs/results/fidelity`` (``fidelity.md``, ``fidelity.csv``).
-- ``generalisation RESULTS_DIR [--out DIR]`` (:func:`generalisation_summary`):
-  coverage of held-out rooms per training regime of
-  ``configs/generalisation.toml``: a table, box plots of the coverage
-  distributions and two-sided Mann-Whitney U tests between regimes on the
-  runs' mean coverage (the run is the independent replicate), Holm-corrected.
-- ``bench`` (:func:`bench_train_on`): seconds per robot-step of a joint
-  training set (``train_on = "all"``) against one room padded to the same
-  shapes, and of noise against none; printed, not asserted.
+- ``gepjax study generalisation RESULTS_DIR [--out DIR]``
+  (:func:`generalisation_summary`): coverage of held-out rooms per training
+  regime of ``configs/generalisation.toml``: a table, box plots of the
+  coverage distributions and two-sided Mann-Whitney U tests between regimes
+  on the runs' mean coverage (the run is the independent replicate),
+  Holm-corrected.
+- ``gepjax study bench`` (:func:`bench_train_on`): seconds per robot-step of
+  a joint training set (``train_on = "all"``) against one room padded to the
+  same shapes, and of noise against none; printed, not asserted.
+
+The report parts that every sweep of the robot writes (robustness under
+noise, generalisation to ``test_rooms``) are in :mod:`.reports`.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
-import functools
-import io
 import json
 import os
 import pathlib
-import sys
 import time
 from typing import Sequence
 
@@ -54,280 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from gepjax.errors import UserError
+from gepjax.experiments._text import csv_text, md_table
 
 from . import task as _task
-
-# Fresh noise trials per run in the robustness table.
-ROBUSTNESS_TRIALS = 100
-# The robustness stream: fold_in(key(seed), ROBUSTNESS_STREAM), a branch the
-# evolution never takes (its run r uses fold_in(key(seed), r)).
-ROBUSTNESS_STREAM = 2**32 - 1
-
-# Table IV of the paper: successes of 20 runs per activation and room.
-PAPER_RUNS = 20
-PAPER_SUCCESSES = {("ramp", "env1"): 10, ("ramp", "env2"): 9, ("linear", "env1"): 4, ("linear", "env2"): 7}
-
-ROBUSTNESS_COLUMNS = ("variant", "room", "run", "evolved_success", "final_best", "trials", "trials_at_maximum",
-                      "fraction_at_maximum", "mean_trial_fitness")
-
-
-# --- shared helpers ----------------------------------------------------------------
-
-
-def _variants(directory) -> tuple[object, dict]:
-    from gepjax.experiments.config import expand_variants, load_config
-
-    cfg = load_config(pathlib.Path(directory) / "config.toml")
-    return cfg, {v.label: v.config for v in expand_variants(cfg)}
-
-
-def _is_wallfollow(result) -> bool:
-    try:
-        import tomllib
-    except ModuleNotFoundError:  # Python 3.10
-        import tomli as tomllib
-    try:
-        return tomllib.loads(result.config_toml).get("task", "wallfollow") == "wallfollow"
-    except tomllib.TOMLDecodeError:
-        return False
-
-
-def _noisy(cfg) -> bool:
-    return cfg.sensor_noise > 0 or cfg.motor_noise > 0
-
-
-def _write(path: pathlib.Path, text: str) -> pathlib.Path:
-    from gepjax.experiments.safeio import atomic_write_text
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return atomic_write_text(path, text)
-
-
-def _csv(columns, rows) -> str:
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(columns)
-    for row in rows:
-        w.writerow([repr(x) if isinstance(x, float) else x for x in row])
-    return buf.getvalue()
-
-
-def _md_table(head: Sequence[str], rows: Sequence[Sequence], align: str | None = None) -> str:
-    align = align or ("---|" + "---:|" * (len(head) - 1))
-    lines = ["| " + " | ".join(head) + " |", "|" + align]
-    lines += ["| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
-
-
-# --- robustness under noise ----------------------------------------------------------
-
-
-def robustness_key(seed: int, entry: int) -> jax.Array:
-    """The robustness trials' key of room entry ``entry`` of a config with
-    ``seed``: ``fold_in(fold_in(key(seed), ROBUSTNESS_STREAM), entry)``;
-    run ``k``, trial ``t`` then draw from ``fold_in(fold_in(.., k), t)`` (as
-    the training fitness folds individual and trial)."""
-    return jax.random.fold_in(jax.random.fold_in(jax.random.key(seed), ROBUSTNESS_STREAM), entry)
-
-
-@functools.lru_cache(maxsize=None)
-def _trials_fn(spec, steps: int, collision: str, room_fitness, trials: int):
-    """``f(genes, weights, eval_params, task_params, key) -> (trials, runs)``
-    fitness of decoded best chromosomes in noise trials (one compile per
-    layout and static setting)."""
-    from gepjax.genome import Population
-    from gepjax.program import decode
-
-    per_trial = _task.per_trial_fn(_task.controller_for(spec), steps, 1, collision, room_fitness)
-
-    def f(genes, weights, ep, tp, key):
-        progs = jax.vmap(decode, in_axes=(None, 0, None))(spec, Population(genes, weights), ep)
-        return _task.trial_fitness(per_trial, progs, key, tp, trials)
-
-    return jax.jit(f)
-
-
-def trial_fitness(cfg, genes, weights, entry: int, trials: int = ROBUSTNESS_TRIALS, key=None) -> np.ndarray:
-    """``(trials, runs)`` fitness of chromosomes in room entry ``entry`` of a
-    scalar noisy config, each in ``trials`` fresh noise trials.
-
-    Args:
-        cfg: a scalar wallfollow config with sensor or motor noise.
-        genes, weights: ``(runs, G, L)`` and ``(runs, G, A)`` chromosomes.
-        entry: the index on the config's room axis.
-        trials: noise trials per chromosome.
-        key: the stream (default :func:`robustness_key` of ``cfg.seed``).
-
-    Returns:
-        The fitness of equation (8) (over the maximum for a joint entry).
-    """
-    from gepjax.experiments import build
-
-    if not _noisy(cfg):
-        raise UserError("sensor_noise", "robustness trials need sensor_noise or motor_noise > 0")
-    entries = _task.room_entries(cfg)
-    inst = _task.instances(cfg, entries)[entry]
-    room_fitness = cfg.room_fitness if _task.joint(entries) else None
-    fn = _trials_fn(cfg.spec(), _task.n_steps(cfg), cfg.collision, room_fitness, int(trials))
-    key = robustness_key(cfg.seed, entry) if key is None else key
-    return np.asarray(fn(jnp.asarray(genes), jnp.asarray(weights), build.eval_params_of(cfg), inst.params, key))
-
-
-def robustness(result, directory, trials: int = ROBUSTNESS_TRIALS) -> list[pathlib.Path]:
-    """``robustness.csv`` and ``robustness.md`` of a results folder's noisy
-    variants (nothing when none has noise): every run's final best
-    re-evaluated in ``trials`` fresh noise trials (:func:`robustness_key`).
-
-    Args:
-        result: the folder's :class:`~gepjax.experiments.results.SweepResult`.
-        directory: the results folder (``config.toml``, ``best_*.npz``).
-        trials: noise trials per run.
-
-    Returns:
-        The paths written.
-    """
-    from gepjax.experiments import build
-    from gepjax.experiments.names import safe_name
-    from gepjax.task import success_level
-
-    if not _is_wallfollow(result):
-        return []
-    d = pathlib.Path(directory)
-    _, variants = _variants(d)
-    rows, table = [], []
-    for vi, label in enumerate(result.variants):
-        cfg = variants.get(label)
-        f = d / f"best_{safe_name(label)}.npz"
-        if cfg is None or not _noisy(cfg) or not f.exists():
-            continue
-        arrs = np.load(f)
-        task = build.build_task(cfg)
-        insts = _task.instances(cfg)
-        for ri, room in enumerate(result.rooms):
-            fit = trial_fitness(cfg, arrs["genes"][ri], arrs["weights"][ri], ri, trials)  # (T, K)
-            level = success_level(task, insts[ri].max_fitness)
-            at_max = fit >= level
-            for k in range(fit.shape[1]):
-                rows.append((label, room, k, int(result.success[vi, ri, k]), float(result.best_fitness[vi, ri, k, -1]),
-                             trials, int(at_max[:, k].sum()), float(at_max[:, k].mean()), float(fit[:, k].mean())))
-            frac = at_max.mean(axis=0)
-            table.append((label, room, f"{int(result.success[vi, ri].sum())}/{result.n_runs}", f"{100 * frac.mean():.1f}",
-                          f"{100 * np.median(frac):.1f}", f"{int(np.sum(frac == 1.0))}/{result.n_runs}",
-                          f"{float(fit.mean()):.2f}"))
-    if not rows:
-        return []
-    head = ["variant", "room", "evolved successes", "trials at maximum, mean over runs (%)", "median over runs (%)",
-            "runs with every trial at maximum", "mean trial fitness"]
-    md = ["# Robustness under noise", "",
-          f"Each run's final best re-evaluated in {trials} fresh noise trials, drawn from a stream of their own "
-          f"(fold_in(key(seed), {ROBUSTNESS_STREAM}), then room entry, run and trial), not the evolution's keys. "
-          "A trial reaches the maximum when its fitness reaches the success level of the room (every wall-adjacent "
-          "cell, no penalty). Evolved successes: the runs whose best reached it during evolution (success.md).", "",
-          _md_table(head, table)]
-    return [_write(d / "robustness.csv", _csv(ROBUSTNESS_COLUMNS, rows)), _write(d / "robustness.md", "\n".join(md))]
-
-
-# --- generalisation ------------------------------------------------------------------
-
-
-def test_room_names(test_rooms: Sequence[str]) -> list[tuple[str, str]]:
-    """``(room name, test set)`` of every room of ``test_rooms``: a set
-    (``generated:100-149``, a folder) expands to its rooms, each named so
-    that the name loads it (``generated:100``, ``folder/file.txt``); the
-    test set is the ``test_rooms`` entry."""
-    out = []
-    for item in test_rooms:
-        try:
-            named = _task._expanded(item)
-        except UserError as e:
-            raise UserError("test_rooms", e.message) from None
-        out += [(name, item) for name, _ in named]
-    names = [n for n, _ in out]
-    dup = sorted({n for n in names if names.count(n) > 1})
-    if dup:
-        raise UserError("test_rooms", f"the rooms {dup} appear more than once; list each test room once")
-    return out
-
-
-GENERALISATION_HEAD = ["variant", "trained in", "test set", "starts", "evaluations", "mean coverage",
-                       "Q1", "median", "Q3", "fully covered"]
-
-
-def coverage_rows(records, groups: dict[str, str]):
-    """Summary rows of evaluation records: per (variant, training rooms, test
-    set, start kind ``map``/``random``) the number of evaluations, the mean
-    and quartiles of the coverage (wall-adjacent cells covered over the
-    room's count) and the fraction fully covered."""
-    acc: dict[tuple, list] = {}
-    for rec in records:
-        kind = "map" if rec["start"] == "map" else "random"
-        cov = int(rec["covered"]) / int(rec["wall_adjacent"])
-        acc.setdefault((rec["variant"], rec["train_rooms"], groups.get(rec["test_room"], rec["test_room"]), kind),
-                       []).append(cov)
-    rows = []
-    for (v, t, g, kind), cs in acc.items():
-        c = np.asarray(cs)
-        q1, med, q3 = np.percentile(c, [25, 50, 75])
-        rows.append((v, t, g, kind, len(c), float(c.mean()), float(q1), float(med), float(q3), float(np.mean(c >= 1.0))))
-    return rows
-
-
-def _format_rows(rows):
-    return [(v, t, g, k, n, *(f"{x:.3f}" for x in (m, a, b, c)), f"{100 * f:.1f} %") for v, t, g, k, n, m, a, b, c, f in rows]
-
-
-def generalisation(result, directory) -> list[pathlib.Path]:
-    """``generalisation.csv`` and ``generalisation.md`` of a results folder
-    whose config sets ``test_rooms`` (nothing otherwise): every run's best
-    controller evaluated there from the map's start and from ``test_starts``
-    random starts (drawn from the config's seed, the same for every
-    controller), through :func:`gepjax.experiments.evaluate.evaluate`.
-
-    Args:
-        result: the folder's :class:`~gepjax.experiments.results.SweepResult`.
-        directory: the results folder.
-
-    Returns:
-        The paths written."""
-    from gepjax.experiments.evaluate import CSV_COLUMNS, evaluate, load_controllers
-
-    if not _is_wallfollow(result):
-        return []
-    d = pathlib.Path(directory)
-    base, variants = _variants(d)
-    settings: dict[tuple, list[str]] = {}
-    for label in result.variants:
-        c = variants.get(label)
-        if c is not None and c.test_rooms:
-            settings.setdefault((c.test_rooms, c.test_starts, c.seed), []).append(label)
-    if not settings:
-        return []
-    records = []
-    groups: dict[str, str] = {}
-    for (test_rooms, starts, seed), labels in settings.items():
-        named = test_room_names(test_rooms)
-        groups.update(dict(named))
-        rooms = [n for n, _ in named]
-        ctrls = [c for label in labels for c in load_controllers(d, variant=label, all=True)]
-        evs = [evaluate(ctrls, rooms, start="map", seed=seed)]
-        if starts > 0:
-            evs.append(evaluate(ctrls, rooms, start="random", starts=starts, seed=seed))
-        per = [len(e.records) // len(ctrls) for e in evs]
-        for c in range(len(ctrls)):  # controller-major: its map start, then its random starts, room by room
-            for e, n in zip(evs, per):
-                records += e.records[c * n:(c + 1) * n]
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, CSV_COLUMNS, lineterminator="\n", extrasaction="ignore")
-    w.writeheader()
-    for rec in records:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()})
-    md = ["# Generalisation to held-out rooms", "",
-          "Every run's best controller, evaluated in the test rooms (config `test_rooms`) from the map's start and "
-          "from random wall-adjacent starts with random headings (config `test_starts` per room, drawn from the "
-          "config's seed, the same for every controller). Coverage: wall-adjacent cells visited over the room's "
-          "count (Table I); fully covered: all of them. Quartiles over runs, rooms and starts.", "",
-          _md_table(GENERALISATION_HEAD, _format_rows(coverage_rows(records, groups)), "---|---|---|---|" + "---:|" * 6)]
-    return [_write(d / "generalisation.csv", buf.getvalue()), _write(d / "generalisation.md", "\n".join(md))]
+from .paper import PAPER_RUNS, PAPER_SUCCESSES
+from .reports import GENERALISATION_HEAD, coverage_rows, folder, format_rows, test_room_names, write
 
 
 # --- the fidelity study --------------------------------------------------------------
@@ -344,11 +56,8 @@ def fidelity_rows(directory):
     """``(setting, activation, room, successes, runs, paper successes)`` of a
     fidelity results folder, in variant and room order; rows without a
     paper count (another activation or room) have ``None`` there."""
-    from gepjax.experiments.results import SweepResult
-
-    d = pathlib.Path(directory)
-    cfg, variants = _variants(d)
-    res = SweepResult.load(d)
+    results = folder(directory)
+    cfg, variants, res = results.config, results.variants, results.result
     rows = []
     for vi, label in enumerate(res.variants):
         c = variants[label]
@@ -420,13 +129,13 @@ def fidelity_report(results_dir, out=None) -> list[pathlib.Path]:
              f"paper's ({PAPER_RUNS} runs each: ramp 10 and 9, linear 4 and 7 in env1 and env2); "
              f"Holm: adjusted across all {len(comps)} comparisons of the table. A small p says the setting's rate "
              "differs from the paper's; a large one says the runs cannot tell them apart, not that they agree.", "",
-             _md_table(["setting", "activation", "room", "ours", "95 % interval", "paper (Table IV)", "Fisher p",
+             md_table(["setting", "activation", "room", "ours", "95 % interval", "paper (Table IV)", "Fisher p",
                         "Holm p", "noise trials at max"], table, "---|---|---|" + "---:|" * 6)]
     if robust:
         lines += ["", "Noise trials at max: the mean over runs of the fraction of 100 fresh noise trials in which the "
                   "run's final best reaches the maximum (robustness.md in the results folder)."]
-    return [_write(out / "fidelity.md", "\n".join(lines) + "\n"),
-            _write(out / "fidelity.csv", _csv(("setting", "activation", "room", "successes", "runs", "wilson_low",
+    return [write(out / "fidelity.md", "\n".join(lines) + "\n"),
+            write(out / "fidelity.csv", csv_text(("setting", "activation", "room", "successes", "runs", "wilson_low",
                                                "wilson_high", "paper_successes", "paper_runs", "fisher_p", "holm_p",
                                                "noise_fraction_at_maximum"), csv_rows))]
 
@@ -467,7 +176,8 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
     src = d / "generalisation.csv"
     if not src.exists():
         raise UserError(str(src), "missing: set test_rooms in the config and run the report (gepjax report DIR)")
-    cfg, variants = _variants(d)
+    results = folder(d)
+    cfg, variants = results.config, results.variants
     groups = {}
     for c in variants.values():
         groups.update(dict(test_room_names(c.test_rooms)))
@@ -517,17 +227,17 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
              f"Config `{cfg.name}`: every run's best controller of each training regime, evaluated in the test rooms "
              "from the map's start and from random starts (generalisation.csv). Coverage: wall-adjacent cells "
              "visited over the room's count.", "",
-             _md_table(GENERALISATION_HEAD, _format_rows(rows), "---|---|---|---|" + "---:|" * 6), "",
+             md_table(GENERALISATION_HEAD, format_rows(rows), "---|---|---|---|" + "---:|" * 6), "",
              f"![coverage distributions]({os.path.relpath(png, out)})", "",
              "## Tests", "",
              "Two-sided Mann-Whitney U tests between training regimes on each run's mean coverage of a test set "
              "(map and random starts together): the regimes' runs are independent replicates; Holm-adjusted "
              f"across all {len(tests)} tests.", "",
-             _md_table(["test set", "regime A", "regime B", "runs A", "runs B", "median A", "median B", "p", "Holm p"],
+             md_table(["test set", "regime A", "regime B", "runs A", "runs B", "median A", "median B", "p", "Holm p"],
                        [(g, name[a], name[b], na, nb, f"{ma:.3f}", f"{mb:.3f}", format_p(p), format_p(float(ph)))
                         for (g, a, b, na, nb, ma, mb, p), ph in zip(tests, adjusted)],
                        "---|---|---|" + "---:|" * 6)]
-    return [_write(out / "generalisation_summary.md", "\n".join(lines) + "\n"), png]
+    return [write(out / "generalisation_summary.md", "\n".join(lines) + "\n"), png]
 
 
 # --- the cost of joint training and of noise -------------------------------------------
@@ -589,45 +299,52 @@ def bench_train_on(rooms: Sequence[str] = ("env1", "env2"), population: int = 10
             "robots": runs * population}
 
 
-# --- command line ---------------------------------------------------------------------
 
 
-def main(argv=None) -> int:
-    """``python -m gepjax.problems.wallfollow.studies {fidelity,generalisation,bench} ...``."""
-    p = argparse.ArgumentParser(prog="python -m gepjax.problems.wallfollow.studies",
-                                description="summaries of the robot's studies")
-    sub = p.add_subparsers(dest="study", required=True)
-    f = sub.add_parser("fidelity", help="success of each fidelity setting against Table IV")
-    f.add_argument("results_dir")
-    f.add_argument("--out", default="docs/results/fidelity")
-    g = sub.add_parser("generalisation", help="coverage of held-out rooms per training regime")
-    g.add_argument("results_dir")
-    g.add_argument("--out", default=None, help="default: the results folder")
-    b = sub.add_parser("bench", help="cost per robot-step of train_on='all' and of noise")
-    b.add_argument("--rooms", nargs="+", default=["env1", "env2"])
-    b.add_argument("--population", type=int, default=100)
-    b.add_argument("--runs", type=int, default=4)
-    b.add_argument("--seconds", type=float, default=50.0)
-    args = p.parse_args(argv)
-    try:
-        if args.study == "fidelity":
-            paths = fidelity_report(args.results_dir, args.out)
-        elif args.study == "generalisation":
-            paths = generalisation_summary(args.results_dir, args.out)
-        else:
-            r = bench_train_on(args.rooms, args.population, args.runs, args.seconds)
-            print(f"{r['device']}, {r['robots']} robots: joint set of {r['rooms']} rooms "
-                  f"{1e9 * r['joint']:.1f} ns/robot-step, one room padded alike {1e9 * r['single']:.1f} ns "
-                  f"(x{r['joint_over_single']:.2f}; as a plain room {1e9 * r['plain']:.1f} ns, x{r['joint_over_plain']:.2f}); sensor noise {1e9 * r['noisy']:.1f} ns "
-                  f"(x{r['noise_over_none']:.2f})")
-            print(json.dumps(r))
-            return 0
-    except UserError as e:
-        sys.exit(f"{p.prog}: {e}")
+# --- command line: gepjax study ---------------------------------------------------------
+
+
+def _print_paths(paths) -> int:
     for path in paths:
         print(path)
     return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def _cmd_fidelity(args) -> int:
+    return _print_paths(fidelity_report(args.results_dir, args.out))
+
+
+def _cmd_generalisation(args) -> int:
+    return _print_paths(generalisation_summary(args.results_dir, args.out))
+
+
+def _cmd_bench(args) -> int:
+    r = bench_train_on(args.rooms, args.population, args.runs, args.seconds)
+    print(f"{r['device']}, {r['robots']} robots: joint set of {r['rooms']} rooms "
+          f"{1e9 * r['joint']:.1f} ns/robot-step, one room padded alike {1e9 * r['single']:.1f} ns "
+          f"(x{r['joint_over_single']:.2f}; as a plain room {1e9 * r['plain']:.1f} ns, x{r['joint_over_plain']:.2f}); "
+          f"sensor noise {1e9 * r['noisy']:.1f} ns (x{r['noise_over_none']:.2f})")
+    print(json.dumps(r))
+    return 0
+
+
+def add_cli(subparsers) -> None:
+    """Add the studies to ``gepjax study`` (the generic command loads this
+    module only when a study runs)."""
+    f = subparsers.add_parser("fidelity", help="success of each fidelity setting against Table IV")
+    f.add_argument("results_dir")
+    f.add_argument("--out", default="docs/results/fidelity")
+    f.set_defaults(fn=_cmd_fidelity)
+    g = subparsers.add_parser("generalisation", help="coverage of held-out rooms per training regime")
+    g.add_argument("results_dir")
+    g.add_argument("--out", default=None, help="default: the results folder")
+    g.set_defaults(fn=_cmd_generalisation)
+    b = subparsers.add_parser("bench", help="cost per robot-step of train_on='all' and of noise")
+    b.add_argument("--rooms", nargs="+", default=["env1", "env2"])
+    b.add_argument("--population", type=int, default=100)
+    b.add_argument("--runs", type=int, default=4)
+    b.add_argument("--seconds", type=float, default=50.0)
+    b.set_defaults(fn=_cmd_bench)
+
+
+__all__ = ["add_cli", "bench_train_on", "fidelity_report", "fidelity_rows", "generalisation_summary"]
