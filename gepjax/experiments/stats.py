@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 from scipy import stats as sps
 
+from gepjax.experiments._text import jsonable, md_table
+
 MEASURES = {
     # Figure 8 (a): "ranking ... using best fitness": the best fitness of the
     # run's last generation (with elitism the best fitness of the run).
@@ -208,7 +210,7 @@ class Comparison:
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
-        return _clean(d)
+        return jsonable(d)
 
     def to_markdown(self) -> str:
         lines = [f"### {self.description}", ""]
@@ -216,13 +218,11 @@ class Comparison:
             lines += [f"> {n}" for n in self.notes] + [""]
         if not self.labels:
             return "\n".join(lines)
-        lines += ["| variant | mean | average rank (1 = best) |", "|---|---:|---:|"]
         ranked = bool(self.average_ranks)
         order = np.argsort(self.average_ranks, kind="stable") if ranked else range(len(self.labels))
-        for i in order:
-            r = f"{self.average_ranks[i]:.3f}" if ranked else "n/a"
-            lines.append(f"| {self.labels[i]} | {self.means[i]:.4g} | {r} |")
-        lines.append("")
+        rows = [(self.labels[i], f"{self.means[i]:.4g}", f"{self.average_ranks[i]:.3f}" if ranked else "n/a")
+                for i in order]
+        lines += [md_table(["variant", "mean", "average rank (1 = best)"], rows).rstrip("\n"), ""]
         lines.append(f"Blocks (room, run pairs): N = {self.n_blocks}; treatments k = {len(self.labels)}; alpha = {self.alpha}.")
         lines.append("")
         f = self.friedman
@@ -243,19 +243,14 @@ class Comparison:
                 "Wilcoxon: the signed-rank test on the paired blocks (W, raw p, and p with Holm's correction "
                 "over all pairs; the decision uses the Holm p). Nemenyi: the test on the average ranks (p; "
                 "the decision is a rank gap above the CD, as in the CD diagram).",
-                "",
-                "| pair (a vs b) | average rank a - b | Wilcoxon W | Wilcoxon p | Wilcoxon p (Holm) "
-                "| differ by Wilcoxon-Holm | Nemenyi p | differ by Nemenyi |",
-                "|---|---:|---:|---:|---:|:---:|---:|:---:|"]
-            for pr in self.pairs:
-                w = "" if math.isnan(pr.wilcoxon_statistic) else f"{pr.wilcoxon_statistic:g}"
-                nem = pr.nemenyi_significant
-                lines.append(
-                    f"| {pr.a} vs {pr.b} | {pr.rank_difference:+.3f} | {w} | {format_p(pr.wilcoxon_pvalue)} | "
-                    f"{format_p(pr.holm_pvalue)} | {'yes' if pr.significant else 'no'} | "
-                    f"{format_p(pr.nemenyi_pvalue)} | {'yes' if nem else 'no'} |"
-                )
-            lines.append("")
+                ""]
+            head = ["pair (a vs b)", "average rank a - b", "Wilcoxon W", "Wilcoxon p", "Wilcoxon p (Holm)",
+                    "differ by Wilcoxon-Holm", "Nemenyi p", "differ by Nemenyi"]
+            rows = [(f"{pr.a} vs {pr.b}", f"{pr.rank_difference:+.3f}",
+                     "" if math.isnan(pr.wilcoxon_statistic) else f"{pr.wilcoxon_statistic:g}",
+                     format_p(pr.wilcoxon_pvalue), format_p(pr.holm_pvalue), "yes" if pr.significant else "no",
+                     format_p(pr.nemenyi_pvalue), "yes" if pr.nemenyi_significant else "no") for pr in self.pairs]
+            lines += [md_table(head, rows, "---|---:|---:|---:|---:|:---:|---:|:---:|").rstrip("\n"), ""]
         return "\n".join(lines)
 
 
@@ -341,21 +336,6 @@ def format_p(p: float) -> str:
     if p is None or (isinstance(p, float) and math.isnan(p)):
         return "n/a"
     return f"{p:.3g}" if p >= 1e-4 else f"{p:.1e}"
-
-
-def _clean(o):
-    """Strict-JSON values: non-finite floats become None."""
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return float(o) if math.isfinite(o) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
 
 
 __all__ = [
