@@ -190,7 +190,8 @@ class Evaluation:
         body = [(v, t, *(x for j in range(len(cols))
                          for x in (f"{reached[i, j]:.2f}", f"{covered[i, j]:.2f}", f"{mean[i, j]:.3f}")))
                 for i, (v, t) in enumerate(rows)]
-        return (md_table(head, body, "---|---|" + "---:|---:|---:|" * len(cols)) + "\nMeans over runs and starts: reached = share of rollouts reaching "
+        return (md_table(head, body, "---|---|" + "---:|---:|---:|" * len(cols))
+                + "\nMeans over runs and starts: reached = share of rollouts reaching "
                 "the test room's maximum; covered = share of its wall-adjacent cells visited; fitness / max = "
                 "equation 8 over the room's maximum (penalties make it negative)\n")
 

@@ -134,7 +134,8 @@ def friedman(data: np.ndarray) -> FriedmanResult | None:
         return None
     if np.all(data == data[:, :1]):
         return FriedmanResult(math.nan, 1.0, k - 1, math.nan, 1.0,
-                              "every block is a full tie: no treatment differs; the statistic is undefined, p reported as 1")
+                              "every block is a full tie: no treatment differs; the statistic is undefined, "
+                              "p reported as 1")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = sps.friedmanchisquare(*data.T)
@@ -223,7 +224,8 @@ class Comparison:
         rows = [(self.labels[i], f"{self.means[i]:.4g}", f"{self.average_ranks[i]:.3f}" if ranked else "n/a")
                 for i in order]
         lines += [md_table(["variant", "mean", "average rank (1 = best)"], rows).rstrip("\n"), ""]
-        lines.append(f"Blocks (room, run pairs): N = {self.n_blocks}; treatments k = {len(self.labels)}; alpha = {self.alpha}.")
+        lines.append(f"Blocks (room, run pairs): N = {self.n_blocks}; treatments k = {len(self.labels)}; "
+                     f"alpha = {self.alpha}.")
         lines.append("")
         f = self.friedman
         if f is not None:
@@ -235,7 +237,8 @@ class Comparison:
             lines.append("")
         if self.cd is not None:
             grp = "; ".join("{" + ", ".join(g) + "}" for g in self.groups) or "none (every pair differs)"
-            lines.append(f"Nemenyi: q_alpha = {self.q_alpha:.3f}, CD = {self.cd:.3f}. Groups not significantly different: {grp}.")
+            lines.append(f"Nemenyi: q_alpha = {self.q_alpha:.3f}, CD = {self.cd:.3f}. "
+                         f"Groups not significantly different: {grp}.")
             lines.append("")
         if self.pairs:
             lines += [

@@ -36,7 +36,8 @@ def add_cli(subparsers) -> None:
     p.add_argument("--room", default=None, help="training room (default: the best run's)")
     p.add_argument("--run", type=int, default=None, help="run index (default: the best run)")
     p.add_argument("--format", choices=FORMATS, default="json", help="json (default), python (NumPy only) or c (C99)")
-    p.add_argument("-o", "--output", default=None, help="output file (default RESULTS_DIR/controller_<variant>_<room>_run<K>.<ext>)")
+    p.add_argument("-o", "--output", default=None, help="output file (default "
+                   "RESULTS_DIR/controller_<variant>_<room>_run<K>.<ext>)")
     p.set_defaults(fn=_cmd_export, cpu_devices=None, coordinator=None, num_processes=None, process_id=None,
                    compile_cache=None)
 

@@ -31,7 +31,8 @@ def _genome_dict(spec) -> dict:
         "weight_array_size": spec.weight_array_size, "weight_range": [float(v) for v in spec.weight_range],
         "combine": spec.combine, "linker": spec.linker, "weight_order": spec.weight_order,
         "fixed_threshold": float(spec.fixed_threshold),
-        "symbols": "0..F-1 are the functions in order, F..F+T-1 the terminals in order; Dw/Dt hold weight-array indices",
+        "symbols": "0..F-1 are the functions in order, F..F+T-1 the terminals in order; "
+                   "Dw/Dt hold weight-array indices",
     }
 
 
@@ -114,9 +115,11 @@ def controller_document(spec, individual, params, *, task: str, inputs: Sequence
     from gepjax.program import evaluate_population
 
     if spec.combine != "multi":
-        raise UserError("combine", f"only controllers with one output per gene (combine = 'multi') can be exported, got {spec.combine!r}")
+        raise UserError("combine", f"only controllers with one output per gene (combine = 'multi') can be exported, "
+                        f"got {spec.combine!r}")
     if len(outputs) != spec.n_genes:
-        raise UserError("genes", f"the problem has {len(outputs)} outputs ({', '.join(outputs)}), the genome {spec.n_genes} genes")
+        raise UserError("genes", f"the problem has {len(outputs)} outputs ({', '.join(outputs)}), "
+                        f"the genome {spec.n_genes} genes")
     missing = [t for t in spec.terminals if t not in inputs]
     if missing:
         raise UserError("terminals", f"{missing} are not inputs of the problem ({', '.join(inputs)})")

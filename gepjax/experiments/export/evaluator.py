@@ -47,7 +47,7 @@ def run_network(doc: dict, x, dtype=np.float32, margins: bool = False):
     (N, T), in ``doc["inputs"]`` order) in ``dtype`` arithmetic.
 
     Args:
-        doc: a controller document (:func:`controller_document`).
+        doc: a controller document (:func:`~gepjax.experiments.export.controller_document`).
         x: the inputs.
         dtype: ``np.float32`` (the engine's arithmetic) or ``np.float64``.
         margins: also return, per input vector, the smallest distance of a
@@ -132,7 +132,7 @@ class Controller:
     in m/s, before the ``max_wheel_speed`` clip, which the caller applies).
 
     Args:
-        document: a controller document (a dict as :func:`controller_document`
+        document: a controller document (a dict as :func:`.document.controller_document`
             builds it or a JSON file holds).
         source: where it came from, for error messages.
 

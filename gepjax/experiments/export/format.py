@@ -52,7 +52,8 @@ def check_document(doc, source: str = "controller") -> None:
         raise UserError(source, f"not a gepjax controller (format must be {FORMAT!r}, got {got!r})")
     version = doc.get("format_version")
     if version != FORMAT_VERSION:
-        raise UserError(source, f"format_version {version!r} is not supported; this gepjax reads version {FORMAT_VERSION}")
+        raise UserError(source, f"format_version {version!r} is not supported; "
+                        f"this gepjax reads version {FORMAT_VERSION}")
     missing = [k for k in _REQUIRED if k not in doc]
     if missing:
         raise UserError(source, f"missing key(s) {missing}")
@@ -71,14 +72,16 @@ def describe(doc: dict) -> list[str]:
     sim = doc.get("simulator", {})
     lines = [f"gepjax controller (format {FORMAT} version {FORMAT_VERSION}), task {doc['task']!r}"]
     if p:
-        lines.append(f"config {p.get('config')!r}, variant {p.get('variant')!r}, room {p.get('room')!r}, run {p.get('run')}, "
-                     f"seed {p.get('seed')}, fitness {p.get('fitness')} of {p.get('max_fitness')}, "
-                     f"best first reached in generation {p.get('first_best_generation')}, gepjax {p.get('gepjax_version')}")
+        lines.append(f"config {p.get('config')!r}, variant {p.get('variant')!r}, room {p.get('room')!r}, "
+                     f"run {p.get('run')}, seed {p.get('seed')}, fitness {p.get('fitness')} of {p.get('max_fitness')}, "
+                     f"best first reached in generation {p.get('first_best_generation')}, "
+                     f"gepjax {p.get('gepjax_version')}")
     lines.append(f"inputs, in order: {', '.join(doc['inputs'])}")
     lines.append(f"outputs: {', '.join(doc['outputs'])} (raw values)")
     if "max_wheel_speed" in sim:
         mws = sim["max_wheel_speed"]
-        lines.append("max_wheel_speed: " + ("none (no clip)" if mws is None else f"{mws} m/s, which the caller applies (clip each output)"))
+        clip = "none (no clip)" if mws is None else f"{mws} m/s, which the caller applies (clip each output)"
+        lines.append("max_wheel_speed: " + clip)
     for g in doc["genes"]:
         lines.append(f"{g['output']}: {g['expression']}")
     return lines

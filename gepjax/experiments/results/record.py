@@ -115,7 +115,8 @@ class SweepResult:
         if self.best_fitness.ndim != 4 or self.best_fitness.shape[:2] != (V, R):
             raise ValueError(f"best_fitness must be (V={V}, R={R}, runs, G), got {self.best_fitness.shape}")
         if self.mean_fitness.shape != self.best_fitness.shape:
-            raise ValueError(f"mean_fitness must match best_fitness {self.best_fitness.shape}, got {self.mean_fitness.shape}")
+            raise ValueError(f"mean_fitness must match best_fitness {self.best_fitness.shape}, "
+                             f"got {self.mean_fitness.shape}")
         if self.max_fitness.shape != (R,):
             raise ValueError(f"max_fitness must be (R={R},), got {self.max_fitness.shape}")
         shape3 = self.best_fitness.shape[:3]
@@ -181,7 +182,8 @@ class SweepResult:
         table = md_table(["room", *self.variants],
                          ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))]
                           for r, room in enumerate(self.rooms)))
-        note = f"\n% of {self.n_runs} runs reaching the room's maximum fitness ({', '.join(f'{r}: {m:g}' for r, m in zip(self.rooms, self.max_fitness))}).\n"
+        maxima = ", ".join(f"{r}: {m:g}" for r, m in zip(self.rooms, self.max_fitness))
+        note = f"\n% of {self.n_runs} runs reaching the room's maximum fitness ({maxima}).\n"
         return table + note
 
     def summary(self) -> dict[str, Any]:
@@ -226,7 +228,8 @@ class SweepResult:
             if p.rooms != first.rooms or not np.array_equal(p.max_fitness, first.max_fitness):
                 raise ValueError(f"parts must share rooms and max_fitness: {p.rooms} vs {first.rooms}")
             if p.best_fitness.shape[2:] != first.best_fitness.shape[2:]:
-                raise ValueError(f"parts must share (runs, G): {p.best_fitness.shape[2:]} vs {first.best_fitness.shape[2:]}")
+                raise ValueError(f"parts must share (runs, G): {p.best_fitness.shape[2:]} vs "
+                                 f"{first.best_fitness.shape[2:]}")
         variants = [v for p in parts for v in p.variants]
         index = list(range(len(variants))) if order is None else [variants.index(v) for v in order]
         if order is not None and sorted(index) != list(range(len(variants))):
