@@ -23,8 +23,8 @@ import time
 import jax
 import jax.numpy as jnp
 
-from gepjax import activations as fn
-from gepjax import program as ev
+from gepjax import activations
+from gepjax import program
 from gepjax.genome import GenomeSpec, function_set, random_population
 
 SENSORS = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
@@ -45,7 +45,7 @@ def _runner(spec: GenomeSpec, steps: int, with_apply: bool = True):
             # inputs move every step, like sensor readings (cost: 2 flops/input)
             x = x * 0.999 + 0.001
             if with_apply:
-                out = jax.vmap(lambda p, xi: ev.apply(spec, p, xi))(progs, x)
+                out = jax.vmap(lambda p, xi: program.apply(spec, p, xi))(progs, x)
             else:
                 out = x[:, : spec.n_outputs]
             # consume the outputs as columns, as a simulator does with wheel speeds
@@ -60,8 +60,8 @@ def _runner(spec: GenomeSpec, steps: int, with_apply: bool = True):
 def prepare(spec: GenomeSpec, n_programs: int, steps: int, loop: bool, with_apply: bool = True):
     """The compiled loop, its arguments and its compile time."""
     pop = random_population(jax.random.key(0), spec, n_programs)
-    params = fn.eval_params("ramp", spec=spec)
-    progs = jax.jit(jax.vmap(lambda ind: ev._decode(spec, ind, params, loop)))(pop)
+    params = activations.eval_params("ramp", spec=spec)
+    progs = jax.jit(jax.vmap(lambda ind: program._decode(spec, ind, params, loop)))(pop)
     x0 = jax.random.uniform(jax.random.key(1), (n_programs, spec.n_terminals), jnp.float32, 0.0, 1.5)
     t = time.perf_counter()
     compiled = _runner(spec, steps, with_apply).lower(progs, x0).compile()
@@ -77,7 +77,7 @@ def measure(heads, n_programs: int, steps: int, both: bool = False, rounds: int 
         for name, spec in specs(h).items():
             if sets and name not in sets:
                 continue
-            for loop in ((False, True) if both else (ev.uses_loop(spec),)):
+            for loop in ((False, True) if both else (program.uses_loop(spec),)):
                 cases[(name, h, loop)] = prepare(spec, n_programs, steps, loop)
             cases[(name, h, "overhead")] = prepare(spec, n_programs, steps, False, with_apply=False)
     best = {k: float("inf") for k in cases}
@@ -106,7 +106,7 @@ def main(argv=None):
     ap.add_argument("--sets", nargs="+", choices=("GEP-NN", "moGEP"), default=None, help="default: both")
     args = ap.parse_args(argv)
     print(f"backend {jax.default_backend()}, {jax.device_count()} device(s); "
-          f"{args.programs} programs x {args.steps} steps; loop evaluator from head {ev.LOOP_HEAD}")
+          f"{args.programs} programs x {args.steps} steps; loop evaluator from head {program.LOOP_HEAD}")
     print(f"{'set':7s} {'head':>4s} {'evaluator':9s} {'compile s':>9s} {'ns/eval':>8s} {'ns/head pos':>11s}")
     for r in measure(args.heads, args.programs, args.steps, args.both, sets=args.sets):
         print(f"{r['set']:7s} {r['head']:4d} {r['evaluator']:9s} {r['compile_s']:9.2f} {r['ns_per_eval']:8.1f} "

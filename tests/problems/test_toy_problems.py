@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gepjax import evolve, karva
-from gepjax import program as evaluate
+from gepjax import program
 from gepjax.problems import boolean as tasks
 from gepjax.problems import regression
 from gepjax.activations import eval_params
@@ -113,8 +113,8 @@ def test_xor_solved_end_to_end(xor_result):
     assert ok.sum() >= XOR_RUNS // 2  # Ferreira reports 77% with this setting; we measure about 2/3
     r = int(np.argmax(ok))
     best = Population(states.best_genes[r], states.best_weights[r])
-    prog = evaluate.decode(XOR.spec, best, XOR.params.eval)
-    out = jax.vmap(lambda x: evaluate.apply(XOR.spec, prog, x))(XOR.params.task.X)[:, 0]
+    prog = program.decode(XOR.spec, best, XOR.params.eval)
+    out = jax.vmap(lambda x: program.apply(XOR.spec, prog, x))(XOR.params.task.X)[:, 0]
     np.testing.assert_array_equal(out, [0, 1, 1, 0])
     # the printed Karva string evaluates to XOR with the literature entry point too
     gene = karva.to_karva(XOR.spec, best)[0]
@@ -150,9 +150,9 @@ def test_symbolic_regression_recovers_the_polynomial():
     assert ok.sum() >= 9 and (mse[ok] < 1e-4).all()
     # a recovered program is the polynomial itself: it generalises outside the samples
     r = int(np.argmax(ok))
-    prog = evaluate.decode(SYMREG.spec, Population(states.best_genes[r], states.best_weights[r]), SYMREG.params.eval)
+    prog = program.decode(SYMREG.spec, Population(states.best_genes[r], states.best_weights[r]), SYMREG.params.eval)
     x = jnp.linspace(-3.0, 3.0, 13)
-    got = jax.vmap(lambda v: evaluate.apply(SYMREG.spec, prog, v[None]))(x)[:, 0]
+    got = jax.vmap(lambda v: program.apply(SYMREG.spec, prog, v[None]))(x)[:, 0]
     np.testing.assert_allclose(got, x**4 + x**3 + x**2 + x, rtol=1e-4, atol=1e-4)
 
 

@@ -78,36 +78,6 @@ def export_fields(cfg, room: str | None = None) -> dict:
 # --- rooms and starts ------------------------------------------------------------
 
 
-def load_rooms(rooms) -> tuple[list[str], list]:
-    """``(names, rooms)``: ``sims.wallfollow.Room`` objects of built-in
-    names, generated sets (``generated:0-3``: one room each, named
-    ``generated:N``), map files, folders of map files or ``Room`` objects; a
-    one-line :class:`UserError` naming the room otherwise."""
-    from sims.wallfollow import BUILTIN_ROOMS, MapError, Room, load_rooms as load
-
-    names, out = [], []
-    for r in rooms:
-        if isinstance(r, Room):
-            names.append(r.name)
-            out.append(r)
-            continue
-        try:
-            got = load([str(r)])
-        except MapError as e:
-            raise UserError("room", f"{r}: {e}") from None
-        except OSError as e:
-            raise UserError("room", f"{r!r} is neither a built-in room {list(BUILTIN_ROOMS)} nor a readable map file "
-                            f"({e.strerror or e})") from None
-        if len(got) == 1:
-            names.append(str(r))
-        else:
-            names += [g.name if g.name.startswith("generated:") else f"{r}/{g.name}" for g in got]
-        out += got
-    if not out:
-        raise UserError("room", "give at least one room")
-    return names, out
-
-
 def start_poses(room, start: str = "map", starts: int = 1, seed: int = 0) -> np.ndarray:
     """``(K, 3)`` start poses ``x, y, theta`` in ``room``.
 
@@ -236,7 +206,8 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
     """
     from sims.wallfollow import stack_rooms
 
-    names, room_objs = load_rooms(list(rooms))
+    named = _task.named_rooms(list(rooms), "room")
+    names, room_objs = [n.name for n in named], [n.room for n in named]
     poses = np.stack([start_poses(r, start, starts, seed) for r in room_objs])  # (R, K, 3)
     grid = (max(r.shape[0] for r in room_objs), max(r.shape[1] for r in room_objs))
     stacked = stack_rooms(room_objs, None, grid)
