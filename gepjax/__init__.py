@@ -35,7 +35,7 @@ from gepjax.genome import Function, GenomeSpec, Population, function_set, random
 from gepjax.operators import OperatorRates, TransposonLengths, default_rates, vary
 from gepjax.program import Program, apply, decode, evaluate_population
 from gepjax.selection import roulette, transform_id
-from gepjax.task import Task, make_task, register_task, task_names
+from gepjax.task import Task, make_problem, problem_names, register_problem
 
 __version__ = "0.2.0"
 
@@ -68,7 +68,7 @@ def __dir__():
 __all__ = [
     "ACTIVATIONS", "EvalParams", "EvolveParams", "Function", "GenomeSpec", "Metrics", "OperatorRates", "Population",
     "Program", "SpecError", "State", "Task", "TransposonLengths", "UserError", "activation_table", "apply", "decode",
-    "default_rates", "eval_params", "evaluate_population", "function_set", "init", "karva", "make_task", "problems",
-    "random_population", "register_task", "roulette", "run", "run_key", "step", "task_names", "transform_id", "vary",
+    "default_rates", "eval_params", "evaluate_population", "function_set", "init", "karva", "make_problem", "problem_names",
+    "problems", "random_population", "register_problem", "roulette", "run", "run_key", "step", "transform_id", "vary",
     *_LAZY,
 ]

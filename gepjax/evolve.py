@@ -281,7 +281,7 @@ def run(
     Examples:
         >>> import jax
         >>> import gepjax
-        >>> xor = gepjax.make_task("xor")           # a registered problem
+        >>> xor = gepjax.make_problem("xor")        # a registered problem
         >>> spec, task, params = xor.example()     # Ferreira's XOR setting
         >>> states = jax.vmap(lambda k: init(k, spec, 30))(run_keys(0, 4))
         >>> final, m = jax.vmap(lambda s: run(s, spec, task, params, 5))(states)

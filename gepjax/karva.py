@@ -56,7 +56,7 @@ def _gc_paused():
 ARITHMETIC_SYMBOLS = {"+": "add", "-": "sub", "*": "mul", "/": "div", "Q": "sqrt", "IFLTE": "iflte"}
 
 
-class GeneError(ValueError):
+class GeneError(SpecError):  # a user error: the CLI reports it in one line
     """A gene string that does not fit its spec (unknown symbol, function in
     the tail, wrong length, weight index out of range)."""
 

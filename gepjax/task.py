@@ -4,9 +4,11 @@ The engine never imports a simulator: a :class:`Task` is a pure fitness
 function over a batch of decoded programs, plus its one success rule.  A
 :class:`Problem` is the declaration a runner asks instead of testing a task's
 name: inputs, outputs, instances, the config fields it adds and their
-checks, and optional hooks (figures, rollouts, export).  Problems are
-registered by name (:func:`register_task`), in the way of gymnax's
-``registration.py``, and built by :func:`make_task`.
+checks, and optional hooks (report figures, rollouts, the bench, export,
+evaluation).  Problems are registered by name (:func:`register_problem`), in
+the way of gymnax's ``registration.py``, and built by :func:`make_problem`;
+the built-in ones are registered by module path, so no problem module (and no
+simulator) is imported until its problem is used.
 
 A :class:`Task` is static configuration (hashable: it is a static argument of
 the jitted generation), while ``task_params`` is a traced pytree (room arrays,
@@ -25,7 +27,7 @@ better; NaN is allowed and counts as the worst.
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable, Mapping, NamedTuple, Optional, Sequence
+from typing import Any, Callable, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -118,9 +120,19 @@ class Problem:
             ``combine = "multi"``, else one).
         fields: extra config fields, as ``gepjax.experiments.fields.Field``
             declarations (flat TOML keys; the robot's sensing and motion).
+            Declare them at registration too (``register_problem(...,
+            fields=...)``) so that the config learns them without importing
+            the problem.
         config_example: config overrides of a small valid run.
-        hooks: optional capabilities by name, e.g. ``"figures"`` (report
-            figures of a results folder), ``"rollout"``, ``"export_fields"``.
+
+    Optional hooks: a problem overrides the ones it supports, and a runner
+    asks :meth:`supports` first (the defaults raise ``NotImplementedError``).
+
+    - :meth:`figures`: the problem's part of a results folder's report.
+    - :meth:`rollout`: replay one chromosome in one instance.
+    - :meth:`bench`: the module of the problem's bench parts.
+    - :meth:`export`: what an exported controller records about the problem.
+    - :meth:`evaluate`: the module that evaluates any controller.
     """
 
     name: str = ""
@@ -162,86 +174,162 @@ class Problem:
         """Simulator steps per evaluation of one individual (0: no simulator)."""
         return 0
 
+    # --- optional hooks ------------------------------------------------------
+    def figures(self, result, directory) -> list:
+        """The problem's files of the report of a results folder: ``result``
+        a :class:`~gepjax.experiments.results.SweepResult`, ``directory``
+        the folder; returns the paths written."""
+        raise NotImplementedError
+
+    def rollout(self, cfg, genes, weights, room_index: int):
+        """Replay one chromosome (``genes``, ``weights`` of one run) in room
+        ``room_index`` of ``cfg.rooms``, with its trajectory."""
+        raise NotImplementedError
+
+    def bench(self):
+        """The module of the problem's parts of ``gepjax bench``."""
+        raise NotImplementedError
+
+    def export(self, cfg, room=None) -> dict:
+        """What an exported controller records about the problem (inputs,
+        outputs, its config fields) for the results' room entry ``room``."""
+        raise NotImplementedError
+
+    def evaluate(self):
+        """The module that evaluates any controller of this problem
+        (``gepjax evaluate``)."""
+        raise NotImplementedError
+
+    def supports(self, hook: str) -> bool:
+        """Whether this problem overrides the optional hook ``hook``."""
+        if hook not in HOOKS:
+            raise ValueError(f"no problem hook {hook!r}; hooks: {', '.join(HOOKS)}")
+        return getattr(type(self), hook) is not getattr(Problem, hook)
+
     def hook(self, name: str) -> Optional[Callable]:
-        """The hook ``name`` (a method ``hook_<name>``), or ``None``."""
-        return getattr(self, f"hook_{name}", None)
+        """The bound hook ``name`` when this problem supports it, else ``None``."""
+        return getattr(self, name) if self.supports(name) else None
+
+
+HOOKS = ("figures", "rollout", "bench", "export", "evaluate")
 
 
 # --- the registry ----------------------------------------------------------
 
-_REGISTRY: dict[str, Any] = {}  # name -> Problem factory, or "module:attr" (imported on first use)
+
+class _Entry(NamedTuple):
+    factory: Any  # a callable returning a Problem, or "module:attr" (imported on first use)
+    fields: Any  # a tuple of Field declarations, or "module:attr"
+    builtin: bool
+
+
+_REGISTRY: dict[str, _Entry] = {}
 _MADE: dict[tuple, Problem] = {}
 
 
-def register_task(name: str, factory) -> None:
+def _check_path(path: str, what: str) -> None:
+    module, sep, attr = path.partition(":")
+    if not (sep and module and attr and all(p.isidentifier() for p in module.split(".") + attr.split("."))):
+        raise UserError(what, f"a module path must read 'package.module:attribute', got {path!r}")
+
+
+def register_problem(name: str, factory, *, fields=(), replace: bool = False, _builtin: bool = False) -> None:
     """Register a problem under ``name``.
 
     Args:
         name: the config's ``task`` value.
         factory: a callable returning a :class:`Problem` (a subclass), or a
             ``"module.path:attribute"`` string imported on first use.
+        fields: the problem's extra config fields (a tuple of
+            ``gepjax.experiments.fields.Field``, or a module path to one);
+            the config reads them when :mod:`gepjax.experiments.config` is
+            first imported, so a problem with fields registers before that.
+        replace: allow replacing a built-in problem of the same name.
+
+    Raises:
+        UserError: a bad name or factory, or a built-in name without ``replace``.
 
     Examples:
-        >>> register_task("my-xor", "gepjax.problems.boolean:Xor")
-        >>> make_task("my-xor").n_outputs
+        >>> register_problem("my-xor", "gepjax.problems.boolean:Xor")
+        >>> make_problem("my-xor").n_outputs
         1
     """
     if not isinstance(name, str) or not name:
-        raise UserError("task", f"a task name must be a non-empty string, got {name!r}")
-    _REGISTRY[name] = factory
+        raise UserError("task", f"a problem name must be a non-empty string, got {name!r}")
+    if isinstance(factory, str):
+        _check_path(factory, "factory")
+    elif not callable(factory):
+        raise UserError("factory", f"must be a callable returning a Problem or a 'module:attribute' path, "
+                        f"got {factory!r}")
+    if isinstance(fields, str):
+        _check_path(fields, "fields")
+    old = _REGISTRY.get(name)
+    if old is not None and old.builtin and not replace:
+        raise UserError("task", f"{name!r} is a built-in problem; pass replace=True to replace it")
+    _REGISTRY[name] = _Entry(factory, fields, _builtin or (old is not None and old.builtin))
     for k in [k for k in _MADE if k[0] == name]:
         del _MADE[k]
 
 
-def _resolve(factory):
-    if isinstance(factory, str):
-        module, _, attr = factory.partition(":")
-        factory = getattr(importlib.import_module(module), attr)
-    return factory
+def _resolve(path_or_object, what: str):
+    if not isinstance(path_or_object, str):
+        return path_or_object
+    module, _, attr = path_or_object.partition(":")
+    try:
+        target = importlib.import_module(module)
+        for part in attr.split("."):
+            target = getattr(target, part)
+    except (ImportError, AttributeError) as e:
+        raise UserError(what, f"{path_or_object!r} cannot be imported ({e})") from None
+    return target
 
 
-def make_task(name: str, **kwargs) -> Problem:
+def _builtins() -> None:
+    from gepjax import problems  # noqa: F401  (registers the built-in problems by module path)
+
+
+def make_problem(name: str, **kwargs) -> Problem:
     """The registered problem ``name`` (built once per keyword set).
 
-    Built-in problems register themselves when :mod:`gepjax.problems` loads
-    them; an unknown name loads them all before giving up.
-
     Raises:
-        UserError: ``task`` is not registered (the message lists the names).
+        UserError: ``name`` is not registered (the message lists the names).
 
     Examples:
-        >>> p = make_task("xor")
+        >>> p = make_problem("xor")
         >>> p.terminals, p.n_outputs
         (('a', 'b'), 1)
     """
-    if name not in _REGISTRY:
-        from gepjax import problems
-
-        problems.load_all()
+    _builtins()
     if name not in _REGISTRY:
         raise UserError("task", f"unknown task {name!r}; registered: {', '.join(sorted(_REGISTRY))}")
     key = (name, tuple(sorted(kwargs.items())))
     if key not in _MADE:
-        problem = _resolve(_REGISTRY[name])(**kwargs)
+        problem = _resolve(_REGISTRY[name].factory, "task")(**kwargs)
+        if not isinstance(problem, Problem):
+            raise UserError("task", f"the factory of {name!r} made {type(problem).__name__}, not a Problem")
         if not problem.name:
             problem.name = name
         _MADE[key] = problem
     return _MADE[key]
 
 
-def task_names() -> tuple[str, ...]:
-    """Every registered task name (loading the built-in problems)."""
-    from gepjax import problems
-
-    problems.load_all()
+def problem_names() -> tuple[str, ...]:
+    """Every registered problem name, sorted (imports no problem)."""
+    _builtins()
     return tuple(sorted(_REGISTRY))
 
 
-def problems_with_fields() -> list[Problem]:
-    """Every registered problem, built with default arguments (for the config's
-    field table)."""
-    return [make_task(n) for n in task_names()]
+def problem_fields() -> dict[str, tuple]:
+    """The extra config fields each registered problem declares at
+    registration, by name (imports only the modules that hold them)."""
+    _builtins()
+    out = {}
+    for name in sorted(_REGISTRY):
+        fields = tuple(_resolve(_REGISTRY[name].fields, "fields"))
+        if fields:
+            out[name] = fields
+    return out
 
 
-__all__ = ["Instance", "Problem", "SUCCESS_TOL", "Task", "make_task", "register_task", "succeeded",
-           "success_level", "task_names"]
+__all__ = ["HOOKS", "Instance", "Problem", "SUCCESS_TOL", "Task", "make_problem", "problem_fields", "problem_names",
+           "register_problem", "succeeded", "success_level"]

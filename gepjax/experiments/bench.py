@@ -199,8 +199,7 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
     genes = host.genes.reshape(robots, *host.genes.shape[2:])
     weights = host.weights.reshape(robots, *host.weights.shape[2:])
     ep = build.eval_params_of(c0)
-    robot = c0.problem.hook("bench")
-    robot = robot() if robot is not None else None
+    robot = c0.problem.bench() if c0.problem.supports("bench") else None
     if do_ablation and robot is not None:
         tp = build.instances(c0)[0].params
         progs = jax.vmap(decode, in_axes=(None, 0, None))(c0.spec(), Population(jnp.asarray(genes), jnp.asarray(weights)), ep)

@@ -23,7 +23,6 @@ saying whether the run can be resumed.  Warnings are one line each,
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import os
 import pathlib
@@ -78,28 +77,21 @@ def _at_least(low: int, what: str = "an integer"):
     return parse
 
 
+# A file the user named that is missing, a folder, unreadable or not text:
+# raised where the file is opened, and as much the user's input as a UserError.
+FILE_ERRORS = (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, UnicodeDecodeError)
+
+
 def user_error_types() -> tuple[type[BaseException], ...]:
     """The exception types that mean "the user's input is wrong", not a bug:
-    :class:`~gepjax.errors.UserError` (and so ``ConfigError``,
-    ``SpecError``), ``sims.wallfollow``'s ``MapError`` and
-    ``SimParamsError``, :class:`gepjax.karva.GeneError`, and the file
-    errors of a path the user gave (missing, a folder, no permission, not
-    UTF-8 text).
+    :class:`~gepjax.errors.UserError`, the one base of every error a
+    problem, the config, the engine or a simulator adapter raises for bad
+    input, and :data:`FILE_ERRORS` of a path the user gave.
 
     Returns:
         A tuple for ``except``.
     """
-    types: list[type[BaseException]] = [UserError, FileNotFoundError, IsADirectoryError, NotADirectoryError,
-                                        PermissionError, UnicodeDecodeError]
-    with contextlib.suppress(ImportError):
-        from sims.wallfollow import MapError, SimParamsError
-
-        types += [MapError, SimParamsError]
-    with contextlib.suppress(ImportError):
-        from gepjax.karva import GeneError
-
-        types.append(GeneError)
-    return tuple(types)
+    return (UserError, *FILE_ERRORS)
 
 
 def error_line(e: BaseException) -> str:

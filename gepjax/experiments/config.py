@@ -51,9 +51,8 @@ from gepjax.experiments.fields import (  # noqa: F401  (validators re-exported f
     _range, _rate, _str, _thresholds,
 )
 from gepjax.genome import COMBINES, FUNCTION_SETS, LINKERS, WEIGHT_ORDERS, GenomeSpec
-from gepjax.task import make_task, problems_with_fields, task_names
+from gepjax.task import make_problem, problem_fields, problem_names
 
-TASKS = task_names()
 SELECTIONS = selection.TRANSFORMS
 _RATES = operators.TABLE_III_RATES
 _LENGTHS = operators.DEFAULT_LENGTHS
@@ -101,18 +100,30 @@ def _or_default(inner):
     return check
 
 
+class _ProblemName:
+    """The ``task`` validator: a problem registered now, not when this
+    module was imported."""
+
+    def __call__(self, key, v):
+        return _enum(problem_names())(key, v)
+
+    @property
+    def kind(self) -> str:
+        return _enum(problem_names()).kind
+
+
 def _with_problem_fields(cls):
-    """Insert every registered problem's config fields (``Problem.fields``,
-    :class:`~gepjax.experiments.fields.Field`) after ``rooms`` and make the
+    """Insert every registered problem's config fields (declared at
+    registration, :func:`gepjax.task.problem_fields`) after ``rooms`` and make the
     class a frozen dataclass: the robot's sensing and motion fields are
     declared by the robot problem, not typed again here."""
     ann = dict(cls.__dict__.get("__annotations__", {}))
     extra = {}
-    for problem in problems_with_fields():
-        for fd in problem.fields:
+    for problem, fields in problem_fields().items():
+        for fd in fields:
             if fd.name in ann or fd.name in extra:
-                raise RuntimeError(f"config field {fd.name!r} of task {problem.name!r} is declared twice")
-            extra[fd.name] = (problem.name, fd)
+                raise RuntimeError(f"config field {fd.name!r} of task {problem!r} is declared twice")
+            extra[fd.name] = (problem, fd)
     out = {}
     for name, typ in ann.items():
         out[name] = typ
@@ -152,7 +163,7 @@ class Config:
 
     name: str = _f("gepnn-ramp", _name, "name of the experiment (results go to results/<name>)")
     description: str = _f("", _str, "free text")
-    task: str = _f("wallfollow", _enum(TASKS), "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
+    task: str = _f("wallfollow", _ProblemName(), "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
     # --- genome (Table III; section IV-B-1/2) ---------------------------
     function_set: str = _f("neural", _enum(FUNCTION_SETS), "neural = D/T/Q neurons, mixed = 12 functions (V-A), iflte = moGEP")
     head: int = _f(4, _head, "head length h")
@@ -203,7 +214,11 @@ class Config:
     def __post_init__(self):
         for name in _FIELD_NAMES:
             object.__setattr__(self, name, _normalise(name, getattr(self, name)))
-        problem = make_task(self.task)
+        problem = make_problem(self.task)
+        unknown = [f.name for f in problem.fields if f.name not in _BY_NAME]
+        if unknown:
+            raise ConfigError("task", f"{self.task!r} declares config fields {unknown} that the config lacks: "
+                              "register it with fields=... before importing gepjax.experiments.config")
         if not self.terminals:
             object.__setattr__(self, "terminals", tuple(problem.terminals))
         if not self.rooms:
@@ -288,7 +303,7 @@ class Config:
     @property
     def problem(self):
         """The registered problem of ``task`` (:class:`gepjax.task.Problem`)."""
-        return make_task(self.task)
+        return make_problem(self.task)
 
     # --- copies and text -------------------------------------------------
     def replace(self, **kw) -> "Config":
@@ -412,8 +427,8 @@ def _shown(key) -> str:
 
 def _unknown(key: str, where: str = "") -> ConfigError:
     key = _shown(key)
-    for problem in problems_with_fields():
-        renamed = getattr(problem, "renamed_fields", {})
+    for name in problem_fields():
+        renamed = getattr(make_problem(name), "renamed_fields", {})
         if key in renamed:
             return ConfigError(where + key, f"no longer a config key: {renamed[key]}")
     hint = difflib.get_close_matches(key, _FIELD_NAMES, n=3)
@@ -787,7 +802,7 @@ def group_variants(variants: Sequence[Variant]) -> list[list[int]]:
 
 
 __all__ = [
-    "Config", "ConfigError", "Variant", "VariantSpec", "SELECTIONS", "TASKS",
+    "Config", "ConfigError", "Variant", "VariantSpec", "SELECTIONS",
     "load_config", "loads_config", "apply_overrides", "expand_variants", "static_key", "unused_fields", "MAX_HEAD",
     "static_fields", "sweepable_fields", "group_variants", "field_docs", "parse_value",
 ]

@@ -263,9 +263,9 @@ def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = 
     tasks = sorted({c.task for c in ctrls})
     if len(tasks) > 1:
         raise UserError("controller", f"controllers of one problem at a time, got {tasks}")
-    from gepjax.task import make_task
+    from gepjax.task import make_problem
 
-    problem = make_task(tasks[0])
+    problem = make_problem(tasks[0])
     hook = problem.hook("evaluate")
     if hook is None:
         raise UserError("task", f"task {tasks[0]!r} has no evaluate hook: only controllers of a problem that declares "

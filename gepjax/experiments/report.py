@@ -510,7 +510,7 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
 def problem_figures(result: SweepResult, directory: Path) -> list[Path]:
     """The figures the results' registered problem draws (its ``figures``
     hook), or nothing when it has none."""
-    from gepjax.task import make_task
+    from gepjax.task import make_problem
 
     if not (Path(directory) / "config.toml").is_file():
         warnings.warn(f"{Path(directory) / 'config.toml'} is missing: the problem's figures (trajectories) "
@@ -520,7 +520,7 @@ def problem_figures(result: SweepResult, directory: Path) -> list[Path]:
         task = tomllib.loads(result.config_toml).get("task", "wallfollow")
     except tomllib.TOMLDecodeError:
         return []
-    hook = make_task(task).hook("figures")
+    hook = make_problem(task).hook("figures")
     return list(hook(result, directory) or ()) if hook is not None else []
 
 

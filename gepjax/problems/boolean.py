@@ -56,7 +56,7 @@ from gepjax.genome import Function, GenomeSpec, function_set
 from gepjax.operators import OperatorRates, TransposonLengths, default_rates
 from gepjax.program import apply_cases
 from gepjax.selection import transform_id
-from gepjax.task import Instance, Problem, Task, register_task
+from gepjax.task import Instance, Problem, Task
 
 
 class Setup(NamedTuple):
@@ -277,7 +277,3 @@ class Multiplexer6(Problem):
     def instances(self, cfg) -> list[Instance]:
         data = multiplexer6_data()
         return [Instance(r, data, float(data.y.shape[0])) for r in cfg.rooms]
-
-
-register_task("xor", Xor)
-register_task("multiplexer6", Multiplexer6)

@@ -19,7 +19,7 @@ import numpy as np
 
 from gepjax.genome import GenomeSpec
 from gepjax.program import apply_cases
-from gepjax.task import Instance, Problem, Task, register_task
+from gepjax.task import Instance, Problem, Task
 
 
 class ParityCases(NamedTuple):
@@ -63,6 +63,3 @@ class Parity3(Problem):
     def instances(self, cfg) -> list[Instance]:
         cases = parity_cases()
         return [Instance(r, cases, float(cases.y.shape[0])) for r in cfg.rooms]
-
-
-register_task("parity3", Parity3)

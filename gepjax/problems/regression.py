@@ -25,7 +25,7 @@ from gepjax.operators import TransposonLengths, default_rates
 from gepjax.problems.boolean import Setup
 from gepjax.program import apply_cases
 from gepjax.selection import transform_id
-from gepjax.task import Instance, Problem, Task, register_task
+from gepjax.task import Instance, Problem, Task
 
 QUARTIC = (0.0, 1.0, 1.0, 1.0, 1.0)  # x^4 + x^3 + x^2 + x, Ferreira's classic GEP example
 MAX_FITNESS = 1000.0
@@ -106,6 +106,3 @@ class SymbolicRegression(Problem):
     def example(self):
         s = symbolic_regression()
         return s.spec, s.task, s.params
-
-
-register_task("symreg", SymbolicRegression)

@@ -41,7 +41,6 @@ def check_task(task: Task, spec: GenomeSpec, task_params: Any, eval_params=None,
         AssertionError: naming the part of the protocol that failed.
 
     Examples:
-        >>> from gepjax import problems, make_task
         >>> from gepjax.problems.boolean import xor
         >>> s = xor()
         >>> check_task(s.task, s.spec, s.params.task, s.params.eval)

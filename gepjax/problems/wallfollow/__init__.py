@@ -4,98 +4,30 @@
 The problem declares what the runner needs and nothing outside this package
 tests for it by name: the 8 sensor terminals (Table II), two outputs (one
 gene per wheel, gene 1 left), the rooms (Table I's env1 and env2, any map
-file), the robot's config fields with their defaults taken from
-``sims.wallfollow``'s own parameters, their checks, and hooks for the
-trajectory figures, single-controller rollouts and the bench.
+file), the robot's config fields with the simulator's defaults, their
+checks, and the hooks: the report's figures, single-controller rollouts,
+the bench, export and controller evaluation.  Declaring it imports no
+simulator; making its task or instances does.
 
-Modules: :mod:`.task` (controller, fitness, task parameters, rooms and
-joint training sets), :mod:`.figures` (trajectory pictures of a results
-folder), :mod:`.studies` (noise robustness, generalisation to held-out
-rooms, the fidelity and generalisation studies' summaries), :mod:`.bench`
-(the simulator's share of a generation, the NumPy reference baseline).
+Modules: :mod:`.fields` (the config fields), :mod:`.task` (controller,
+fitness, task parameters, rooms and joint training sets), :mod:`.figures`
+(trajectory pictures of a results folder), :mod:`.studies` (noise
+robustness, generalisation to held-out rooms, the fidelity and
+generalisation studies' summaries), :mod:`.bench` (the simulator's share of
+a generation, the NumPy reference baseline).
 """
 
 from __future__ import annotations
 
-import math
-
 from gepjax.errors import UserError
-from gepjax.experiments.fields import ConfigError, Field, _enum, _float, _int, _optional
-from gepjax.task import Problem, register_task
-from sims.wallfollow import SENSOR_NAMES
-from sims.wallfollow.robot import DEFAULTS as _SIM
+from gepjax.task import Problem
 
 from . import task as _task
+from .fields import FIELDS, SECONDS  # noqa: F401  (SECONDS: the paper's evaluation, re-exported)
 
-# The paper's evaluation: 50 virtual seconds (1000 steps of 0.05 s).
-SECONDS = 50.0
-
-
-SCHEDULES = ("simbad", "even")
-COLLISIONS = ("swept", "predicted", "cell")
-
-
-def _hz(key, v):
-    if v == "every_step" or v is None:
-        return "every_step"
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-        raise ConfigError(key, f"must be 'every_step' or a number of refreshes per second > 0, got {v!r}")
-    return float(v)
-
-
-_hz.kind = "'every_step' | number > 0"
-
-
-def _test_rooms(key, v):
-    if isinstance(v, str):
-        v = [v]
-    if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) and x.strip() for x in v):
-        raise ConfigError(key, f"must be a list of room names, sets or map files, got {v!r}")
-    return tuple(x.strip() for x in v)
-
-
-_test_rooms.kind = "list of room names"
-
-
-def _sim_default(name):
-    v = _SIM[name]
-    return None if name == "max_wheel_speed" and math.isinf(v) else float(v)
-
-
-FIELDS = (
-    Field("seconds", SECONDS, _float(0.0, strict=True), "virtual seconds per evaluation"),
-    Field("dt", _sim_default("dt"), _float(0.0, strict=True), "simulation step, s (simbad: 20 frames per second)"),
-    Field("wheel_distance", _sim_default("wheel_distance"), _float(0.0, strict=True),
-          "wheel distance l, m (simbad passes the robot radius)"),
-    Field("max_wheel_speed", _sim_default("max_wheel_speed"), _optional(_float(0.0, strict=True)),
-          "clip wheel speeds to this, m/s ('none' = the paper)", sweep=True),
-    Field("sensor_hz", "every_step", _hz, "IR refreshes per virtual second ('every_step' = every step; simbad's "
-          "RobotFactory sonar belt: 3, a belt's device default: 1)", sweep=True),
-    Field("sensor_schedule", "simbad", _enum(SCHEDULES), "refresh rule at sensor_hz: 'simbad' (simbad 1.4's "
-          "accumulator, frames 0, 13, 20, 26, ... at 3 Hz) or 'even' (every 1/(hz dt) steps)", sweep=True),
-    Field("collision", "swept", _enum(COLLISIONS), "collision rule: 'swept' disc along the move, 'predicted' "
-          "(simbad: the disc at the predicted pose only), 'cell' (the paper: the centre enters a wall cell)"),
-    Field("sensor_noise", _sim_default("sensor_noise"), _float(0.0), "IR noise, m (Gaussian per refresh, held, "
-          "clipped to the range)", sweep=True),
-    Field("motor_noise", _sim_default("motor_noise"), _float(0.0), "wheel-speed noise: speed x (1 + N(0, this)) per "
-          "step, after the clip", sweep=True),
-    Field("noise_trials", 1, _int(1), "rollouts per evaluation under noise, fitness their mean"),
-    Field("train_on", "each", _enum(_task.TRAIN_ON), "'each': one set of runs per room (a set such as "
-          "'generated:0-7' or a folder expands to one per room; 'a+b' is one joint set); 'all': one set of runs "
-          "trained on every listed room at once"),
-    Field("room_fitness", "mean", _enum(_task.ROOM_FITNESS), "fitness of a joint set: the mean or the min over "
-          "its rooms of equation 8 / the room's maximum (maximum 1.0)"),
-    Field("test_rooms", (), _test_rooms, "held-out rooms (names, sets, map files, folders) where the report "
-          "evaluates every run's best controller (generalisation.md); [] = none", list_valued=True),
-    Field("test_starts", 10, _int(0), "random wall-adjacent start poses per test room, beside the map's start"),
-    Field("collision_penalty", _sim_default("collision_penalty"), _float(0.0), "C of equation 8, per blocked step",
-          sweep=True),
-    Field("wander_penalty", _sim_default("wander_penalty"), _float(0.0),
-          "Wp of equation 8, per non-wall-adjacent cell visited", sweep=True),
-    Field("stationary_penalty", _sim_default("stationary_penalty"), _float(0.0),
-          "penalty when the robot never leaves its start cell", sweep=True),
-)
-
+# The simulator's sensor order (``sims.wallfollow.SENSOR_NAMES``, tested equal),
+# typed here so that declaring the problem imports no simulator.
+SENSOR_NAMES = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
 
 # Steps per evaluation a config accepts: a mistyped seconds or dt (1e9 steps)
 # would otherwise look like a hung command.  100x the paper's 1000.
@@ -161,7 +93,7 @@ class WallFollow(Problem):
         return _task.work(cfg)
 
     # --- hooks -------------------------------------------------------------
-    def hook_figures(self, result, directory):
+    def figures(self, result, directory):
         """The robot's part of the report: trajectory PNGs of the best run of
         each variant and room; under noise, the robustness table
         (``robustness.md``/``.csv``, :func:`.studies.robustness`); with
@@ -175,19 +107,19 @@ class WallFollow(Problem):
         written += studies.generalisation(result, directory)
         return written
 
-    def hook_rollout(self, cfg, genes, weights, room_index: int):
+    def rollout(self, cfg, genes, weights, room_index: int):
         """Replay one chromosome in one of the config's rooms, with its trajectory."""
         from .figures import best_rollout
 
         return best_rollout(cfg, genes, weights, room_index)
 
-    def hook_bench(self):
+    def bench(self):
         """The bench's robot parts: ablation and the NumPy reference baseline."""
         from . import bench
 
         return bench
 
-    def hook_export(self, cfg, room=None):
+    def export(self, cfg, room=None):
         """What an exported controller records about the robot: inputs,
         outputs, every simulator field and the training rooms of the
         results' room entry ``room`` (:func:`.controllers.export_fields`)."""
@@ -195,7 +127,7 @@ class WallFollow(Problem):
 
         return export_fields(cfg, room)
 
-    def hook_evaluate(self):
+    def evaluate(self):
         """The controller-evaluation backend: rollouts of any controller in
         any room from the map's or random starts, and their pictures
         (:mod:`.controllers`)."""
@@ -203,5 +135,3 @@ class WallFollow(Problem):
 
         return controllers
 
-
-register_task("wallfollow", WallFollow)
