@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gepjax import evolve
-from gepjax.experiments import build
+from gepjax.experiments import build, programs
 from gepjax.experiments import sweep as sweeps
 from gepjax.genome import Population, random_population
 from gepjax.program import decode
@@ -161,19 +161,19 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
     cfg = _config(name, room, generations)
     variants = cfg.expand()
     mesh = sweeps.make_mesh()
-    g = sweeps._prepare_group(variants, mesh.devices.size)
+    g = sweeps.host_batch(variants, mesh.devices.size)
     c0 = variants[0].config
-    st = sweeps._Static(c0.spec(), build.build_task(c0), c0.population, c0.elitism, c0.chunk, c0.lengths())
-    init_fn, chunk_fn = sweeps._programs(st, mesh)
-    params = sweeps._to_global(g.params, mesh)
-    keys = sweeps._to_global(g.key_data, mesh)
+    st = programs._Static(c0.spec(), build.build_task(c0), c0.population, c0.elitism, c0.chunk, c0.lengths())
+    init_fn, chunk_fn = programs._programs(st, mesh)
+    params = programs._to_global(g.params, mesh)
+    keys = programs._to_global(g.key_data, mesh)
     n = jnp.asarray(generations, jnp.int32)
     t = time.perf_counter()
     init_c = init_fn.lower(keys).compile()
     compile_init = time.perf_counter() - t
     states = init_c(keys)
     jax.block_until_ready(states)
-    chunk_c, compile_chunk = sweeps._compiled_chunk(st, mesh, chunk_fn, states, params)
+    chunk_c, compile_chunk = programs._compiled_chunk(st, mesh, chunk_fn, states, params)
     chunk_memory = memory(chunk_c)
     gen_s = float("inf")
     for _ in range(TIMED_CHUNKS):  # best of several chunks: a shared machine's noise only slows a chunk down
@@ -195,7 +195,7 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
         "compile_chunk_s": round(compile_chunk, 2),
         "memory_bytes": chunk_memory,
     }
-    host = sweeps._to_host(states.population)
+    host = programs._to_host(states.population)
     genes = host.genes.reshape(robots, *host.genes.shape[2:])
     weights = host.weights.reshape(robots, *host.weights.shape[2:])
     ep = build.eval_params_of(c0)

@@ -126,6 +126,9 @@ class SweepResult:
     best_expression: list
     config_toml: str = ""
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    # variant label -> {"genes", "weights"}: every run's best chromosome as arrays (a sweep's, saved as
+    # best_<variant>.npz; empty for a loaded result)
+    best_arrays: dict[str, dict[str, np.ndarray]] = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         self.variants = [str(v) for v in self.variants]

@@ -16,6 +16,7 @@ import jax
 import numpy as np
 import pytest
 
+from gepjax.experiments import programs
 from gepjax.experiments import sweep as sweeps
 from gepjax.experiments.config import ConfigError, load_config
 from gepjax.problems.wallfollow import task as wallfollow_task
@@ -23,7 +24,7 @@ from gepjax.problems.wallfollow import task as wallfollow_task
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
 # One tiny shape for every shipped config, so configs with the same genome
-# layout share one compiled program (the lru_cache in sweeps._programs).
+# layout share one compiled program (the lru_cache in programs._programs).
 TINY = ["population=6", "runs=2", "generations=2", "chunk=2", "seconds=0.5"]
 FILES = ["config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.md",
          "best_chromosomes.json", "run.json"]
@@ -127,9 +128,9 @@ def test_runs_in_blocks_equal_all_runs_at_once(small_ramp, monkeypatch):
     # The robot: 2 rooms x 2 runs over 2 devices, each device's 2 runs in
     # blocks of one, against both at once (the program of the device test
     # above, reused).
-    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
+    monkeypatch.setattr(programs, "BLOCK_INDIVIDUALS", 0)
     whole = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
-    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 8)
+    monkeypatch.setattr(programs, "BLOCK_INDIVIDUALS", 8)
     blocks = sweeps.sweep(small_ramp, progress=False, devices=jax.devices()[:2])
     assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [1]
     np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
@@ -138,9 +139,9 @@ def test_runs_in_blocks_equal_all_runs_at_once(small_ramp, monkeypatch):
     # XOR: 5 runs, 3 a device in blocks of 2 runs (60 individuals), so one
     # block of each device holds a padding run.
     xor = sweeps.resolve(ROOT / "configs" / "xor.toml", ["runs=5", "generations=4", "chunk=4"])
-    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 0)
+    monkeypatch.setattr(programs, "BLOCK_INDIVIDUALS", 0)
     whole = sweeps.sweep(xor, progress=False, devices=jax.devices()[:2])
-    monkeypatch.setattr(sweeps, "BLOCK_INDIVIDUALS", 60)
+    monkeypatch.setattr(programs, "BLOCK_INDIVIDUALS", 60)
     blocks = sweeps.sweep(xor, progress=False, devices=jax.devices()[:2])
     assert whole.meta["run_block"] == [0] and blocks.meta["run_block"] == [2]
     np.testing.assert_array_equal(whole.best_fitness, blocks.best_fitness)
