@@ -44,15 +44,14 @@ from gepjax import evolve, karva
 from gepjax.errors import UserError
 from gepjax.experiments import build, safeio
 from gepjax.experiments import checkpoint as ckpt
-from gepjax.experiments.config import (
-    Config, ConfigError, Variant, apply_overrides, expand_variants, group_variants, load_config, loads_config,
-)
+from gepjax.experiments.config import Config, ConfigError, load_config, loads_config
 from gepjax.experiments.names import safe_name
 from gepjax.experiments.programs import (  # noqa: F401  (make_mesh, in_blocks, _shard_mode: the sweep's API)
     SHARD_MODES, Batch, Program, _mesh_of, _run_block, _shard_mode, _Static, _to_host, in_blocks, make_mesh,
     run_program,
 )
 from gepjax.experiments.results import SweepResult, success_from_history
+from gepjax.experiments.variants import Variant, apply_overrides, expand_variants, group_variants
 from gepjax.task import Instance, Task, success_level
 
 # Seconds above which a sweep without checkpoints is warned about.
