@@ -146,8 +146,9 @@ def time_to_first_generation(name: str, overrides=(), generations: int = 4, chun
 def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
     """Robot-steps per second of ``gepjax.sweep`` after compile: population
     100, 20 runs, one room, ``generations`` generations: the best of three
-    calls after the first, as the bench takes the best of three chunks (on a
-    noisy machine the best of two made the ratio swing 0.76-1.45x)."""
+    calls after the first, as the bench takes the best of three chunks (a
+    shared machine's noise only slows a call down, so the best is the
+    steadiest statistic)."""
     r = time_to_first_generation(name, [f"rooms=['{room}']", "runs=20", "population=100"], generations,
                                  chunk=min(10, generations), calls=4)
     return r["robot_steps_per_s"]
@@ -308,8 +309,8 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
         print(f"batch {r['robots']:7d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s (compile {r['compile_s']:.1f} s, "
               f"program {r['memory'].get('total', 0) / 1e6:.0f} MB per device)", flush=True)
     for h in heads:
-        # best of 5: at 2000 robots a call is under a second, and this VM's
-        # single timings vary by up to 1.6x
+        # best of 5: a call on a small batch is short, so single timings are
+        # noisy
         r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base + [f"head={h}"]), head_robots, repeat=5)
         r["ns_per_robot_step"] = round(1e9 / r["robot_steps_per_s"], 1)
         r["ns_per_head_position"] = round(1e9 / r["robot_steps_per_s"] / h, 2)

@@ -56,9 +56,9 @@ _RATES = operators.TABLE_III_RATES
 _LENGTHS = operators.DEFAULT_LENGTHS
 
 # The largest head a config accepts.  The evaluation's cost per robot-step
-# grows about as the head squared (GEP-NN on a 2-core CPU: 0.07 us at head 4,
-# 1.2 us at 32, docs/scaling-cpu.json) and the decoder's tables with it, so a mistyped head (200)
-# would look like a hung command instead of an error.
+# grows about as the head squared (``gepjax bench --scaling``) and the
+# decoder's tables with it, so a mistyped head (200) would look like a hung
+# command instead of an error.
 MAX_HEAD = 64
 
 

@@ -3,8 +3,8 @@ compiled, device-sharded program per group of variants with equal shapes.
 
 A sweep is three steps:
 
-- **plan** (:func:`plan`): the config's variants (``config.expand_variants``)
-  grouped by their static fields (``config.group_variants``); each group's
+- **plan** (:func:`plan`): the config's variants (``variants.expand_variants``)
+  grouped by their static fields (``variants.group_variants``); each group's
   traced parameters and PRNG keys built on the host, stacked along one batch
   axis and laid out on the devices (:mod:`gepjax.experiments.programs`).
   Every bad value is refused here, before anything compiles.

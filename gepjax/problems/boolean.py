@@ -8,30 +8,10 @@ Besides the registered :class:`Xor` and :class:`Multiplexer6` declarations
 and the static loop settings, so that :func:`evolve_setup` runs it as is
 (``gepjax demo`` does this for XOR).
 
-Sources for the settings (Ferreira, "Designing Neural Networks Using Gene
-Expression Programming", 2006, Tables 2 and 4; also her book, 2nd ed.,
-section 5.3):
+Sources for the settings (:func:`xor`, :func:`multiplexer6`): Ferreira,
+"Designing Neural Networks Using Gene Expression Programming", 2006, Tables
+2 and 4; also her book, 2nd ed., section 5.3.
 
-- XOR, the "redundant system": D/T/Q neurons (arity 2/3/4), terminals a b,
-  one gene with h = 4 (chromosome length 33: head 4, tail 13, Dw 16), a
-  weight array of 10 values in [-2, 2], no Dt (every threshold 1),
-  Heaviside units, mutation 0.061 (= 2/33), one-point recombination 0.7,
-  IS and RIS 0.1 with elements of length 1, Dw-specific transposition 0.1
-  with lengths 2, 3, 5; 30 individuals, 50 generations (she reports 77% of
-  100 runs).  Her table lists no weight mutation for XOR; we keep ours
-  (0.01 per value).
-- 6-multiplexer, the "multigenic system": neurons U/D/T (arity 1/2/3; her
-  set 3U 3D 3T repeats each three times, the same uniform draw), terminals
-  a b c d e f = a0 a1 d0 d1 d2 d3, four genes with h = 5 (chromosome
-  length 124) linked by OR, weight arrays of 10 in [-2, 2], thresholds 1,
-  mutation 0.044, two-point recombination 0.6, gene recombination and gene
-  transposition 0.1, IS and RIS 0.1 (lengths 1-3), weights mutation 0.002,
-  Dw-specific transposition 0.1 (lengths 2, 3, 5); 50 individuals, 2000
-  generations (6% success).  OR linking is done by the task: the spec
-  keeps one output per gene (``combine="multi"``) and the task ORs the
-  genes' 0/1 outputs.  Because her setting solves only 6% of runs, the
-  default :func:`multiplexer6` shifts variation to whole genes (see there);
-  ``multiplexer6(setting="ferreira")`` is hers.
 The address of the multiplexer is ``2*a + b`` (a0 the high bit); output
 ``d[address]``.  Fitness of a Boolean task is the number of correct fitness
 cases ("hits"; Ferreira cites her equation 3.2, whose exact form we could
@@ -131,7 +111,17 @@ def _rates(spec, **values) -> OperatorRates:
 
 
 def xor(pop_size: int = 30, n_generations: int = 50) -> Setup:
-    """Ferreira's XOR (redundant system, see module docstring)."""
+    """Ferreira's XOR, her "redundant system".
+
+    D/T/Q neurons (arity 2/3/4), terminals a b,
+    one gene with h = 4 (chromosome length 33: head 4, tail 13, Dw 16), a
+    weight array of 10 values in [-2, 2], no Dt (every threshold 1),
+    Heaviside units, mutation 0.061 (= 2/33), one-point recombination 0.7,
+    IS and RIS 0.1 with elements of length 1, Dw-specific transposition 0.1
+    with lengths 2, 3, 5; 30 individuals, 50 generations (she reports 77% of
+    100 runs).  Her table lists no weight mutation for XOR; we keep ours
+    (0.01 per value).
+    """
     spec = GenomeSpec(
         head=4,
         n_genes=1,
@@ -167,8 +157,19 @@ def multiplexer6(
     head: int = 5,
     n_genes: int | None = None,
 ) -> Setup:
-    """The 6-multiplexer with GEP-NN step units, genes ORed (module
-    docstring).
+    """The 6-multiplexer with GEP-NN step units, genes ORed.
+
+    Her "multigenic system": neurons U/D/T (arity 1/2/3; her
+    set 3U 3D 3T repeats each three times, the same uniform draw), terminals
+    a b c d e f = a0 a1 d0 d1 d2 d3, four genes with h = 5 (chromosome
+    length 124) linked by OR, weight arrays of 10 in [-2, 2], thresholds 1,
+    mutation 0.044, two-point recombination 0.6, gene recombination and gene
+    transposition 0.1, IS and RIS 0.1 (lengths 1-3), weights mutation 0.002,
+    Dw-specific transposition 0.1 (lengths 2, 3, 5); 50 individuals, 2000
+    generations (6% success).  OR linking is done by the task: the spec
+    keeps one output per gene (``combine="multi"``) and the task ORs the
+    genes' 0/1 outputs.  Because her setting solves only 6% of runs, the
+    default setting shifts variation to whole genes.
 
     ``setting="ferreira"``: her multigenic system as published (4 genes of
     h = 5, 50 individuals x 2000 generations, two-point recombination 0.6,

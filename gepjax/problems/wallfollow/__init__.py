@@ -59,14 +59,15 @@ class WallFollow(Problem):
             raise UserError("seconds", f"{cfg.seconds} s at dt = {cfg.dt} is {round(steps)} steps per evaluation; at "
                             f"most {MAX_STEPS} (the paper: 1000)")
 
-    # Config keys of earlier versions, with what replaced them.
+    # Config keys that were renamed, with what a config writes instead.
     renamed_fields = {"sensor_period": "replaced by sensor_hz (refreshes per second, or 'every_step') and "
                                        "sensor_schedule ('simbad' | 'even'); sensor_period = P is sensor_hz = 1/(P dt), "
                                        "sensor_schedule = 'even'"}
 
     def program_key(self, cfg) -> tuple:
         """Noise-free variants compile apart from noisy ones: drawing noise
-        costs about 3.5x per robot-step even at level 0."""
+        costs several times more per robot-step even at level 0
+        (``python -m benchmarks.sim_bench``)."""
         return (cfg.sensor_noise > 0 or cfg.motor_noise > 0,)
 
     def task(self, cfg, unroll: int = 1, group=None, **options):
