@@ -246,14 +246,15 @@ class Program(NamedTuple):
     restored: Any = None  # ckpt.Restored, when resuming
 
 
-def run_program(prog: Program, mesh: Mesh, progress: bool, desc: str, timing):
+def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timing):
     """Evolve one program's batch to the end: the ``(B, G)`` best and mean
     histories, the final states, the generation it started from and the
-    seconds its compile took; ``timing.chunk_done(seconds, generations,
-    runs)`` hears of every chunk."""
+    seconds its compile took.  ``fns``: the program's ``(init, chunk)``
+    functions (:func:`_programs`); ``timing.chunk_done(seconds,
+    generations, runs)`` hears of every chunk."""
     st, g, store, restored = prog.static, prog.batch, prog.store, prog.restored
     cfg = g.variants[0].config
-    init_fn, chunk_fn = _programs(st, mesh)
+    init_fn, chunk_fn = fns
     B, G, C = len(g.key_data), cfg.generations, st.chunk
     layout = P(AXIS) if st.shard == "runs" else P()
     params = _to_global(g.params, mesh, layout)

@@ -47,8 +47,8 @@ from gepjax.experiments import checkpoint as ckpt
 from gepjax.experiments.config import Config, ConfigError, load_config, loads_config
 from gepjax.experiments.names import safe_name
 from gepjax.experiments.programs import (  # noqa: F401  (make_mesh, in_blocks, _shard_mode: the sweep's API)
-    SHARD_MODES, Batch, Program, _mesh_of, _run_block, _shard_mode, _Static, _to_host, in_blocks, make_mesh,
-    run_program,
+    SHARD_MODES, Batch, Program, _mesh_of, _programs, _run_block, _shard_mode, _Static, _to_host, in_blocks,
+    make_mesh, run_program,
 )
 from gepjax.experiments.results import SweepResult, success_from_history
 from gepjax.experiments.variants import Variant, apply_overrides, expand_variants, group_variants
@@ -383,7 +383,8 @@ def _run(p: Plan, progress: bool) -> list[ProgramRun]:
     runs = []
     for gi, prog in enumerate(p.programs):
         desc = f"[{gi + 1}/{len(p.programs)}] {p.variants[prog.indices[0]].label}"
-        h_best, h_mean, states, start, compile_s = run_program(prog, p.mesh, progress, desc, timing)
+        fns = _programs(prog.static, p.mesh)  # looked up here, so that a test can refuse to compile
+        h_best, h_mean, states, start, compile_s = run_program(prog, fns, p.mesh, progress, desc, timing)
         n = prog.batch.n_real
         genes, weights = _to_host((states.best_genes, states.best_weights))
         runs.append(ProgramRun(h_best[:n], h_mean[:n], genes[:n], weights[:n], start, compile_s))

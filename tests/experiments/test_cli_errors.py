@@ -690,3 +690,19 @@ def test_a_field_of_another_task_warns(files, no_compile):
     outcome, rc, lines = run_cli(["sweep", XOR, "--set", "seconds=10", "--out", str(files / "othertask")])
     assert outcome == ACCEPTED and len(lines) == 1, lines
     assert lines[0].startswith("gepjax: warning: seconds") and "'xor'" in lines[0]
+
+
+def test_the_generic_command_imports_no_simulator_and_catches_user_errors_only():
+    """The runner's one base error type is UserError (a simulator's errors
+    are translated by its problem); building every command's parser loads no
+    ``sims``."""
+    import subprocess
+    import sys
+
+    from gepjax.errors import UserError
+
+    assert cli.user_error_types() == (UserError, *cli.FILE_ERRORS)
+    code = ("import json, sys; from gepjax.experiments import cli; cli.build_parser(); "
+            "print(json.dumps([m for m in sys.modules if m == 'sims' or m.startswith('sims.')]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT).stdout
+    assert json.loads(out) == []
