@@ -68,7 +68,8 @@ def __dir__():
 __all__ = [
     "ACTIVATIONS", "EvalParams", "EvolveParams", "Function", "GenomeSpec", "Metrics", "OperatorRates", "Population",
     "Program", "SpecError", "State", "Task", "TransposonLengths", "UserError", "activation_table", "apply", "decode",
-    "default_rates", "eval_params", "evaluate_population", "function_set", "init", "karva", "make_problem", "problem_names",
-    "problems", "random_population", "register_problem", "roulette", "run", "run_key", "step", "transform_id", "vary",
+    "default_rates", "eval_params", "evaluate_population", "function_set", "init", "karva", "make_problem",
+    "problem_names", "problems", "random_population", "register_problem", "roulette", "run", "run_key", "step",
+    "transform_id", "vary",
     *_LAZY,
 ]

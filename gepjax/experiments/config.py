@@ -159,7 +159,8 @@ class Config:
 
     name: str = _f("gepnn-ramp", _name, "name of the experiment (results go to results/<name>)")
     description: str = _f("", _str, "free text")
-    task: str = _f("wallfollow", _ProblemName(), "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
+    task: str = _f("wallfollow", _ProblemName(),
+                   "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
     # --- genome (Table III; section IV-B-1/2) ---------------------------
     function_set: str = _f("neural", _enum(FUNCTION_SETS), "neural = D/T/Q neurons, mixed = 12 functions (V-A), iflte = moGEP")
     head: int = _f(4, _head, "head length h")
@@ -565,6 +566,6 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "Config", "ConfigError", "SELECTIONS", "load_config", "loads_config", "MAX_HEAD", "static_fields", "sweepable_fields",
-    "field_docs", *_FROM_VARIANTS,
+    "Config", "ConfigError", "SELECTIONS", "load_config", "loads_config", "MAX_HEAD", "static_fields",
+    "sweepable_fields", "field_docs", *_FROM_VARIANTS,
 ]

@@ -312,7 +312,8 @@ def _restore(restored: ckpt.Restored, g: Batch, G: int, fresh):
     h_mean[:, :done] = ckpt.pad(restored.arrays["mean"], B)
     # The shardings of a fresh state (XLA replicates zero-size arrays, e.g.
     # moGEP's weights), so the compiled chunk program takes either.
-    states = jax.tree.map(lambda x, like: jax.make_array_from_callback(x.shape, like.sharding, lambda i: x[i]), host, fresh)
+    states = jax.tree.map(lambda x, like: jax.make_array_from_callback(x.shape, like.sharding, lambda i: x[i]),
+                          host, fresh)
     return states._replace(key=jax.random.wrap_key_data(states.key)), h_best, h_mean
 
 

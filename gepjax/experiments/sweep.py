@@ -367,7 +367,8 @@ def _with_checkpoints(p: Plan, checkpoint_dir, overwrite: bool) -> Plan:
     for gi, prog in enumerate(p.programs):
         store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}")
         store.remove_temporaries()
-        programs.append(prog._replace(store=store, restored=store.resume_point(generations, prog.fingerprint, overwrite)))
+        restored = store.resume_point(generations, prog.fingerprint, overwrite)
+        programs.append(prog._replace(store=store, restored=restored))
     return p._replace(programs=programs)
 
 
@@ -412,7 +413,8 @@ def _check_results_folder(out: pathlib.Path, cfg: Config, overwrite: bool) -> No
     a, b = _comparable(prev), _comparable(cfg)
     for key in list(b) + [k for k in a if k not in b]:
         if a.get(key) != b.get(key):
-            shown = "a different [[variants]] list" if key == "variants" else f"{key} = {a.get(key)!r}, not {b.get(key)!r}"
+            shown = ("a different [[variants]] list" if key == "variants"
+                     else f"{key} = {a.get(key)!r}, not {b.get(key)!r}")
             raise UserError("out", f"{out} holds results of another config ({shown}); {how}")
     if prev.generations > cfg.generations:
         raise UserError("out", f"{out} holds {prev.generations} generations of this config, more than generations = "
