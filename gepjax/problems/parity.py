@@ -3,8 +3,9 @@
 Output 1 when an even number of the inputs ``a b c`` is 1 (Koza's even-3
 parity), from Ferreira's step neurons (threshold 1, as in her XOR); fitness
 is the number of the 8 cases right, maximum 8.  This whole problem is this
-one file: it declares its inputs, its instances and its task, and registers
-itself; the config, the sweep, the results and the report ask it.
+one file and one line of ``gepjax.problems.BUILTIN``: it declares its
+inputs, its instances and its task; the config, the sweep, the results and
+the report ask it.
 """
 
 from __future__ import annotations
