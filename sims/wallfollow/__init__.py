@@ -11,6 +11,8 @@ Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
 - runs: ``rollout``, ``rollout_batch``, ``RolloutResult``,
   ``COLLISION_MODES``, ``noise_normals``; sensor refresh masks:
   ``sensor_schedule``
+- gymnax: ``make_env``, ``WallFollowEnv`` (``env``; imported on first use,
+  so that ``import sims`` loads no gymnax or flax)
 - submodules: ``reference`` (NumPy float64 truth), ``follower`` (a
   hand-written wall follower), ``schedule``, ``generate``, ``render``
   (matplotlib, imported on demand).
@@ -35,6 +37,18 @@ from .rooms import (
 from .schedule import sensor_schedule
 from .simulate import COLLISION_MODES, RolloutResult, noise_normals, rollout, rollout_batch, sense, step_robot
 
+_LAZY = ("make_env", "WallFollowEnv")
+
+
+def __getattr__(name):
+    # The gymnax environment loads gymnax and flax: only when asked for.
+    if name in _LAZY:
+        from . import env
+
+        return getattr(env, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "BUILTIN_ROOMS",
     "CELL_FREE",
@@ -49,12 +63,14 @@ __all__ = [
     "SENSOR_NAMES",
     "SimParams",
     "SimParamsError",
+    "WallFollowEnv",
     "drive",
     "generate_room",
     "generate_room_info",
     "generate_rooms",
     "load_room",
     "load_rooms",
+    "make_env",
     "noise_normals",
     "rollout",
     "rollout_batch",

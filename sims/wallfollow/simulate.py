@@ -173,6 +173,25 @@ def _pose(x, y, theta) -> _Pose:
     return _Pose(x, y, theta, cos_t, sin_t)
 
 
+def sense_step(room: RoomArrays, params: SimParams, pose: _Pose, k, refresh=None, previous=None, key=None):
+    """Step ``k``'s readings at ``pose`` and its motor normals: ``(readings
+    (8,), motor_normals (2,) or None)``.
+
+    The readings refresh when ``refresh`` is None or true, else ``previous``
+    is held; with a ``key`` the sensor noise of step ``k`` is added to fresh
+    readings (``noise_normals``) and the motor normals are returned, else no
+    noise is drawn and they are None."""
+    dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
+    fresh = readings_from_distances(dist, params.radius, params.sensor_range)
+    motor_normals = None
+    if key is not None:
+        sensor_normals, motor_normals = _step_normals(key, k)
+        noisy = jnp.clip(dist - params.radius + params.sensor_noise * sensor_normals, 0.0, params.sensor_range)
+        fresh = jnp.where(params.sensor_noise > 0.0, noisy, fresh)
+    readings = fresh if refresh is None else jnp.where(refresh, fresh, previous)
+    return readings, motor_normals
+
+
 def predict_move(
     room: RoomArrays, params: SimParams, pose: _Pose, v_left, v_right, motor_normals=None, collision: str = "swept"
 ) -> _Move:
@@ -310,14 +329,7 @@ def rollout(
         visited = carry.visited | fit.cell_bit(pose.x, pose.y, cols, n_words)
         collisions = carry.collisions + blocked.astype(jnp.int32)
 
-        dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
-        fresh = readings_from_distances(dist, params.radius, params.sensor_range)
-        motor_normals = None
-        if key is not None:
-            sensor_normals, motor_normals = _step_normals(key, k)
-            noisy = jnp.clip(dist - params.radius + params.sensor_noise * sensor_normals, 0.0, params.sensor_range)
-            fresh = jnp.where(params.sensor_noise > 0.0, noisy, fresh)
-        readings = fresh if refresh is None else jnp.where(refresh, fresh, carry.readings)
+        readings, motor_normals = sense_step(room, params, pose, k, refresh, carry.readings, key)
         wheels = controller(ctrl_state, readings)
         move = predict_move(room, params, pose, wheels[0], wheels[1], motor_normals, collision)
 

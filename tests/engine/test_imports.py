@@ -36,3 +36,13 @@ def test_no_unwrapping_and_no_task_name_tests_outside_problems():
         assert "__wrapped__" not in text, path
         if "problems" not in path.relative_to(root).parts:
             assert not re.search(r"\.task *(==|!=| in )", text), f"{path} tests a task's name"
+
+
+@pytest.mark.parametrize("module", ["gepjax", "sims", "sims.wallfollow"])
+def test_import_loads_no_peer_library(module):
+    """The peers (gymnax, evosax, geppy on DEAP) and flax load only when asked
+    for (``sims.wallfollow.make_env``, the ``gymnax`` problem)."""
+    code = f"import json, sys, {module}; print(json.dumps(sorted(sys.modules)))"
+    mods = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+    bad = [m for m in mods if m.split(".")[0] in ("gymnax", "evosax", "flax", "geppy", "deap")]
+    assert not bad, f"import {module} loaded {bad}"
