@@ -137,6 +137,15 @@ class Problem:
         """Instance names when a config lists none (the results' room axis)."""
         return (self.name,)
 
+    def inputs(self, cfg) -> tuple[str, ...]:
+        """The terminals of a config that lists none (default
+        :attr:`terminals`; a gymnax environment names its own)."""
+        return tuple(self.terminals)
+
+    def outputs(self, cfg) -> int:
+        """Outputs a program of ``cfg`` must produce (default :attr:`n_outputs`)."""
+        return self.n_outputs
+
     def check(self, cfg) -> None:
         """Cross-field checks of one scalar config; raise
         :class:`~gepjax.errors.UserError` naming the field.  The default

@@ -205,7 +205,7 @@ class Config:
             object.__setattr__(self, name, _normalise(name, getattr(self, name)))
         problem = make_task(self.task)
         if not self.terminals:
-            object.__setattr__(self, "terminals", tuple(problem.terminals))
+            object.__setattr__(self, "terminals", tuple(problem.inputs(self)))
         if not self.rooms:
             # e.g. a toy task has one instance: the results' room axis is named after it
             object.__setattr__(self, "rooms", tuple(problem.default_instances()))
@@ -501,7 +501,7 @@ def _check_scalar(c: Config) -> None:
         raise ConfigError(_SPEC_TO_KEY.get(e.field, e.field or "function_set"), e.message) from None
     if isinstance(c.mutation, str) and c.mutation_rate > 1.0:
         raise ConfigError("mutation", f"{c.mutation} = {c.mutation_rate:g} exceeds 1 (L = {spec.chromosome_len})")
-    want = c.problem.n_outputs
+    want = c.problem.outputs(c)
     if spec.n_outputs != want:
         raise ConfigError(
             "genes" if c.combine == "multi" or c.genes == 1 else "combine",
