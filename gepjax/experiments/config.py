@@ -296,6 +296,8 @@ class Config:
         for k in kw:
             if k not in _BY_NAME and k != "variants":
                 raise _unknown(k)
+        if "terminals" not in kw and self.terminals == self.problem.inputs(self):
+            kw["terminals"] = ()  # defaulted inputs follow the new fields (a gymnax env names its own)
         return dataclasses.replace(self, **kw)
 
     def expand(self) -> list["Variant"]:

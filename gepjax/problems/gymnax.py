@@ -234,7 +234,8 @@ class Gymnax(Problem):
         info = self._info(cfg)
         bad = [t for t in cfg.terminals if t not in info.obs_names]
         if bad:
-            raise UserError("terminals", f"{cfg.env} observes {list(info.obs_names)}, got unknown {bad}")
+            raise UserError("terminals", f"{cfg.env} observes {list(info.obs_names)}, got unknown {bad} "
+                            "(terminals = [] takes the environment's)")
         self.outputs(cfg)
         self._success(cfg, info)
 

@@ -35,6 +35,7 @@ END = "<!-- END bad-inputs -->"
 XOR = str(ROOT / "configs" / "xor.toml")
 RAMP = str(ROOT / "configs" / "gepnn-ramp.toml")
 QUICK = str(ROOT / "configs" / "quick.toml")
+CARTPOLE = str(ROOT / "configs" / "cartpole.toml")
 
 ONE_LINE = "one-line error"
 MULTI = "error on several lines"
@@ -227,6 +228,7 @@ def _results_folders(t: pathlib.Path) -> None:
 
 S = ["sweep", "{xor}"]  # a valid toy config: each case adds one mistake
 W = ["sweep", "{ramp}"]  # a valid robot config (rooms are loaded when validated)
+G = ["sweep", "{cartpole}"]  # a valid gymnax config
 
 CASES: list[tuple[str, list[str], str]] = [
     # --- the command line ----------------------------------------------
@@ -509,6 +511,16 @@ CASES: list[tuple[str, list[str], str]] = [
     ("evaluate", ["evaluate", "{t}/toy", "--room", "env9"], "env9"),
     ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/open.txt"], "not closed"),
     ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/binary.txt"], "binary.txt"),
+    # --- the gymnax problem (refused before gymnax's environment is stepped) ---
+    ("gymnax", G + ["--set", "env=NoSuchEnv-v0"], "env"),
+    ("gymnax", G + ["--set", "env=Breakout-MinAtar"], "env"),
+    ("gymnax", G + ["--set", "env=FrozenLake-misc"], "env"),
+    ("gymnax", G + ["--set", "env=Acrobot-v1"], "discrete_output"),
+    ("gymnax", G + ["--set", "env=Pendulum-v1"], "success_return"),
+    ("gymnax", G + ["--set", "episodes=0"], "episodes"),
+    ("gymnax", G + ["--set", "discrete_output=max"], "discrete_output"),
+    ("gymnax", G + ["--set", "terminals=['x', 'zz']"], "terminals"),
+    ("gymnax", G + ["--set", "discrete_output=argmax"], "2 output"),
 ]
 
 
@@ -519,7 +531,7 @@ PENDING: dict = {}
 
 
 def _argv(template: list[str], t: pathlib.Path) -> list[str]:
-    return [a.format(t=t, xor=XOR, ramp=RAMP, quick=QUICK) for a in template]
+    return [a.format(t=t, xor=XOR, ramp=RAMP, quick=QUICK, cartpole=CARTPOLE) for a in template]
 
 
 def run_cli(argv: list[str]) -> tuple[str, int | None, list[str]]:

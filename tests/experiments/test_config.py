@@ -17,6 +17,7 @@ CONFIGS = pathlib.Path(__file__).resolve().parents[2] / "configs"
 SHIPPED = (
     "gepnn-linear", "gepnn-ramp", "gepnn-logistic", "gepnn-hyperbolic", "mogep",
     "table4", "scaled", "mixed", "quick", "xor", "symreg", "fidelity", "generalisation",
+    "cartpole", "acrobot",
 )
 
 # Table III of the paper (GEP-NN column) and section IV-B, field by field.
