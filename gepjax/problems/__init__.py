@@ -7,7 +7,8 @@ problem is one new file in this folder: ``parity.py`` is an example.
 
 Built in: ``wallfollow`` (the paper's robot, section IV), ``xor`` and
 ``multiplexer6`` (Ferreira's GEP-NN benchmarks, :mod:`.boolean`), ``symreg``
-(symbolic regression, :mod:`.regression`), ``parity3`` (:mod:`.parity`).
+(symbolic regression, :mod:`.regression`), ``parity3`` (:mod:`.parity`),
+``gymnax`` (any gymnax environment, :mod:`.gymnax`; the ``peers`` extra).
 """
 
 from __future__ import annotations
