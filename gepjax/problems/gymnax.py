@@ -211,6 +211,8 @@ class Gymnax(Problem):
     outputs_doc = ("one gene per action dimension (Box), per action (Discrete, argmax), or one output whose sign "
                    "picks one of two actions")
     fields = FIELDS
+    # Every generation meets new episodes, so a re-evaluated elite may score lower: the best need not rise.
+    stochastic = True
     config_example = {"env": DEFAULT_ENV, "function_set": "neural", "head": 3, "genes": 1, "combine": "single",
                       "weight_array_size": 10, "population": 8, "episodes": 2}
 

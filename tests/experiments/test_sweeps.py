@@ -57,8 +57,10 @@ def test_shipped_config_runs_and_writes_results(path, tmp_path):
         rows = list(csv.reader(fh))
     assert rows[0] == ["variant", "room", "run", "generation", "best_fitness", "mean_fitness"]
     assert len(rows) == 1 + V * R * 2 * 2
-    # Elitism (the paper's replication of the best) keeps the best monotone.
-    assert np.all(np.diff(res.best_fitness, axis=-1) >= 0)
+    # Elitism (the paper's replication of the best) keeps the best monotone
+    # where the fitness does not depend on the key (gymnax: new episodes).
+    if not getattr(cfg.problem, "stochastic", False):
+        assert np.all(np.diff(res.best_fitness, axis=-1) >= 0)
 
 
 @pytest.fixture(scope="module")
