@@ -217,7 +217,7 @@ class Config:
             raise ConfigError("task", f"{self.task!r} declares config fields {unknown} that the config lacks: "
                               "register it with fields=... before importing gepjax.experiments.config")
         if not self.terminals:
-            object.__setattr__(self, "terminals", tuple(problem.terminals))
+            object.__setattr__(self, "terminals", tuple(problem.inputs(self)))
         if not self.rooms:
             # e.g. a toy task has one instance: the results' room axis is named after it
             object.__setattr__(self, "rooms", tuple(problem.default_instances()))
@@ -308,6 +308,8 @@ class Config:
         for k in kw:
             if k not in _BY_NAME and k != "variants":
                 raise _unknown(k)
+        if "terminals" not in kw and self.terminals == self.problem.inputs(self):
+            kw["terminals"] = ()  # defaulted inputs follow the new fields (a gymnax env names its own)
         return dataclasses.replace(self, **kw)
 
     def expand(self) -> list["_variants.Variant"]:
@@ -459,7 +461,7 @@ def _check_scalar(c: Config) -> None:
         raise ConfigError(_SPEC_TO_KEY.get(e.field, e.field or "function_set"), e.message) from None
     if isinstance(c.mutation, str) and c.mutation_rate > 1.0:
         raise ConfigError("mutation", f"{c.mutation} = {c.mutation_rate:g} exceeds 1 (L = {spec.chromosome_len})")
-    want = c.problem.n_outputs
+    want = c.problem.outputs(c)
     if spec.n_outputs != want:
         raise ConfigError(
             "genes" if c.combine == "multi" or c.genes == 1 else "combine",

@@ -5,7 +5,8 @@ the config import none of them.
 
 Built in: ``wallfollow`` (the paper's robot, section IV), ``xor`` and
 ``multiplexer6`` (Ferreira's GEP-NN benchmarks, :mod:`.boolean`), ``symreg``
-(symbolic regression, :mod:`.regression`), ``parity3`` (:mod:`.parity`).
+(symbolic regression, :mod:`.regression`), ``parity3`` (:mod:`.parity`),
+``gymnax`` (any gymnax environment, :mod:`.gymnax`; the ``peers`` extra).
 A new problem is one new file in this folder (``parity.py`` is an example)
 and one line in :data:`BUILTIN`; a problem outside gepjax calls
 :func:`gepjax.register_problem` itself.
@@ -22,6 +23,7 @@ BUILTIN = {
     "multiplexer6": ("gepjax.problems.boolean:Multiplexer6", ()),
     "symreg": ("gepjax.problems.regression:SymbolicRegression", ()),
     "parity3": ("gepjax.problems.parity:Parity3", ()),
+    "gymnax": ("gepjax.problems.gymnax:Gymnax", "gepjax.problems.gymnax:FIELDS"),
 }
 
 for _name, (_factory, _fields) in BUILTIN.items():

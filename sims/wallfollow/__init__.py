@@ -13,6 +13,8 @@ Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
   ``COLLISION_MODES``, ``noise_normals``; sensor refresh masks:
   ``sensor_schedule``
 - errors: ``SimError``, the base of ``MapError`` and ``SimParamsError``
+- gymnax: ``make_env``, ``WallFollowEnv`` (``env``; imported on first use,
+  so that ``import sims`` loads no gymnax or flax)
 - submodules: ``reference`` (NumPy float64 truth), ``follower`` (a
   hand-written wall follower), ``schedule``, ``generate``, ``render``
   (matplotlib, imported on demand).
@@ -26,6 +28,18 @@ from .rooms import CELL_FREE, CELL_WALL, CELL_WALL_ADJACENT, Room, RoomArrays, r
 from .roomnames import BUILTIN_ROOMS, NamedRoom, load_room, load_rooms
 from .schedule import sensor_schedule
 from .simulate import COLLISION_MODES, RolloutResult, noise_normals, rollout, rollout_batch, sense, step_robot
+
+_LAZY = ("make_env", "WallFollowEnv")
+
+
+def __getattr__(name):
+    # The gymnax environment loads gymnax and flax: only when asked for.
+    if name in _LAZY:
+        from . import env
+
+        return getattr(env, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "BUILTIN_ROOMS",
@@ -43,12 +57,14 @@ __all__ = [
     "SimError",
     "SimParams",
     "SimParamsError",
+    "WallFollowEnv",
     "drive",
     "generate_room",
     "generate_room_info",
     "generate_rooms",
     "load_room",
     "load_rooms",
+    "make_env",
     "noise_normals",
     "rollout",
     "rollout_batch",
