@@ -150,6 +150,28 @@ def chord_terms(x0, y0, x1, y1):
     return cx / cy, cy / cx, 1.0 / jnp.maximum(cx * cx + cy * cy, 1e-30)
 
 
+# A wall slot no ray or disc touches (every hit test compares a non-negative
+# offset with ``half``) and a corner slot far outside any map.
+NEVER_HIT_WALL = (-1000.0, -1000.0, -1.0)
+FAR_CORNER = (-1000.0, -1000.0)
+SLOT_MULTIPLE = 8
+
+
+def _pad_slots(a, axis: int, fill):
+    """``a`` with its slot axis padded by ``fill`` rows to a multiple of
+    ``SLOT_MULTIPLE`` when longer than that: XLA CPU vectorises the
+    ``any`` over slots of other lengths far worse (``gepjax bench
+    --scaling``, the rooms axis).  Padding never hits, so results stay the
+    same bit for bit."""
+    n = a.shape[axis]
+    if n <= SLOT_MULTIPLE or n % SLOT_MULTIPLE == 0:
+        return a
+    extra = SLOT_MULTIPLE - n % SLOT_MULTIPLE
+    shape = a.shape[:axis] + (extra,) + a.shape[axis + 1 :]
+    rows = jnp.asarray(fill, a.dtype).reshape((1,) * axis + (1, len(fill)) + (1,) * (a.ndim - axis - 2))
+    return jnp.concatenate([a, jnp.broadcast_to(rows, shape)], axis=axis)
+
+
 def swept_disc_hits_kernel(x0, y0, x1, y1, slope_h, slope_v, inv_len2, walls, corners, radius):
     """Bool, shape B: does the disc of ``radius`` swept from ``(x0, y0)`` to
     ``(x1, y1)`` come closer than ``radius`` to a wall?
@@ -166,8 +188,8 @@ def swept_disc_hits_kernel(x0, y0, x1, y1, slope_h, slope_v, inv_len2, walls, co
     ``slope_h, slope_v, inv_len2``: ``chord_terms``.
     """
     nb = jnp.ndim(x0)
-    walls = _trailing(walls, nb - (walls.ndim - 3))
-    corners = _trailing(corners, nb - (corners.ndim - 2))
+    walls = _trailing(_pad_slots(walls, 1, NEVER_HIT_WALL), nb - (walls.ndim - 3))
+    corners = _trailing(_pad_slots(corners, 0, FAR_CORNER), nb - (corners.ndim - 2))
     r2 = radius * radius
     h = _chord_vs_walls(y0, x0, y1, x1, slope_h, walls[0], r2)
     v = _chord_vs_walls(x0, y0, x1, y1, slope_v, walls[1], r2)
@@ -244,7 +266,7 @@ def disc_hits_kernel(x1, y1, walls, radius):
     ``radius`` to a wall?  simbad's test of the predicted pose alone (the
     wall endpoints are covered: a segment's distance includes its ends)."""
     nb = jnp.ndim(x1)
-    walls = _trailing(walls, nb - (walls.ndim - 3))
+    walls = _trailing(_pad_slots(walls, 1, NEVER_HIT_WALL), nb - (walls.ndim - 3))
     r2 = radius * radius
     h = _disc_vs_walls(y1, x1, walls[0], r2)
     v = _disc_vs_walls(x1, y1, walls[1], r2)

@@ -157,6 +157,9 @@ class RoomArrays(NamedTuple):
         (``W = ceil(Rp * Cp / 32)``).
       start: ``(3,)`` f32 ``x, y, theta``.
       max_fitness: () f32, the room's wall-adjacent cell count.
+      cells: ``(Rp * Cp, 2, K, 3)`` f32, per cell the walls its robot's rays
+        can reach (``cull.with_cells``), or None (default): rays tested
+        against every wall.
     """
 
     walls: jnp.ndarray
@@ -166,6 +169,7 @@ class RoomArrays(NamedTuple):
     free_bits: jnp.ndarray
     start: jnp.ndarray
     max_fitness: jnp.ndarray
+    cells: jnp.ndarray | None = None
 
     @property
     def grid_cols(self) -> int:
@@ -435,4 +439,4 @@ def stack_rooms(
     if grid_shape is None:
         grid_shape = (max(r.shape[0] for r in rooms), max(r.shape[1] for r in rooms))
     arrays = [r.arrays(max_segments, grid_shape) for r in rooms]
-    return RoomArrays(*(jnp.stack(leaves) for leaves in zip(*arrays)))
+    return RoomArrays(*(None if leaves[0] is None else jnp.stack(leaves) for leaves in zip(*arrays)))

@@ -59,6 +59,7 @@ import jax
 import jax.numpy as jnp
 
 from . import fitness as fit
+from .cull import cell_ray_distances
 from .geometry import (
     chord_terms,
     disc_hits,
@@ -310,7 +311,12 @@ def rollout(
         visited = carry.visited | fit.cell_bit(pose.x, pose.y, cols, n_words)
         collisions = carry.collisions + blocked.astype(jnp.int32)
 
-        dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
+        if room.cells is not None and key is None:
+            # Per-cell wall lists: the same readings (cull.py); noise is
+            # added before the clip, so it needs every distance exact.
+            dist = cell_ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room)
+        else:
+            dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
         fresh = readings_from_distances(dist, params.radius, params.sensor_range)
         motor_normals = None
         if key is not None:

@@ -53,6 +53,12 @@ from gepjax.task import SUCCESS_TOL, Instance, Task
 # 1.1-1.45x faster than a fixed 16 (benchmarks/sim_bench.py).
 MAX_SEGMENTS = None
 
+# Per-cell wall lists for the sensors (``sims.wallfollow.cull``): "auto" adds
+# them where they are much shorter than the walls, None always tests every
+# wall; the readings are the same either way (``gepjax bench --scaling``
+# measures both against the wall count).
+CELL_WALLS = "auto"
+
 # How often the robot's fitness has been traced (a trace counter for the
 # "a sweep compiles its evaluation once" check; tracing is a Python-side event).
 TRACES: dict[str, int] = {}
@@ -354,6 +360,10 @@ def instances(cfg, entries=None) -> list[Instance]:
     grid = (max(r.shape[0] for r in rooms), max(r.shape[1] for r in rooms))
     stacked = stack_rooms(rooms, MAX_SEGMENTS, grid)
     sim = sim_params_of(cfg)
+    if CELL_WALLS == "auto":
+        from sims.wallfollow.cull import auto_cells
+
+        stacked = auto_cells(stacked, float(sim.radius) + float(sim.sensor_range))
     mask = sensor_mask_of(cfg)
     if not joint(entries):
         return [Instance(e.name, WallfollowParams(jax.tree.map(lambda a, i=index[id(e.rooms[0])]: a[i], stacked), sim,
