@@ -293,11 +293,14 @@ ROOM_COUNTS = (1, 2, 4, 8)
 
 
 def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2_000,
-            first_generation: bool = True, room_counts=ROOM_COUNTS, room_robots: int = 4_000) -> dict:
+            first_generation: bool = True, room_counts=ROOM_COUNTS, room_robots: int = 4_000,
+            complexity_rooms=None) -> dict:
     """Robot-steps per second of the rollout program (GEP-NN ramp, env2,
     ``steps`` steps) against the robot batch, against the head and against
     the number of rooms each individual drives in (``train_on = "all"``
-    over generated rooms, ``room_robots`` individuals); the rollout
+    over generated rooms, ``room_robots`` individuals) and against the
+    room's walls (``bench_rooms``: ``complexity_rooms``, default its
+    ``ROOMS``, ``head_robots`` robots, key ``room_complexity``); the rollout
     program's compile time against the head and, with ``first_generation``,
     the time before the first generation of ``gepjax.sweep`` (population
     100, 20 runs, env2) against the head."""
@@ -330,21 +333,27 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
         out["rooms"].append(r)
         print(f"rooms {n:2d} per individual: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s "
               f"(compile {r['compile_s']:.1f} s)", flush=True)
+    from gepjax.experiments import bench_rooms
+
+    out["room_complexity"] = bench_rooms.rooms_scaling(complexity_rooms or bench_rooms.ROOMS, robots=head_robots,
+                                                       steps=steps)
     return out
 
 
 def plot_scaling(data: dict, path: str) -> None:
     """The curves of :func:`scaling` as one PNG (matplotlib's object API):
     throughput against the batch and the head, compile time against the
-    head, throughput against the rooms, and the cost per robot-step against
-    the head with a least-squares line through the rollout's points."""
+    head, throughput against the rooms, the cost per robot-step against
+    the head with a least-squares line through the rollout's points, and
+    (where measured) the cost per robot-step against the room's walls."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(22, 4.2), layout="constrained")
-    ax = fig.subplots(1, 5)
+    complexity = data.get("room_complexity")
+    fig = Figure(figsize=(22 if complexity is None else 26.4, 4.2), layout="constrained")
+    ax = fig.subplots(1, 5 if complexity is None else 6)
     b = data["batch"]
     ax[0].plot([r["robots"] for r in b], [r["robot_steps_per_s"] / 1e6 for r in b], "o-", label="rollout program")
     ax[0].set_xscale("log")
@@ -386,6 +395,10 @@ def plot_scaling(data: dict, path: str) -> None:
     ax[3].set_xlabel("rooms per individual (generated rooms)")
     ax[3].set_ylabel("throughput (million robot-steps / s)")
     ax[3].set_title(f"rooms ({rm[0]['robots'] if rm else 0} robots)")
+    if complexity is not None:
+        from gepjax.experiments.bench_rooms import plot_rooms
+
+        plot_rooms(ax[5], complexity)
     for a in ax:
         a.grid(alpha=0.3)
         a.legend()
@@ -396,10 +409,13 @@ def plot_scaling(data: dict, path: str) -> None:
 
 
 def scaling_main(args) -> int:
+    from gepjax.experiments import bench_rooms
+
     smoke = getattr(args, "smoke", False)
     data = scaling(batches=(1_000, 4_000) if smoke else BATCHES, heads=(4, 8) if smoke else HEADS,
                    steps=50 if smoke else 200, head_robots=1_000 if smoke else 2_000, first_generation=not smoke,
-                   room_counts=(1, 2) if smoke else ROOM_COUNTS, room_robots=1_000 if smoke else 4_000)
+                   room_counts=(1, 2) if smoke else ROOM_COUNTS, room_robots=1_000 if smoke else 4_000,
+                   complexity_rooms=bench_rooms.SMOKE_ROOMS if smoke else None)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(data, f, indent=2)

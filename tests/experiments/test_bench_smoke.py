@@ -39,7 +39,7 @@ def test_gpu_preset_refuses_in_one_line_without_a_gpu(tmp_path):
 
 def test_scaling_curves_write_json_and_figure(tmp_path):
     data = bench.scaling(batches=(512,), heads=(4, 8), steps=20, head_robots=512, first_generation=False,
-                         room_counts=(1, 2), room_robots=512)
+                         room_counts=(1, 2), room_robots=512, complexity_rooms=("dense:17",))
     assert [r["robots"] for r in data["batch"]] == [512]
     assert [r["head"] for r in data["head"]] == [4, 8] and [r["rooms"] for r in data["rooms"]] == [1, 2]
     for r in data["batch"] + data["head"] + data["rooms"]:
@@ -47,6 +47,8 @@ def test_scaling_curves_write_json_and_figure(tmp_path):
     # a joint set of two rooms is twice the robot-steps of one room per individual
     assert data["rooms"][1]["steps"] == 2 * data["rooms"][0]["steps"]
     assert data["head"][1]["ns_per_head_position"] > 0
+    (dense,) = data["room_complexity"]["rooms"]
+    assert dense["segments"] == 52 and dense["auto"] == "culled" and dense["culled"]["robot_steps_per_s"] > 0
     png = tmp_path / "scaling.png"
     bench.plot_scaling(data, str(png))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

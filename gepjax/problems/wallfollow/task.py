@@ -54,9 +54,9 @@ from gepjax.task import SUCCESS_TOL, Instance, Task
 MAX_SEGMENTS = None
 
 # Per-cell wall lists for the sensors (``sims.wallfollow.cull``): "auto" adds
-# them where they are much shorter than the walls, None always tests every
-# wall; the readings are the same either way (``gepjax bench --scaling``
-# measures both against the wall count).
+# them to rooms with many walls (``auto_cells``), "always" to every room, None
+# to none; the readings are the same either way, only the speed differs
+# (``gepjax bench --scaling`` measures both against the wall count).
 CELL_WALLS = "auto"
 
 # How often the robot's fitness has been traced (a trace counter for the
@@ -360,10 +360,11 @@ def instances(cfg, entries=None) -> list[Instance]:
     grid = (max(r.shape[0] for r in rooms), max(r.shape[1] for r in rooms))
     stacked = stack_rooms(rooms, MAX_SEGMENTS, grid)
     sim = sim_params_of(cfg)
-    if CELL_WALLS == "auto":
-        from sims.wallfollow.cull import auto_cells
+    if CELL_WALLS is not None:
+        from sims.wallfollow.cull import auto_cells, with_cells
 
-        stacked = auto_cells(stacked, float(sim.radius) + float(sim.sensor_range))
+        reach = float(sim.radius) + float(sim.sensor_range)
+        stacked = auto_cells(stacked, reach) if CELL_WALLS == "auto" else with_cells(stacked, reach)
     mask = sensor_mask_of(cfg)
     if not joint(entries):
         return [Instance(e.name, WallfollowParams(jax.tree.map(lambda a, i=index[id(e.rooms[0])]: a[i], stacked), sim,
