@@ -81,6 +81,21 @@ def test_sensing_bit_identical_in_dense_and_builtin_rooms():
     _check_sensing(rooms, 4000, seed=1)
 
 
+def test_sensing_with_a_room_per_robot():
+    """The batching rule's other case: rooms batched with the robots."""
+    rooms = load_rooms("generated:190-199") + dense_rooms()
+    stacked = cull.with_cells(stack_rooms(rooms, None, GRID), REACH)
+    x, y, theta = (v[:, 0] for v in _poses(rooms, 8, seed=3))
+
+    def one(room, x, y, theta):
+        sin_t, cos_t = sincos(theta)
+        return geometry.ray_distances(x, y, cos_t, sin_t, room.walls), cull.cell_ray_distances(x, y, cos_t, sin_t, room)
+
+    brute, culled = jax.jit(jax.vmap(one))(stacked, x, y, theta)
+    np.testing.assert_array_equal(_bits(readings_from_distances(culled, 0.3, 1.5)),
+                                  _bits(readings_from_distances(brute, 0.3, 1.5)))
+
+
 @functools.lru_cache(maxsize=None)
 def run_fn(n_steps):
     return jax.jit(lambda w, room, params: rollout_batch(tanh_linear, w, room, params, n_steps, trajectory=True))
