@@ -6,10 +6,11 @@ decoded into padded programs and evolved entirely inside jitted code.
 
 This package is the engine: genome layout (:mod:`gepjax.genome`),
 activations (:mod:`gepjax.activations`), decoding and evaluation
-(:mod:`gepjax.program`), the genetic operators (:mod:`gepjax.operators`),
-selection (:mod:`gepjax.selection`), the generational loop
-(:mod:`gepjax.evolve`), the task protocol and registry (:mod:`gepjax.task`)
-and Karva notation (:mod:`gepjax.karva`).  Problems live in
+(:mod:`gepjax.program`, over :mod:`gepjax.decoder`, :mod:`gepjax.unrolled`
+and :mod:`gepjax.head_loop`), the genetic operators (:mod:`gepjax.operators`,
+their rates in :mod:`gepjax.rates`), selection (:mod:`gepjax.selection`), the
+generational loop (:mod:`gepjax.evolve`), the task protocol and registry
+(:mod:`gepjax.task`) and Karva notation (:mod:`gepjax.karva`).  Problems live in
 :mod:`gepjax.problems` (registered by name, imported on first use), the
 experiment runner in :mod:`gepjax.experiments` (``gepjax.sweep``,
 ``gepjax.load_config``, ... load it lazily), test helpers in
@@ -26,6 +27,7 @@ Examples:
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 
 from gepjax import karva, problems
 from gepjax.activations import ACTIVATIONS, EvalParams, activation_table, eval_params
@@ -35,9 +37,19 @@ from gepjax.genome import Function, GenomeSpec, Population, function_set, random
 from gepjax.operators import OperatorRates, TransposonLengths, default_rates, vary
 from gepjax.program import Program, apply, decode, evaluate_population
 from gepjax.selection import roulette, transform_id
-from gepjax.task import Task, make_task, register_task, task_names
+from gepjax.task import Task, make_problem, problem_names, register_problem
 
-__version__ = "0.2.0"
+
+def _version() -> str:
+    """The installed distribution's version (pyproject.toml is its one source);
+    a source tree run without installing has no metadata."""
+    try:
+        return importlib.metadata.version("gepjax")
+    except importlib.metadata.PackageNotFoundError:
+        return "0+unknown"
+
+
+__version__ = _version()
 
 # The experiment runner is loaded on first use (PEP 562), so that
 # ``import gepjax`` pulls in no TOML, file, plotting or simulator code.
@@ -68,7 +80,8 @@ def __dir__():
 __all__ = [
     "ACTIVATIONS", "EvalParams", "EvolveParams", "Function", "GenomeSpec", "Metrics", "OperatorRates", "Population",
     "Program", "SpecError", "State", "Task", "TransposonLengths", "UserError", "activation_table", "apply", "decode",
-    "default_rates", "eval_params", "evaluate_population", "function_set", "init", "karva", "make_task", "problems",
-    "random_population", "register_task", "roulette", "run", "run_key", "step", "task_names", "transform_id", "vary",
+    "default_rates", "eval_params", "evaluate_population", "function_set", "init", "karva", "make_problem",
+    "problem_names", "problems", "random_population", "register_problem", "roulette", "run", "run_key", "step",
+    "transform_id", "vary",
     *_LAZY,
 ]

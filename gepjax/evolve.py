@@ -40,7 +40,7 @@ from gepjax.task import Task
 
 
 class EvolveParams(NamedTuple):
-    """Traced parameters of a run.  ``eval``: ``functions.EvalParams``
+    """Traced parameters of a run.  ``eval``: ``activations.EvalParams``
     (activation id, scaling, ...); ``rates``: :class:`OperatorRates`;
     ``selection``: int32 id into ``selection.TRANSFORMS``; ``task``: the
     task's own parameter pytree (``None`` when it has none)."""
@@ -99,7 +99,7 @@ def run_keys(seed, runs) -> jax.Array:
 
 def express(spec: GenomeSpec, task: Task, pop: Population, eval_params) -> Any:
     """The population as the task reads it: ``task.express`` if set, else
-    ``vmap(evaluate.decode)`` (one decode per individual per generation)."""
+    ``vmap(program.decode)`` (one decode per individual per generation)."""
     if task.express is not None:
         return task.express(spec, pop, eval_params)
     from gepjax.program import decode  # engine core; imported late so tasks with their own express need no decoder
@@ -281,7 +281,7 @@ def run(
     Examples:
         >>> import jax
         >>> import gepjax
-        >>> xor = gepjax.make_task("xor")           # a registered problem
+        >>> xor = gepjax.make_problem("xor")        # a registered problem
         >>> spec, task, params = xor.example()     # Ferreira's XOR setting
         >>> states = jax.vmap(lambda k: init(k, spec, 30))(run_keys(0, 4))
         >>> final, m = jax.vmap(lambda s: run(s, spec, task, params, 5))(states)

@@ -3,8 +3,9 @@
 Output 1 when an even number of the inputs ``a b c`` is 1 (Koza's even-3
 parity), from Ferreira's step neurons (threshold 1, as in her XOR); fitness
 is the number of the 8 cases right, maximum 8.  This whole problem is this
-one file: it declares its inputs, its instances and its task, and registers
-itself; the config, the sweep, the results and the report ask it.
+one file and one line of ``gepjax.problems.BUILTIN``: it declares its
+inputs, its instances and its task; the config, the sweep, the results and
+the report ask it.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from gepjax.genome import GenomeSpec
 from gepjax.program import apply_cases
-from gepjax.task import Instance, Problem, Task, register_task
+from gepjax.task import Instance, Problem, Task
 
 
 class ParityCases(NamedTuple):
@@ -63,6 +64,3 @@ class Parity3(Problem):
     def instances(self, cfg) -> list[Instance]:
         cases = parity_cases()
         return [Instance(r, cases, float(cases.y.shape[0])) for r in cfg.rooms]
-
-
-register_task("parity3", Parity3)
