@@ -12,16 +12,17 @@ the robot's centre, so any wall hit at a distance up to ``reach`` is in the
 list; the per-wall arithmetic is the same; and a minimum over a subset that
 contains the argmin is that minimum.  Walls farther than ``reach`` only
 change a distance that the reading clips to the sensor range anyway.
-Distances are not identical beyond ``reach``, so sensor noise, which is
-added before the clip, uses the brute-force path (``simulate.rollout``).
+Distances are not identical beyond ``reach``, and sensor noise is added
+before the clip, so a run with a noise key tests every wall
+(``simulate.rollout``).
 
 Lists are padded to one length ``K`` per orientation with a wall of
 negative half-extent, which no ray or disc ever touches.  The table is
 ``(Rp * Cp, 2, K, 3)`` f32, row ``i * Cp + j`` for cell ``(i, j)`` (the
 flat index of ``fitness.cell_bit``), and rides in ``RoomArrays.cells``;
-``None`` there selects the brute-force path.  ``auto_cells`` adds it only
-where the lists are much shorter than the walls (``gepjax bench --scaling``
-measures the cost against the wall count).
+``None`` there selects the brute-force path.  ``auto_cells`` adds it to
+rooms with more than ``AUTO_MIN_SLOTS`` walls per orientation, where it pays
+(``python -m gepjax.experiments.bench_rooms`` times both paths per room).
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ REACH_MARGIN = 1e-3
 # ``auto_cells`` adds the lists to rooms with more wall slots per orientation
 # than this: up to it the brute-force loop is cheaper than the gather of a
 # cell's list, beyond it XLA CPU's loop over the walls slows down several
-# times (``gepjax bench --scaling``, the rooms axis).
+# times (``python -m gepjax.experiments.bench_rooms``).
 AUTO_MIN_SLOTS = 12
 
 

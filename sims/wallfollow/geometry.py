@@ -155,9 +155,9 @@ SLOT_MULTIPLE = 8
 
 def _pad_slots(a, axis: int, fill):
     """``a`` with its slot axis padded by ``fill`` rows to a multiple of
-    ``SLOT_MULTIPLE`` when longer than that: XLA CPU vectorises the
-    ``any`` over slots of other lengths far worse (``gepjax bench
-    --scaling``, the rooms axis).  Padding never hits, so results stay the
+    ``SLOT_MULTIPLE`` when longer than that: XLA CPU runs the ``any`` over
+    9-15 slots far slower than over 16 (the collision loop of a rollout in
+    ``generated:197``, 12 slots).  Padding never hits, so results stay the
     same bit for bit."""
     n = a.shape[axis]
     if n <= SLOT_MULTIPLE or n % SLOT_MULTIPLE == 0:
