@@ -145,7 +145,8 @@ def test_slot_padding_keeps_collisions(monkeypatch):
     assert arrays.walls.shape[1] % geometry.SLOT_MULTIPLE and arrays.corners.shape[0] % geometry.SLOT_MULTIPLE
     rng = np.random.default_rng(2)
     x0, y0 = (jnp.asarray(rng.uniform(1, 20, 3000), jnp.float32) for _ in range(2))
-    x1, y1 = x0 + jnp.asarray(rng.normal(0, 0.5, 3000), jnp.float32), y0 + jnp.asarray(rng.normal(0, 0.5, 3000), jnp.float32)
+    dx, dy = (jnp.asarray(rng.normal(0, 0.5, 3000), jnp.float32) for _ in range(2))
+    x1, y1 = x0 + dx, y0 + dy
 
     def hits():
         swept = jax.vmap(lambda a, b, c, d: geometry.swept_disc_hits(
