@@ -37,6 +37,7 @@ import jax
 import jax.numpy as jnp
 
 from . import fitness as fit
+from .cull import cell_ray_distances
 from .geometry import (
     chord_terms,
     disc_hits,
@@ -170,7 +171,12 @@ def sense_step(room: RoomArrays, params: SimParams, pose: _Pose, k, refresh=None
     is held; with a ``key`` the sensor noise of step ``k`` is added to fresh
     readings (``noise_normals``) and the motor normals are returned, else no
     noise is drawn and they are None."""
-    dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
+    if room.cells is not None and key is None:
+        # Per-cell wall lists: the same readings (cull.py); noise is
+        # added before the clip, so it needs every distance exact.
+        dist = cell_ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room)
+    else:
+        dist = ray_distances(pose.x, pose.y, pose.cos_t, pose.sin_t, room.walls)
     fresh = readings_from_distances(dist, params.radius, params.sensor_range)
     motor_normals = None
     if key is not None:

@@ -49,6 +49,12 @@ from gepjax.task import SUCCESS_TOL, Instance, Task
 # benchmarks.sim_bench --max-segments``).
 MAX_SEGMENTS = None
 
+# Per-cell wall lists for the sensors (``sims.wallfollow.cull``): "auto" adds
+# them to rooms with many walls (``auto_cells``), "always" to every room, None
+# to none; the readings are the same either way, only the speed differs
+# (``gepjax bench --scaling`` measures both against the wall count).
+CELL_WALLS = "auto"
+
 # How often the robot's fitness has been traced (a trace counter for the
 # "a sweep compiles its evaluation once" check; tracing is a Python-side event).
 TRACES: dict[str, int] = {}
@@ -352,6 +358,11 @@ def instances(cfg, entries=None) -> list[Instance]:
     grid = (max(r.shape[0] for r in rooms), max(r.shape[1] for r in rooms))
     stacked = stack_rooms(rooms, MAX_SEGMENTS, grid)
     sim = sim_params_of(cfg)
+    if CELL_WALLS is not None:
+        from sims.wallfollow.cull import auto_cells, with_cells
+
+        reach = float(sim.radius) + float(sim.sensor_range)
+        stacked = auto_cells(stacked, reach) if CELL_WALLS == "auto" else with_cells(stacked, reach)
     mask = sensor_mask_of(cfg)
     if not joint(entries):
         return [Instance(e.name, WallfollowParams(jax.tree.map(lambda a, i=index[id(e.rooms[0])]: a[i], stacked), sim,
