@@ -14,8 +14,9 @@ Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
   ``sensor_schedule``
 - errors: ``SimError``, the base of ``MapError`` and ``SimParamsError``
 - submodules: ``reference`` (NumPy float64 truth), ``follower`` (a
-  hand-written wall follower), ``schedule``, ``generate``, ``render``
-  (matplotlib, imported on demand).
+  hand-written wall follower), ``schedule``, ``generate``, ``roomcheck``
+  (the size limits of a map and whether the robot can use a room),
+  ``render`` (matplotlib, imported on demand).
 """
 
 from .errors import MapError, SimError, SimParamsError

@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .errors import MapError
+from .roomcheck import check_room, check_size, reachable
 
 WALL, FREE = "#", "."
 HEADINGS = {">": 0.0, "^": math.pi / 2, "<": math.pi, "v": -math.pi / 2}
@@ -172,38 +173,45 @@ class RoomArrays(NamedTuple):
 # Parsing and validation
 
 
-def room_from_map(text: str, name: str = "map") -> Room:
+def room_from_map(text: str, name: str = "map", *, check: bool = True) -> Room:
     """Parse and validate a text map (docs/design.md).
 
     Trailing whitespace on each line and blank lines at either end are
-    ignored.  Raises ``MapError`` naming the row and column for: unknown
-    characters, ragged rows, no start or several starts, a free cell on the
-    border (the map is not closed), free cells not 4-connected to the start.
+    ignored; rows in messages count the text's lines from 0, blank leading
+    lines included, so row ``r`` is line ``r + 1`` of a map file.  Raises
+    ``MapError`` naming the row and column for: unknown characters, ragged
+    rows, no start or several starts, a free cell on the border (the map is
+    not closed), free cells not 4-connected to the start, a map beyond
+    ``roomcheck``'s limits, and (unless ``check`` is False) a room the robot
+    cannot use (``roomcheck.check_room``).
     """
     lines = [line.rstrip() for line in text.splitlines()]
-    while lines and not lines[0]:
-        lines.pop(0)
+    top = 0  # blank lines above the map, added to the rows in messages
+    while top < len(lines) and not lines[top]:
+        top += 1
+    lines = lines[top:]
     while lines and not lines[-1]:
         lines.pop()
     if not lines:
         raise MapError("empty map")
     n_cols = len(lines[0])
+    check_size(len(lines), max(len(line) for line in lines))
     starts = []
     for r, line in enumerate(lines):
         if len(line) != n_cols:
             raise MapError(
-                f"ragged map: row {r} has {len(line)} columns, row 0 has {n_cols} "
-                f"(row {r}, column {min(len(line), n_cols)})"
+                f"ragged map: row {r + top} has {len(line)} columns, row {top} has {n_cols} "
+                f"(row {r + top}, column {min(len(line), n_cols)})"
             )
         for c, ch in enumerate(line):
             if ch in HEADINGS:
                 starts.append((r, c))
             elif ch not in (WALL, FREE):
-                raise MapError(f"unknown character {ch!r} at row {r}, column {c} (allowed: '#', '.', '>^<v')")
+                raise MapError(f"unknown character {ch!r} at row {r + top}, column {c} (allowed: '#', '.', '>^<v')")
     if not starts:
         raise MapError("no start marker ('>', '^', '<' or 'v') in the map")
     if len(starts) > 1:
-        where = ", ".join(f"row {r}, column {c}" for r, c in starts)
+        where = ", ".join(f"row {r + top}, column {c}" for r, c in starts)
         raise MapError(f"several start markers: {where}")
     n_rows = len(lines)
     grid = np.array([list(line) for line in lines])
@@ -213,14 +221,16 @@ def room_from_map(text: str, name: str = "map") -> Room:
     open_cells = np.argwhere(free & border)
     if len(open_cells):
         r, c = open_cells[0]
-        raise MapError(f"map not closed: free cell on the border at row {r}, column {c}")
+        raise MapError(f"map not closed: free cell on the border at row {r + top}, column {c}")
     (sr, sc), = starts
-    reached = _flood(free, sr, sc)
+    reached = reachable(free, (sr, sc))
     stray = np.argwhere(free & ~reached)
     if len(stray):
         r, c = stray[0]
+        enclosed = "the start is enclosed by walls; " if reached.sum() == 1 else ""
         raise MapError(
-            f"free cell at row {r}, column {c} is not connected (4-connectivity) to the start at row {sr}, column {sc}"
+            f"{enclosed}free cell at row {r + top}, column {c} is not connected (4-connectivity) to the start at "
+            f"row {sr + top}, column {sc}"
         )
     wall = ~free
     padded = np.pad(wall, 1, constant_values=True)
@@ -231,7 +241,7 @@ def room_from_map(text: str, name: str = "map") -> Room:
                 near_wall |= padded[1 + dr : 1 + dr + n_rows, 1 + dc : 1 + dc + n_cols]
     wall_adjacent = free & near_wall
     start = np.array([sc + 0.5, n_rows - 1 - sr + 0.5, HEADINGS[grid[sr, sc]]])
-    return Room(
+    room = Room(
         name=name,
         free=free,
         wall_adjacent=wall_adjacent,
@@ -239,23 +249,9 @@ def room_from_map(text: str, name: str = "map") -> Room:
         start=start,
         start_cell=(int(sr), int(sc)),
     )
-
-
-def _flood(free: np.ndarray, r0: int, c0: int) -> np.ndarray:
-    """Cells 4-connected to ``(r0, c0)`` through free cells.
-
-    4-connectivity because a robot of radius 0.3 m cannot squeeze through the
-    single point where two free cells touch diagonally."""
-    reached = np.zeros_like(free)
-    stack = [(r0, c0)]
-    reached[r0, c0] = True
-    while stack:
-        r, c = stack.pop()
-        for rr, cc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
-            if 0 <= rr < free.shape[0] and 0 <= cc < free.shape[1] and free[rr, cc] and not reached[rr, cc]:
-                reached[rr, cc] = True
-                stack.append((rr, cc))
-    return reached
+    if check:
+        check_room(room, row_offset=top)
+    return room
 
 
 def _merged_segments(free: np.ndarray) -> np.ndarray:
