@@ -97,8 +97,8 @@ def check_room(room, radius: float = DEFAULT_RADIUS, row_offset: int = 0) -> Non
     reached[r, c] = False
     if not (reached & room.wall_adjacent).any():
         raise MapError(
-            f"room {room.name!r}: the robot cannot leave its start cell at {where}: no other free cell is "
-            "reachable, so no wall-adjacent cell is left to visit (a room needs two free cells side by side)"
+            f"room {room.name!r}: the robot cannot leave its start cell at {where}: no wall-adjacent cell but "
+            "the start is reachable (a room needs two free cells side by side)"
         )
 
 
