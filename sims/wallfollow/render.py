@@ -28,6 +28,7 @@ RADIUS = 0.3
 WALL_COLOR = "0.35"
 ADJACENT_COLOR = "#cfe3f7"
 START_COLOR = "tab:red"
+MAX_ASPECT = 4.0
 PATH_COLORS = ("tab:orange", "tab:purple", "tab:green", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
@@ -35,7 +36,9 @@ def new_figure(room: Room, width: float = 6.0) -> tuple[Figure, object]:
     """A Figure (with an Agg canvas) and one axes sized to ``room``'s aspect,
     room for the legend below."""
     n_rows, n_cols = room.shape
-    fig = Figure(figsize=(width, width * n_rows / n_cols + 0.9), layout="constrained")
+    # A tall, narrow room (a corridor) is drawn no taller than MAX_ASPECT widths,
+    # so that its PNG and each GIF frame stay a few thousand pixels.
+    fig = Figure(figsize=(width, width * min(n_rows / n_cols, MAX_ASPECT) + 0.9), layout="constrained")
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot()
 
@@ -96,14 +99,20 @@ def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, le
     ax.set_xlim(0, n_cols)
     ax.set_ylim(0, n_rows)
     ax.set_aspect("equal")
-    ax.set_xticks(range(0, n_cols + 1, 5))
-    ax.set_yticks(range(0, n_rows + 1, 5))
+    ax.set_xticks(range(0, n_cols + 1, _tick_step(n_cols)))
+    ax.set_yticks(range(0, n_rows + 1, _tick_step(n_rows)))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title if title is not None else room.name, fontsize=9)
     if legend:
         _legend(ax, len(paths))
     return ax
+
+
+def _tick_step(n: int) -> int:
+    """A tick every 5 m; in a room over 100 m, a round step giving at most 20
+    ticks, so that the labels stay apart."""
+    return 5 if n <= 100 else next(s for s in (10, 20, 25, 50, 100, 200, 250, 500) if s >= n / 20)
 
 
 def save_room_figure(room: Room, path, trajectory=None, title=None, dpi=100, visited=None):
