@@ -121,6 +121,7 @@ def files(tmp_path_factory):
     (t / "image.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
     (t / "afile").write_text("not a folder\n")
     _results_folders(t)
+    _room_files(t)
     # --out folders that must be refused before anything compiles
     (t / "other").mkdir()
     (t / "other" / "config.toml").write_text("name = 'other'\ntask = 'parity3'\n")
@@ -690,3 +691,64 @@ def test_a_field_of_another_task_warns(files, no_compile):
     outcome, rc, lines = run_cli(["sweep", XOR, "--set", "seconds=10", "--out", str(files / "othertask")])
     assert outcome == ACCEPTED and len(lines) == 1, lines
     assert lines[0].startswith("gepjax: warning: seconds") and "'xor'" in lines[0]
+
+
+# --------------------------------------------------------------------------
+# Rooms the robot cannot use, maps beyond the simulator's limits, and room
+# paths that are not map files (sims.wallfollow.roomcheck, roomnames).
+
+
+def _room_files(t: pathlib.Path) -> None:
+    (t / "onecell.txt").write_text("###\n#>#\n###\n")
+    (t / "enclosed.txt").write_text("#####\n#...#\n#####\n#>#.#\n#####\n")
+    (t / "corridor.txt").write_text("###\n#>#\n" + "#.#\n" * 9997 + "###\n")
+    (t / "square300.txt").write_text("\n".join(["#" * 300, "#>" + "." * 297 + "#"] + ["#" + "." * 298 + "#"] * 297
+                                               + ["#" * 300]))
+    (t / "blankfirst.txt").write_text("\n\n#####\n#>..#\n#..x#\n#####\n")
+    (t / "huge.txt").write_bytes(b"#" * (4 * 2**20 + 1))
+    os.mkfifo(t / "fifo.txt")
+    (t / "loop1.txt").symlink_to(t / "loop2.txt")
+    (t / "loop2.txt").symlink_to(t / "loop1.txt")
+    (t / "dangling.txt").symlink_to(t / "nowhere.txt")
+    (t / "onecelldir").mkdir()
+    (t / "onecelldir" / "onecell.txt").write_text("###\n#>#\n###\n")
+    (t / "fifodir").mkdir()
+    os.mkfifo(t / "fifodir" / "room.txt")
+
+
+E = ["evaluate", "{t}/toy", "--room"]
+
+CASES += [
+    ("rooms", W + ["--set", "rooms=['{t}/onecell.txt']"], "row 1, column 1"),
+    ("rooms", W + ["--set", "rooms=['{t}/enclosed.txt']"], "enclosed by walls"),
+    ("rooms", W + ["--set", "rooms=['{t}/corridor.txt']"], "at most 1024 cells a side"),
+    ("rooms", W + ["--set", "rooms=['{t}/square300.txt']"], "at most 65536 cells"),
+    ("rooms", W + ["--set", "rooms=['{t}/huge.txt']"], "bytes"),
+    ("rooms", W + ["--set", "rooms=['{t}/blankfirst.txt']"], "row 4, column 3"),
+    ("rooms", W + ["--set", "rooms=['/dev/zero']"], "character device"),
+    ("rooms", W + ["--set", "rooms=['{t}/fifo.txt']"], "FIFO"),
+    ("rooms", W + ["--set", "rooms=['{t}/loop1.txt']"], "symbolic link loop"),
+    ("rooms", W + ["--set", "rooms=['{t}/dangling.txt']"], "broken symbolic link"),
+    ("rooms", W + ["--set", "rooms=['{t}/onecelldir']"], "onecell.txt"),
+    ("rooms", W + ["--set", "rooms='{t}/onecelldir'"], "row 1, column 1"),
+    ("rooms", W + ["--set", "rooms=['{t}/fifodir']"], "FIFO"),
+    ("rooms", W + ["--set", "rooms=['env1+{t}/onecell.txt']"], "row 1, column 1"),
+    ("rooms", W + ["--set", "train_on='all'", "--set", "rooms=['env1', '{t}/onecell.txt']"], "row 1, column 1"),
+    ("rooms", W + ["--set", "test_rooms=['{t}/onecell.txt']"], "row 1, column 1"),
+    ("rooms", W + ["--set", "test_rooms=['{t}/fifo.txt']"], "FIFO"),
+    ("rooms", W + ["--set", "rooms=['generated:99999999999999999999']"], "0 to 4294967295"),
+    ("rooms", W + ["--set", "rooms=['generated:4294967296']"], "0 to 4294967295"),
+    ("rooms", W + ["--set", "rooms=['generated:0-99999999999']"], "0 to 4294967295"),
+    ("rooms", W + ["--set", "rooms=['generated:0-20000']"], "10000"),
+    ("rooms", W + ["--set", "rooms=['generated:3', 'generated:03']"], "leading zeros"),
+    ("rooms", W + ["--set", "rooms=['generated:1_0']"], "decimal digits"),
+    ("rooms", W + ["--set", "test_rooms=['generated:99999999999999999999']"], "0 to 4294967295"),
+    ("evaluate", E + ["{t}/onecell.txt"], "row 1, column 1"),
+    ("evaluate", E + ["{t}/enclosed.txt"], "enclosed by walls"),
+    ("evaluate", E + ["{t}/corridor.txt"], "at most 1024 cells a side"),
+    ("evaluate", E + ["/dev/zero"], "character device"),
+    ("evaluate", E + ["{t}/fifo.txt"], "FIFO"),
+    ("evaluate", E + ["{t}/loop1.txt"], "symbolic link loop"),
+    ("evaluate", E + ["{t}/onecelldir"], "onecell.txt"),
+    ("evaluate", E + ["generated:99999999999999999999"], "0 to 4294967295"),
+]
