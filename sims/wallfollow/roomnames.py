@@ -92,6 +92,8 @@ def load_rooms(spec: Selector | Room | Sequence[Selector | Room], *, named: bool
     """
     if isinstance(spec, (str, os.PathLike, Room)):
         spec = [spec]
+    if isinstance(spec, (bytes, bytearray)) or not isinstance(spec, Sequence):
+        raise MapError(f"rooms must be a room selector or a sequence of them, got {spec!r}")
     out = [nr for item in spec for nr in _selected(item)]
     return out if named else [nr.room for nr in out]
 
@@ -101,7 +103,11 @@ def _selected(item: Selector | Room) -> list[NamedRoom]:
     if isinstance(item, Room):
         check_room(item)
         return [NamedRoom(item.name, item)]
-    name = str(item)
+    if not isinstance(item, (str, os.PathLike)):
+        raise MapError(f"a room selector is a name, a path or a Room, got {item!r}")
+    name = os.fspath(item)
+    if not isinstance(name, str):
+        raise MapError(f"a room selector is a name, a path or a Room, got {item!r}")
     if name.startswith(GENERATED_PREFIX):
         rooms = generated_rooms(parse_generated(name))
         if len(rooms) == 1:
@@ -136,6 +142,8 @@ _FILE_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"
 def _map_file(path: str) -> Room:
     """The room of the map file ``path``; what the path is is checked (by
     ``os.stat``) before it is opened, so a FIFO cannot block the read."""
+    if "\0" in path:
+        raise MapError(f"room {path!r}: a file name cannot hold a NUL character")
     try:
         info = os.stat(path)
     except OSError as e:
@@ -162,7 +170,8 @@ def _map_file(path: str) -> Room:
     if len(data) > MAX_MAP_BYTES:
         raise MapError(f"map file {path!r} is more than the {MAX_MAP_BYTES} bytes a map may take")
     try:
-        text = data.decode("utf-8")
+        # utf-8-sig: a byte-order mark, as some editors write, is not a map character.
+        text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
         raise MapError(f"{path!r} is not a text map file (not UTF-8 at byte {e.start})") from None
     return room_from_map(text, name=os.path.splitext(os.path.basename(path))[0])

@@ -137,3 +137,16 @@ def test_generated_seeds_out_of_range_or_not_canonical(spec, fragment):
 def test_generated_seeds_at_the_limits_are_accepted():
     assert parse_generated(f"generated:0,{MAX_SEED}") == [0, MAX_SEED]
     assert parse_generated("generated:4-6, 9") == [4, 5, 6, 9]
+
+
+def test_selectors_of_the_wrong_type_and_nul_in_a_path():
+    for spec, fragment in ((5, "sequence"), (None, "sequence"), (b"env1", "sequence"), ([5], "got 5"),
+                           (["a\0b"], "NUL")):
+        with pytest.raises(MapError, match=fragment):
+            load_rooms(spec)
+
+
+def test_a_byte_order_mark_is_not_a_map_character(tmp_path):
+    path = tmp_path / "bom.txt"
+    path.write_bytes(b"\xef\xbb\xbf" + TWO_CELLS.encode())
+    assert load_room(str(path)).max_fitness == 2
