@@ -49,3 +49,18 @@ def test_bench_smoke():
     compile_s, best, median, mean_fit = bench.time_jax(builtin("env1"), "mlp", 8, 20, None, 1, 1)
     assert compile_s > 0 and 0 < best <= median and np.isfinite(mean_fit)
     assert bench.time_reference(builtin("env1"), "follower", 1, 20) > 0
+
+
+def test_a_long_corridor_draws_a_figure_of_bounded_height(tmp_path):
+    from sims.wallfollow import room_from_map
+    from sims.wallfollow.render import MAX_ASPECT, new_figure
+
+    room = room_from_map("#####\n#>..#\n" + "#...#\n" * 600 + "#####\n", name="corridor")
+    fig, _ = new_figure(room, width=6.0)
+    assert fig.get_size_inches()[1] <= 6.0 * MAX_ASPECT + 0.9
+    ax = draw_room(room, legend=False)
+    ticks = ax.get_yticks()
+    assert len(ticks) <= 21 and ticks[1] - ticks[0] == 50
+    # The paper's rooms keep a tick every 5 m and their own aspect.
+    fig, _ = new_figure(builtin("env2"), width=6.0)
+    assert np.allclose(fig.get_size_inches(), (6.0, 6.0 * 21 / 19 + 0.9))
