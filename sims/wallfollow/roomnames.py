@@ -163,7 +163,12 @@ def _map_file(path: str) -> Room:
     if info.st_size > MAX_MAP_BYTES:
         raise MapError(f"map file {path!r} is {info.st_size} bytes, more than the {MAX_MAP_BYTES} a map may take")
     try:
-        with open(path, "rb") as f:
+        # Non-blocking, and checked again once open: a FIFO put in the file's
+        # place after the stat must not block either.
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with open(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise MapError(f"{path!r} is not a regular file, not a map file")
             data = f.read(MAX_MAP_BYTES + 1)
     except OSError as e:
         raise MapError(f"map file {path!r} cannot be read ({e.strerror or e})") from None
