@@ -18,6 +18,7 @@ import math
 import numpy as np
 from matplotlib import animation
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, FancyArrow, Patch, Rectangle
@@ -29,6 +30,9 @@ WALL_COLOR = "0.35"
 ADJACENT_COLOR = "#cfe3f7"
 START_COLOR = "tab:red"
 MAX_ASPECT = 4.0
+# Rooms with more wall and wall-adjacent cells than this draw them as one
+# image: a patch per cell takes minutes to draw for a 1024 x 64 map.
+MAX_CELL_PATCHES = 1000
 PATH_COLORS = ("tab:orange", "tab:purple", "tab:green", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
@@ -76,15 +80,18 @@ def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, le
     if ax is None:
         _, ax = new_figure(room)
     n_rows, n_cols = room.shape
-    for r in range(n_rows):
-        for c in range(n_cols):
-            y = n_rows - 1 - r
-            if not room.free[r, c]:
-                ax.add_patch(Rectangle((c, y), 1, 1, color=WALL_COLOR, lw=0))
-            elif room.wall_adjacent[r, c]:
-                ax.add_patch(Rectangle((c, y), 1, 1, color=ADJACENT_COLOR, lw=0))
-            if visited is not None and visited[r, c]:
-                ax.add_patch(Rectangle((c + 0.05, y + 0.05), 0.9, 0.9, fill=False, ec="tab:green", lw=1))
+    if int((~room.free).sum() + room.wall_adjacent.sum()) > MAX_CELL_PATCHES:
+        _draw_cells_as_image(ax, room, visited)
+    else:
+        for r in range(n_rows):
+            for c in range(n_cols):
+                y = n_rows - 1 - r
+                if not room.free[r, c]:
+                    ax.add_patch(Rectangle((c, y), 1, 1, color=WALL_COLOR, lw=0))
+                elif room.wall_adjacent[r, c]:
+                    ax.add_patch(Rectangle((c, y), 1, 1, color=ADJACENT_COLOR, lw=0))
+                if visited is not None and visited[r, c]:
+                    ax.add_patch(Rectangle((c + 0.05, y + 0.05), 0.9, 0.9, fill=False, ec="tab:green", lw=1))
     for x1, y1, x2, y2 in room.segments:
         ax.plot([x1, x2], [y1, y2], color="k", lw=1.5)
     paths = _trajectories(trajectory)
@@ -99,8 +106,9 @@ def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, le
     ax.set_xlim(0, n_cols)
     ax.set_ylim(0, n_rows)
     ax.set_aspect("equal")
-    ax.set_xticks(range(0, n_cols + 1, _tick_step(n_cols)))
-    ax.set_yticks(range(0, n_rows + 1, _tick_step(n_rows)))
+    step = _tick_step(room, ax.figure.get_size_inches())
+    ax.set_xticks(range(0, n_cols + 1, step))
+    ax.set_yticks(range(0, n_rows + 1, step))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title if title is not None else room.name, fontsize=9)
@@ -109,10 +117,27 @@ def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, le
     return ax
 
 
-def _tick_step(n: int) -> int:
-    """A tick every 5 m; in a room over 100 m, a round step giving at most 20
-    ticks, so that the labels stay apart."""
-    return 5 if n <= 100 else next(s for s in (10, 20, 25, 50, 100, 200, 250, 500) if s >= n / 20)
+def _draw_cells_as_image(ax, room: Room, visited) -> None:
+    """The walls and wall-adjacent cells as one image, the visited cells as
+    outlines: a large room's figure, and every GIF frame of it, then draws
+    in a time that does not grow with its cells."""
+    n_rows, n_cols = room.shape
+    rgba = np.zeros((n_rows, n_cols, 4))
+    rgba[~room.free] = to_rgba(WALL_COLOR)
+    rgba[room.wall_adjacent] = to_rgba(ADJACENT_COLOR)
+    ax.imshow(rgba, extent=(0, n_cols, 0, n_rows), origin="upper", interpolation="nearest", zorder=0)
+    if visited is not None:
+        for r, c in np.argwhere(visited):
+            ax.add_patch(Rectangle((c + 0.05, n_rows - 1 - r + 0.05), 0.9, 0.9, fill=False, ec="tab:green", lw=1))
+
+
+def _tick_step(room: Room, size_inches) -> int:
+    """A tick every 5 m, or a rounder step where the figure shows more than
+    10 m an inch (a large room), so that the labels stay half an inch apart."""
+    n_rows, n_cols = room.shape
+    width, height = size_inches
+    per_inch = max(n_cols / width, n_rows / max(height - 0.9, 0.1))
+    return next((s for s in (5, 10, 20, 25, 50, 100, 200, 250, 500) if s >= 0.5 * per_inch), 1000)
 
 
 def save_room_figure(room: Room, path, trajectory=None, title=None, dpi=100, visited=None):

@@ -60,7 +60,8 @@ def test_a_long_corridor_draws_a_figure_of_bounded_height(tmp_path):
     assert fig.get_size_inches()[1] <= 6.0 * MAX_ASPECT + 0.9
     ax = draw_room(room, legend=False)
     ticks = ax.get_yticks()
-    assert len(ticks) <= 21 and ticks[1] - ticks[0] == 50
+    inches_per_metre = (ax.figure.get_size_inches()[1] - 0.9) / room.shape[0]
+    assert (ticks[1] - ticks[0]) * inches_per_metre >= 0.5 and ticks[1] - ticks[0] in (10, 20, 25, 50)
     # The paper's rooms keep a tick every 5 m and their own aspect.
     fig, _ = new_figure(builtin("env2"), width=6.0)
     assert np.allclose(fig.get_size_inches(), (6.0, 6.0 * 21 / 19 + 0.9))
