@@ -36,7 +36,8 @@ MAX_SIDE = 1024
 # bit a cell), so the cells bound the work of a step; 2**16 cells is 2048
 # words, several hundred times the paper's rooms.
 MAX_CELLS = 2**16
-# Every sensor ray is tested against every wall segment slot in every step.
+# The sensing and collision work of a step, and the padded wall arrays of
+# every room stacked with this one, grow with the wall segments.
 MAX_SEGMENTS = 1024
 # A map file of MAX_SIDE x MAX_SIDE cells with line ends and trailing
 # whitespace; a larger file is refused before it is read.
@@ -78,7 +79,7 @@ def check_room(room, radius: float = DEFAULT_RADIUS, row_offset: int = 0) -> Non
     if len(room.segments) > MAX_SEGMENTS:
         raise MapError(
             f"room {room.name!r} has {len(room.segments)} wall segments, at most {MAX_SEGMENTS} "
-            "(every sensor ray is tested against every segment in every step)"
+            "(the work of every step grows with them)"
         )
     x, y = float(room.start[0]), float(room.start[1])
     if not (math.isfinite(x) and math.isfinite(y) and 0 <= x < n_cols and 0 <= y < n_rows):
