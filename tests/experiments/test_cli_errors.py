@@ -714,6 +714,9 @@ def _room_files(t: pathlib.Path) -> None:
     (t / "onecelldir" / "onecell.txt").write_text("###\n#>#\n###\n")
     (t / "fifodir").mkdir()
     os.mkfifo(t / "fifodir" / "room.txt")
+    (t / "nl\nroom.txt").write_text("####\n#>.#\n####\n")
+    (t / "nldir").mkdir()
+    (t / "nldir" / "a\tb.txt").write_text("####\n#>.#\n####\n")
 
 
 E = ["evaluate", "{t}/toy", "--room"]
@@ -751,4 +754,7 @@ CASES += [
     ("evaluate", E + ["{t}/loop1.txt"], "symbolic link loop"),
     ("evaluate", E + ["{t}/onecelldir"], "onecell.txt"),
     ("evaluate", E + ["generated:99999999999999999999"], "0 to 4294967295"),
+    ("rooms", W + ["--set", 'rooms=["{t}/nl\\nroom.txt"]'], "control characters"),
+    ("rooms", W + ["--set", "rooms=['{t}/nldir']"], "control characters"),
+    ("evaluate", E + ["{t}/nldir"], "control characters"),
 ]

@@ -219,7 +219,7 @@ def named_rooms(selectors, field: str = "rooms") -> list:
     Raises:
         UserError: the simulator's error about a selector (an unknown room,
             a malformed map, a folder without maps), one line naming it; or
-            no selector at all.
+            no selector at all, or a room name holding a control character.
     """
     from sims.wallfollow import BUILTIN_ROOMS, Room, SimError, load_rooms
 
@@ -230,12 +230,17 @@ def named_rooms(selectors, field: str = "rooms") -> list:
     out = []
     for selector in selectors:
         try:
-            out += load_rooms(selector, named=True)
+            got = load_rooms(selector, named=True)
         except SimError as e:
             raise UserError(field, f"{selector!r}: {e}") from None
         except OSError as e:
             raise UserError(field, f"{selector!r} is neither a built-in room {list(BUILTIN_ROOMS)}, a generated set "
                             f"nor a readable map file or folder ({e.strerror or e})") from None
+        for name, _ in got:
+            # A room's name is a row of history.csv, a cell of success.md and part of file names.
+            if any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+                raise UserError(field, f"{name!r}: a room name cannot hold control characters (newline, tab, NUL)")
+        out += got
     return out
 
 
