@@ -16,8 +16,9 @@ A room passes when:
   Expression Programming") for every controller, and its Table I maximum
   is reached by standing still.
 
-Every failure is a ``MapError`` naming the map's row and column (rows count
-the text's lines from 0, blank leading lines included).
+Every failure is a one-line ``MapError``: a limit names itself, the other
+two the start's row and column (rows count the text's lines from 0, blank
+leading lines included).
 """
 
 from __future__ import annotations
@@ -27,14 +28,15 @@ import math
 import numpy as np
 
 from .errors import MapError
+from .robot import DEFAULTS
 
 # Float32 positions below 1024 m keep a resolution of 2**-14 m, well below
 # the millimetres a slow robot moves in one step; beyond that the drive's
-# small displacements lose bits.  Also bounds the rendered figures.
+# small displacements lose bits.
 MAX_SIDE = 1024
 # Every step of every robot touches each word of the visited-cell set (one
 # bit a cell), so the cells bound the work of a step; 2**16 cells is 2048
-# words, several hundred times the paper's rooms.
+# words, over a hundred times the 14 of the paper's rooms.
 MAX_CELLS = 2**16
 # The sensing and collision work of a step, and the padded wall arrays of
 # every room stacked with this one, grow with the wall segments.
@@ -43,7 +45,7 @@ MAX_SEGMENTS = 1024
 # whitespace; a larger file is refused before it is read.
 MAX_MAP_BYTES = 4 * 2**20
 
-DEFAULT_RADIUS = 0.3
+DEFAULT_RADIUS = DEFAULTS["radius"]
 
 
 def check_size(n_rows: int, n_cols: int) -> None:
