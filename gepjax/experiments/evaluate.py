@@ -247,7 +247,8 @@ def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = 
         controllers: a :class:`~gepjax.experiments.export.Controller`, a
             list of them, a controller file or a results folder (its best run).
         rooms: built-in names, ``generated:N`` names, map files or room
-            objects (default: the rooms the controllers were trained in).
+            objects (default: the rooms the controllers were trained in,
+            each once); a room given twice is refused.
         steps: simulator steps (default: the controllers' own).
         start: ``"map"`` (the map's start marker) or ``"random"``.
         starts: random start poses per room (deterministic from ``seed``).
@@ -275,7 +276,9 @@ def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = 
         raise UserError("task", f"task {tasks[0]!r} has no evaluate hook: only controllers of a problem that declares "
                         "one (wallfollow) can be evaluated")
     backend = hook()
-    if rooms is None:
+    if rooms is None and hasattr(backend, "training_rooms"):
+        rooms = backend.training_rooms(ctrls)
+    elif rooms is None:
         rooms = []
         for c in ctrls:
             rooms += [r for r in c.train_rooms if r not in rooms]

@@ -773,4 +773,16 @@ CASES += [
     ("rooms", W + ["--set", 'rooms=["{t}/nl\\nroom.txt"]'], "control characters"),
     ("rooms", W + ["--set", "rooms=['{t}/nldir']"], "control characters"),
     ("evaluate", E + ["{t}/nldir"], "control characters"),
+    ("evaluate", E + ["env1", "env1"], "more than once"),
+    ("evaluate", E + ["generated:0-2", "generated:1"], "generated:1"),
 ]
+
+
+def test_default_evaluation_rooms_are_each_room_once():
+    from types import SimpleNamespace
+
+    from gepjax.problems.wallfollow.controllers import training_rooms
+
+    ctrls = [SimpleNamespace(train_rooms=["generated:0-2"]), SimpleNamespace(train_rooms=["generated:1", "env1"]),
+             SimpleNamespace(train_rooms=["generated:2-3", "generated:x"])]
+    assert training_rooms(ctrls) == ["generated:0", "generated:1", "generated:2", "env1", "generated:3", "generated:x"]

@@ -184,6 +184,38 @@ def _batched(spec, n_steps: int, collision: str, trajectory: bool, noisy: bool):
     return jax.jit(jax.vmap(per_controller, in_axes=(0, 0, 0, 0, 0, None, None, 0)))
 
 
+def training_rooms(controllers: Sequence) -> list[str]:
+    """The controllers' training rooms, each once: a generated set is taken
+    seed by seed, so that a room of two sets (``generated:0-3`` and
+    ``generated:0-3+generated:4-7``) is evaluated once; ``evaluate``'s
+    default rooms."""
+    from sims.wallfollow import SimError
+    from sims.wallfollow.roomnames import GENERATED_PREFIX, parse_generated
+
+    out: dict[str, None] = {}  # ordered, each name once
+    for c in controllers:
+        for r in c.train_rooms:
+            try:
+                seeds = parse_generated(r) if r.startswith(GENERATED_PREFIX) else None
+            except SimError:  # named_rooms reports it, naming the field
+                seeds = None
+            out.update(dict.fromkeys([r] if seeds is None else [f"{GENERATED_PREFIX}{s}" for s in seeds]))
+    return list(out)
+
+
+def _refuse_repeats(named) -> None:
+    """Refuse a room given twice (``--room env1 env1``, or ``generated:2``
+    beside ``generated:0-3``), as a sweep's ``rooms`` and ``test_rooms`` do:
+    its records would be counted twice in every mean."""
+    seen, repeated = set(), []
+    for name, _ in named:
+        if name in seen and name not in repeated:
+            repeated.append(name)
+        seen.add(name)
+    if repeated:
+        raise UserError("room", f"the rooms {repeated} are given more than once; list each room once")
+
+
 def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: str = "map", starts: int = 1,
              seed: int = 0, trajectory: bool = False) -> Rollouts:
     """Roll every controller out in every room from every start.
@@ -207,6 +239,7 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
     from sims.wallfollow import stack_rooms
 
     named = _task.named_rooms(list(rooms), "room")
+    _refuse_repeats(named)
     names, room_objs = [n.name for n in named], [n.room for n in named]
     poses = np.stack([start_poses(r, start, starts, seed) for r in room_objs])  # (R, K, 3)
     grid = (max(r.shape[0] for r in room_objs), max(r.shape[1] for r in room_objs))
