@@ -775,6 +775,9 @@ CASES += [
     ("evaluate", E + ["{t}/nldir"], "control characters"),
     ("evaluate", E + ["env1", "env1"], "more than once"),
     ("evaluate", E + ["generated:0-2", "generated:1"], "generated:1"),
+    ("study", ["study", "bench", "--rooms", "/dev/zero"], "character device"),
+    ("study", ["study", "bench", "--rooms", "{t}/onecell.txt", "env1"], "row 1, column 1"),
+    ("study", ["study", "bench", "--rooms", "generated:99999999999999999999"], "0 to 4294967295"),
 ]
 
 
