@@ -16,8 +16,9 @@ Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
 - gymnax: ``make_env``, ``WallFollowEnv`` (``env``; imported on first use,
   so that ``import sims`` loads no gymnax or flax)
 - submodules: ``reference`` (NumPy float64 truth), ``follower`` (a
-  hand-written wall follower), ``schedule``, ``generate``, ``render``
-  (matplotlib, imported on demand).
+  hand-written wall follower), ``schedule``, ``generate``, ``roomcheck``
+  (the size limits of a map and whether the robot can use a room),
+  ``render`` (matplotlib, imported on demand).
 """
 
 from .errors import MapError, SimError, SimParamsError
