@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pathlib
 
-from .document import export_document, write
+from .document import SELECTION_RULE, export_document, write
 from .format import FORMATS, SUFFIX
 
 
@@ -30,9 +30,13 @@ def _cmd_export(args) -> int:
 
 def add_cli(subparsers) -> None:
     """Add ``gepjax export`` to the command line."""
-    p = subparsers.add_parser("export", help="write an evolved controller as JSON, standalone Python or C")
+    p = subparsers.add_parser("export", help="write an evolved controller as JSON, standalone Python or C",
+                              description="Write the best chromosome of one run as a controller. What --variant, "
+                              f"--room and --run leave open is chosen by {SELECTION_RULE} (recorded in "
+                              "the JSON's provenance.selection).")
     p.add_argument("results_dir", help="a results folder written by `gepjax sweep`")
-    p.add_argument("--variant", default=None, help="variant label (default: the best run's)")
+    p.add_argument("--variant", "--best-of", default=None, metavar="VARIANT",
+                   help="the best run of this variant (default: the best run of every variant)")
     p.add_argument("--room", default=None, help="training room (default: the best run's)")
     p.add_argument("--run", type=int, default=None, help="run index (default: the best run)")
     p.add_argument("--format", choices=FORMATS, default="json", help="json (default), python (NumPy only) or c (C99)")

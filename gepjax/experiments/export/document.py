@@ -223,14 +223,19 @@ def run_document(folder, v: int, r: int, k: int, arrays: dict | None = None) -> 
     )
 
 
+# How export_document picks what was not given (the command's help and the
+# document's provenance state it).
+SELECTION_RULE = ("the highest best fitness over the room's maximum; ties go to the first in the config's order "
+                  "of variants, then rooms, then runs")
+
+
 def export_document(results_dir, variant: str | None = None, room: str | None = None, run: int | None = None) -> dict:
     """The controller document of one run of a results folder.
 
     Args:
         results_dir: a folder written by ``gepjax sweep``.
-        variant, room, run: pick the run; unset ones are chosen by the
-            highest best fitness over the room's maximum, ties to the first
-            in (variant, room, run) order.
+        variant, room, run: pick the run; unset ones are chosen by
+            :data:`SELECTION_RULE`, which ``provenance["selection"]`` records.
 
     Raises:
         UserError: not a results folder, a problem without an export hook,
@@ -239,7 +244,11 @@ def export_document(results_dir, variant: str | None = None, room: str | None = 
     from gepjax.experiments.results import ResultsFolder
 
     folder = ResultsFolder(results_dir, need_export=True)
-    return run_document(folder, *folder.select(variant, room, run))
+    doc = run_document(folder, *folder.select(variant, room, run))
+    given = [f"{k} {v!r}" for k, v in (("variant", variant), ("room", room), ("run", run)) if v is not None]
+    doc["provenance"]["selection"] = (f"{', '.join(given) or 'nothing'} given; the rest chosen by {SELECTION_RULE}"
+                                      if len(given) < 3 else "variant, room and run given")
+    return doc
 
 
 def write(doc: dict, path, format: str = "json") -> list[pathlib.Path]:
