@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gepjax import evolve
-from gepjax.experiments import build, programs
+from gepjax.experiments import build, programs, status
 from gepjax.experiments import sweep as sweeps
 from gepjax.genome import Population, random_population
 from gepjax.program import decode
@@ -243,27 +243,33 @@ def main(args) -> int:
     header = (f"{'config':12s} {'room':5s} {'init c s':>8s} {'chunk c s':>9s} {'gen s':>7s} {'Msteps/s':>9s} {'ref steps/s':>11s} "
               f"{'speedup':>8s} {'prog MB':>8s} {'RSS MB':>7s}  shares")
     print(header)
-    for name in CONFIGS:
-        for room in ROOMS:
+    pairs = [(n, r) for n in CONFIGS for r in ROOMS]
+    for i, (name, room) in enumerate(pairs):
+        with status.waiting(f"timing {name} in {room} ({i + 1} of {len(pairs)}): compiling, then the chunks and "
+                            "the NumPy reference ...", repeat=f"timing {name} in {room} ..."):
             r = bench_one(name, room, args.generations, args.reference_robots, not args.no_ablation)
-            results.append(r)
-            share = " ".join(f"{k} {v:.0%}" for k, v in r.get("share", {}).items())
-            prog_mb = r["memory_bytes"].get("total", 0) / 1e6
-            print(f"{name:12s} {room:5s} {r['compile_init_s']:8.1f} {r['compile_chunk_s']:9.1f} {r['generation_s']:7.3f} {r['robot_steps_per_s'] / 1e6:9.2f} "
-                  f"{r['reference_robot_steps_per_s']:11.0f} {r['speedup_vs_reference']:8.0f} {prog_mb:8.1f} "
-                  f"{r['peak_rss_mb']:7.0f}  {share}", flush=True)
+        results.append(r)
+        share = " ".join(f"{k} {v:.0%}" for k, v in r.get("share", {}).items())
+        prog_mb = r["memory_bytes"].get("total", 0) / 1e6
+        print(f"{name:12s} {room:5s} {r['compile_init_s']:8.1f} {r['compile_chunk_s']:9.1f} {r['generation_s']:7.3f} {r['robot_steps_per_s'] / 1e6:9.2f} "
+              f"{r['reference_robot_steps_per_s']:11.0f} {r['speedup_vs_reference']:8.0f} {prog_mb:8.1f} "
+              f"{r['peak_rss_mb']:7.0f}  {share}", flush=True)
     extra = {}
     if not getattr(args, "no_sweep_ratio", False):
         ratios = {}
         for name in CONFIGS:
             r = next(x for x in results if x["config"] == name and x["room"] == ROOMS[0])
-            sweep_rate = sweep_throughput(name, ROOMS[0])
+            with status.waiting(f"timing gepjax.sweep on {name} in {ROOMS[0]} ...",
+                                repeat=f"timing gepjax.sweep on {name} ..."):
+                sweep_rate = sweep_throughput(name, ROOMS[0])
             ratios[name] = {"room": ROOMS[0], "sweep_robot_steps_per_s": sweep_rate,
                             "ratio": round(sweep_rate / r["robot_steps_per_s"], 3)}
             print(f"gepjax.sweep after compile, {name} {ROOMS[0]} (100 x 20 runs, 20 generations): "
                   f"{sweep_rate / 1e6:.2f} M robot-steps/s = {ratios[name]['ratio']:.2f} x the bench's", flush=True)
         extra["sweep_ratio"] = ratios
-    big = big_batch_memory()
+    with status.waiting("compiling one rollout program of 200 000 robots for its memory ...",
+                        repeat="compiling the 200 000-robot rollout ..."):
+        big = big_batch_memory()
     extra["memory_200k_robots_1000_steps"] = big
     print(f"one rollout program of {big['robots']} robots x {big['steps']} steps on one device: "
           f"{big['memory']['total'] / GB:.2f} GB (argument + output + temp; "

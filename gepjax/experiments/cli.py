@@ -197,6 +197,9 @@ def _cmd_sweep(args) -> int:
     if unused:
         warnings.warn(f"{', '.join(unused)}: set, but task {variants[0].config.task!r} does not use "
                       f"{'them' if len(unused) > 1 else 'it'} (fields of another task)", UserWarning, stacklevel=1)
+    for flag, value in (("--out", args.out), ("--checkpoint-dir", args.checkpoint_dir)):
+        if value is not None and not value.strip():
+            raise UserError(flag, f"is empty; give a folder name, or leave {flag} out for its default")
     out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / cfg.name
     ckpt = args.checkpoint_dir or (out / "checkpoints" if cfg.checkpoint_every else None)
     args.interrupt_line = _interrupt_line(cfg, ckpt)
@@ -214,10 +217,36 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
-def _cmd_report(args) -> int:
-    from gepjax.experiments import report
+def _report_copy(results_dir: str, out: str) -> pathlib.Path:
+    """A copy of a results folder's own files (not its subfolders) in the
+    new or empty folder ``out``, for ``gepjax report --out``: the report is
+    then written there and the source stays as it is."""
+    import shutil
 
-    paths = report.report(args.results_dir)
+    from gepjax.experiments import safeio
+    from gepjax.experiments.results import check_results_folder
+
+    src, dst = pathlib.Path(results_dir), pathlib.Path(out)
+    if not out.strip():
+        raise UserError("--out", "is empty; give a folder name, or leave --out out to rewrite RESULTS_DIR in place")
+    check_results_folder(src)  # refused before anything is copied
+    if dst.exists() and dst.resolve() == src.resolve():
+        return src
+    if dst.is_dir() and any(dst.iterdir()):
+        raise UserError("--out", f"{dst} is not empty; give a new or empty folder")
+    dst = safeio.check_writable_folder(dst, "--out")
+    for f in sorted(src.iterdir()):
+        if f.is_file() and not f.name.startswith("."):
+            shutil.copy2(f, dst / f.name)
+    return dst
+
+
+def _cmd_report(args) -> int:
+    from gepjax.experiments import report, status
+
+    where = _report_copy(args.results_dir, args.out) if args.out is not None else args.results_dir
+    with status.waiting(f"writing the report of {where} ...", delay=1.0):
+        paths = report.report(where)
     for p in paths:
         print(p)
     return 0
@@ -270,6 +299,14 @@ def _cmd_demo(args) -> int:
     return demo.main(["--seed", str(args.seed), "--runs", str(args.runs)]) or 0
 
 
+def _check_set_words(argv: list[str]) -> None:
+    """Refuse ``--set KEY VALUE`` (two words), which argparse would report
+    only as an unrecognized VALUE, with the one word it needs."""
+    for flag, key, value in zip(argv, argv[1:], argv[2:]):
+        if flag == "--set" and "=" not in key and not key.startswith("-") and not value.startswith("-"):
+            raise UserError("--set", f"takes one KEY=VALUE word: write --set {key}={value}, not --set {key} {value}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``gepjax`` argument parser, plugins' subcommands included.
 
@@ -289,14 +326,17 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--overwrite", action="store_true",
                        help="replace results and checkpoints of another config in --out / --checkpoint-dir")
         p.add_argument("--no-report", action="store_true", help="skip tables, figures and statistics")
-        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--quiet", action="store_true", help="no progress bar or status lines")
         p.add_argument("--shard", choices=("auto", "runs", "population"), default="auto",
                        help="split the runs over the devices, or each run's population (one big run); "
                             "auto: population when a program has fewer runs than GPUs (same results)")
         _device_args(p)
         p.set_defaults(fn=_cmd_sweep)
     p = sub.add_parser("report", help="tables, figures and statistics of a results folder")
-    p.add_argument("results_dir")
+    p.add_argument("results_dir", metavar="RESULTS_DIR",
+                   help="the folder a sweep wrote (its --out); the report is written into it unless --out")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="write a copy of RESULTS_DIR's files and the report into this new or empty folder instead")
     _no_devices(p)
     p.set_defaults(fn=_cmd_report)
     p = sub.add_parser("bench", help="speed of the paper's configs on this machine")
@@ -330,6 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
     for p in sub.choices.values():  # --debug after the command too; SUPPRESS keeps the top level's
         if "--debug" not in p._option_string_actions:
             p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+        if "--quiet" not in p._option_string_actions and p.add_help:  # every command's status lines
+            p.add_argument("--quiet", action="store_true", help="no status lines")
     return parser
 
 
@@ -350,13 +392,17 @@ def main(argv=None) -> int:
         warnings.showwarning = _one_line_warning
         try:
             parser = build_parser()
+            _check_set_words(sys.argv[1:] if argv is None else list(argv))
             try:
                 args = parser.parse_args(argv)
             except SystemExit as e:  # --help, --version
                 return e.code if isinstance(e.code, int) else 0
             debug = debug or bool(getattr(args, "debug", False))
-            _setup_devices(args)
-            return args.fn(args)
+            from gepjax.experiments import status
+
+            with status.quiet(getattr(args, "quiet", False)):
+                _setup_devices(args)
+                return args.fn(args)
         except KeyboardInterrupt:
             print(getattr(args, "interrupt_line", None) or "gepjax: interrupted", file=sys.stderr, flush=True)
             return EXIT_INTERRUPTED

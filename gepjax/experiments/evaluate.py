@@ -305,8 +305,12 @@ def _cmd_evaluate(args) -> int:
     if args.starts is not None and args.start == "map" and args.starts != 1:
         raise UserError("starts", "the map's start is one pose: --starts K needs --start random")
     starts = args.starts if args.starts is not None else (1 if args.start == "map" else 4)
-    ev = evaluate(ctrls, rooms, steps=args.steps, start=args.start, starts=starts, seed=args.seed,
-                  trajectories=not args.all)
+    from gepjax.experiments import status
+
+    with status.waiting(f"evaluating {len(ctrls)} controller(s): compiling and running the rollouts ...",
+                        repeat="evaluating: compiling and running the rollouts ...", delay=1.0):
+        ev = evaluate(ctrls, rooms, steps=args.steps, start=args.start, starts=starts, seed=args.seed,
+                      trajectories=not args.all)
     if args.all:
         print(ev.table())
         print(ev.write_csv(out / "generalisation.csv"))

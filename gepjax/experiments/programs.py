@@ -23,6 +23,7 @@ rollout is compiled once per program.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import time
@@ -35,7 +36,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
 from gepjax import evolve
 from gepjax.errors import UserError
-from gepjax.experiments import checkpoint as ckpt
+from gepjax.experiments import checkpoint as ckpt, status
 from gepjax.experiments.fields import ConfigError
 from gepjax.operators import DEFAULT_LENGTHS
 
@@ -246,12 +247,14 @@ class Program(NamedTuple):
     restored: Any = None  # ckpt.Restored, when resuming
 
 
-def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timing):
+def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timing, compiling=("compiling", None)):
     """Evolve one program's batch to the end: the ``(B, G)`` best and mean
     histories, the final states, the generation it started from and the
     seconds its compile took.  ``fns``: the program's ``(init, chunk)``
     functions (:func:`_programs`); ``timing.chunk_done(seconds,
-    generations, runs)`` hears of every chunk."""
+    generations, runs)`` hears of every chunk.  ``compiling``: the status
+    line of the compile and its repeat (:mod:`~gepjax.experiments.status`);
+    ``desc``: the progress bar's."""
     st, g, store, restored = prog.static, prog.batch, prog.store, prog.restored
     cfg = g.variants[0].config
     init_fn, chunk_fn = fns
@@ -259,13 +262,14 @@ def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timin
     layout = P(AXIS) if st.shard == "runs" else P()
     params = _to_global(g.params, mesh, layout)
     keys = _to_global(g.key_data, mesh, layout)
-    if restored is not None:
-        states, h_best, h_mean = _restore(restored, g, G, _key_data(init_fn(keys)))
-        done = restored.step
-    else:
-        states, done = init_fn(keys), 0
-        h_best, h_mean = np.zeros((B, G)), np.zeros((B, G))
-    chunk_c, compile_s = _compiled_chunk(st, mesh, chunk_fn, states, params)
+    with status.waiting(compiling[0], repeat=compiling[1]):
+        if restored is not None:
+            states, h_best, h_mean = _restore(restored, g, G, _key_data(init_fn(keys)))
+            done = restored.step
+        else:
+            states, done = init_fn(keys), 0
+            h_best, h_mean = np.zeros((B, G)), np.zeros((B, G))
+        chunk_c, compile_s = _compiled_chunk(st, mesh, chunk_fn, states, params)
     start = done
     bar = None
     if progress and jax.process_index() == 0:
@@ -276,8 +280,9 @@ def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timin
     while done < G:
         n = min(C, G - done)
         t = time.perf_counter()
-        states, (b, m) = chunk_c(states, params, jnp.asarray(n, jnp.int32))
-        b, m = _to_host((b, m))
+        with status.waiting("", tick=bar.refresh) if bar is not None else contextlib.nullcontext():
+            states, (b, m) = chunk_c(states, params, jnp.asarray(n, jnp.int32))  # a long chunk refreshes the bar
+            b, m = _to_host((b, m))
         timing.chunk_done(time.perf_counter() - t, n, B)
         h_best[:, done:done + n], h_mean[:, done:done + n] = b[:, :n], m[:, :n]
         done += n

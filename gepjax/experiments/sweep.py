@@ -42,7 +42,7 @@ from jax.sharding import Mesh
 import gepjax
 from gepjax import evolve, karva
 from gepjax.errors import UserError
-from gepjax.experiments import build, safeio
+from gepjax.experiments import build, safeio, status
 from gepjax.experiments import checkpoint as ckpt
 from gepjax.experiments.config import Config, ConfigError, load_config, loads_config
 from gepjax.experiments.names import safe_name
@@ -294,7 +294,8 @@ def sweep(
         config: a TOML path, a mapping or a :class:`Config`.
         overrides: ``"key=value"`` overrides (``--set``).
         out: the results folder (written by process 0), or ``None``.
-        progress: show a progress bar per compiled program.
+        progress: show a progress bar per compiled program and a status line
+            during each wait (:mod:`~gepjax.experiments.status`).
         checkpoint_dir: the checkpoint folder (default ``<out>/checkpoints``).
         devices: the devices to shard over (default: all).
         report: also write the report (tables, figures, statistics) to ``out``.
@@ -315,23 +316,31 @@ def sweep(
         UserError: a bad ``out``, ``checkpoint_dir``, ``devices`` or
             ``shard``, a locked folder, or results of another config in ``out``.
     """
-    p = plan(config, overrides, devices=devices, shard=shard, unroll=unroll, **axes)
-    checkpoint_dir = _checkpoint_folder(p.variants[0].config, out, checkpoint_dir)
     writer = jax.process_index() == 0
     with contextlib.ExitStack() as locks:
+        locks.enter_context(status.quiet(not (progress and writer)))
+        with status.waiting("checking the config and building every variant's rooms ...", delay=1.0):
+            p = plan(config, overrides, devices=devices, shard=shard, unroll=unroll, **axes)
+        checkpoint_dir = _checkpoint_folder(p.variants[0].config, out, checkpoint_dir)
         out, checkpoint_dir = _open_folders(locks, p.cfg, out if writer else None, checkpoint_dir, overwrite)
         t0 = time.perf_counter()
         p = _with_checkpoints(p, checkpoint_dir, overwrite)
         runs = _run(p, progress)
-        result = _assemble(p, runs, time.perf_counter() - t0, checkpoint_dir)
-        if out is not None:
-            save(result, out, report=report)
+        where = f" to {out}/" if out is not None else ""
+        with status.waiting(f"writing the results{' and the report' if report and out else ''}{where} ...", delay=1.0):
+            result = _assemble(p, runs, time.perf_counter() - t0, checkpoint_dir)
+            if out is not None:
+                save(result, out, report=report)
         return result
 
 
 def _checkpoint_folder(c_first: Config, out, checkpoint_dir):
     """The checkpoint folder of a sweep, or ``None`` when it saves none."""
     if c_first.checkpoint_every == 0:
+        if checkpoint_dir is not None:
+            warnings.warn(f"checkpoint_dir {checkpoint_dir} is ignored: checkpoint_every = 0 saves no checkpoints; "
+                          f"set checkpoint_every (--set checkpoint_every={c_first.chunk}) to save them there",
+                          UserWarning, stacklevel=3)
         return None
     if checkpoint_dir is None and out is not None:
         checkpoint_dir = pathlib.Path(out) / "checkpoints"
@@ -383,13 +392,29 @@ def _run(p: Plan, progress: bool) -> list[ProgramRun]:
                                c_first.generations)
     runs = []
     for gi, prog in enumerate(p.programs):
-        desc = f"[{gi + 1}/{len(p.programs)}] {p.variants[prog.indices[0]].label}"
+        name = group_name([p.variants[i].label for i in prog.indices])
+        desc = f"[{gi + 1}/{len(p.programs)}] {name}"
+        b = prog.batch
+        which = f"compiling program {gi + 1} of {len(p.programs)}"
+        compiling = (f"{which} ({name}: {len(b.rooms)} room(s) x {b.runs} run(s) each) ...", f"{which} ...")
         fns = _programs(prog.static, p.mesh)  # looked up here, so that a test can refuse to compile
-        h_best, h_mean, states, start, compile_s = run_program(prog, fns, p.mesh, progress, desc, timing)
+        h_best, h_mean, states, start, compile_s = run_program(prog, fns, p.mesh, progress, desc, timing, compiling)
         n = prog.batch.n_real
         genes, weights = _to_host((states.best_genes, states.best_weights))
         runs.append(ProgramRun(h_best[:n], h_mean[:n], genes[:n], weights[:n], start, compile_s))
     return runs
+
+
+def group_name(labels: Sequence[str], width: int = 48) -> str:
+    """The name of a compiled program's variants in its status line and
+    progress bar: the one label, every label when they fit in ``width``
+    characters, else their count and the first and last."""
+    if len(labels) == 1:
+        return labels[0]
+    every = ", ".join(labels)
+    if len(every) <= width:
+        return f"{len(labels)} variants: {every}"
+    return f"{len(labels)} variants: {labels[0]} ... {labels[-1]}"
 
 
 def _comparable(cfg: Config) -> dict:

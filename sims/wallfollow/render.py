@@ -115,12 +115,14 @@ def save_room_figure(room: Room, path, trajectory=None, title=None, dpi=100, vis
     return path
 
 
-def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 20, dpi: int = 60, title=None):
+def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 20, dpi: int = 60, title=None,
+                    progress=None):
     """Write an animated GIF of a run: one frame per ``stride`` steps.
 
     ``trajectory``: (n_steps+1, 3) poses (``RolloutResult.trajectory`` or
     the reference's).  At the default ``stride=10`` and ``fps=20`` a
-    50-second run plays in 5 seconds.
+    50-second run plays in 5 seconds.  ``progress(k, n)`` hears of each
+    frame ``k`` of ``n`` being drawn (matplotlib's ``progress_callback``).
     """
     traj = np.asarray(trajectory)
     frames = list(range(0, len(traj), stride))
@@ -148,5 +150,5 @@ def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 2
         return line, disc, heading
 
     anim = animation.FuncAnimation(fig, update, frames=len(frames), blit=False)
-    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
+    anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi, progress_callback=progress)
     return path

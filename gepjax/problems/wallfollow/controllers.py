@@ -261,6 +261,7 @@ def pictures(result: Rollouts, directory, labels: Sequence[str], controller_inde
     default the label made file-safe).
 
     Returns the paths written."""
+    from gepjax.experiments import status
     from gepjax.experiments.names import safe_name
     from sims.wallfollow.render import animate_rollout, save_room_figure
 
@@ -283,6 +284,10 @@ def pictures(result: Rollouts, directory, labels: Sequence[str], controller_inde
         out.append(png)
         if gif:
             g = d / f"{stem}.gif"
-            animate_rollout(room, paths[0], g, stride=stride, title=f"{label} in {room.name}")
+            frame = [0, -(-len(paths[0]) // stride) + bool((len(paths[0]) - 1) % stride)]  # progress_callback updates it
+            with status.waiting(f"drawing the GIF {g.name}: {frame[1]} frames ...",
+                                repeat=lambda: f"drawing the GIF {g.name}: frame {frame[0] + 1} of {frame[1]}"):
+                animate_rollout(room, paths[0], g, stride=stride, title=f"{label} in {room.name}",
+                                progress=lambda k, n: frame.__setitem__(slice(None), [k, n]))
             out.append(g)
     return out
