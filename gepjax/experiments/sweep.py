@@ -176,8 +176,18 @@ def _build(variants: Sequence[Variant]) -> list[VariantParts]:
             params = [build.evolve_params(v.config, i.params) for i in insts]
             out.append(VariantParts(insts, params, build.eval_params_of(v.config), build.build_task(v.config)))
         except ConfigError as e:
-            raise ConfigError(e.key, f"{e.message} (variant {v.label!r})") from None
+            raise ConfigError(e.key, f"{e.message} ({_whose(variants, v, e.key)})") from None
     return out
+
+
+def _whose(variants: Sequence[Variant], v: Variant, key: str) -> str:
+    """Who set the field ``key`` that variant ``v`` fails on: the variant
+    itself, or (a value every variant shares, e.g. from ``--set``) all of
+    them."""
+    value = getattr(v.config, key, None) if key in Config.__dataclass_fields__ else None
+    if len(variants) > 1 and value is not None and all(getattr(w.config, key) == value for w in variants):
+        return "in every variant"
+    return f"variant {v.label!r}"
 
 
 def _check_file_names(variants: Sequence[Variant], instances: Sequence[Instance]) -> None:
@@ -319,7 +329,7 @@ def sweep(
     writer = jax.process_index() == 0
     with contextlib.ExitStack() as locks:
         locks.enter_context(status.quiet(not (progress and writer)))
-        with status.waiting("checking the config and building every variant's rooms ...", delay=1.0):
+        with status.waiting("checking the config and building every variant's rooms ...", delay=2.0):
             p = plan(config, overrides, devices=devices, shard=shard, unroll=unroll, **axes)
         checkpoint_dir = _checkpoint_folder(p.variants[0].config, out, checkpoint_dir)
         out, checkpoint_dir = _open_folders(locks, p.cfg, out if writer else None, checkpoint_dir, overwrite)

@@ -55,6 +55,10 @@ def _variant_spec(i: int, table) -> VariantSpec:
         raise ConfigError(where + "label", "missing: every [[variants]] table needs a label (a non-empty string)")
     if not isinstance(label, str) or not label.strip():
         raise ConfigError(where + "label", f"every [[variants]] table needs a non-empty string label, got {label!r}")
+    bad = next((c for c in label if not c.isprintable()), None)
+    if bad is not None:  # a label names files and the rows of success.md
+        raise ConfigError(where + "label", f"{label!r} holds the control character {bad!r} at position "
+                          f"{label.index(bad)}; a label is one line of printable text")
     overrides = {}
     for key, value in table.items():
         if key == "label":
@@ -250,7 +254,17 @@ def unused_fields(cfg: Config) -> list[str]:
         task = _config._BY_NAME[name].metadata.get("task")
         if task is not None and task != cfg.task and getattr(cfg, name) != _config._DEFAULTS[name]:
             out.append(name)
+        elif name == "rooms" and _one_case_set(cfg) and tuple(cfg.rooms) != tuple(cfg.problem.default_instances()):
+            out.append(name)  # a toy task has one case set: rooms only renames (and repeats) it
     return out
+
+
+def _one_case_set(cfg: Config) -> bool:
+    """Whether the config's problem keeps the base class's one instance
+    named after the problem (a toy task), so that it reads no room."""
+    from gepjax.task import Problem
+
+    return type(cfg.problem).default_instances is Problem.default_instances
 
 
 def static_key(cfg: Config) -> tuple:
