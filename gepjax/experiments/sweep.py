@@ -168,24 +168,34 @@ def _build(variants: Sequence[Variant]) -> list[VariantParts]:
     """Every variant's instances and traced parameters, built once on the
     host, so that a bad value (a ramp eps above lambda, an unknown room, a
     wrong terminal count) stops the sweep before anything compiles, with an
-    error naming the field and the variant."""
+    error naming the field and the variant (or every variant, when all of
+    them fail on it: a value from ``--set`` or the base table)."""
     out = []
     for v in variants:
         try:
-            insts = build.instances(v.config)
-            params = [build.evolve_params(v.config, i.params) for i in insts]
-            out.append(VariantParts(insts, params, build.eval_params_of(v.config), build.build_task(v.config)))
+            out.append(_parts(v))
         except ConfigError as e:
             raise ConfigError(e.key, f"{e.message} ({_whose(variants, v, e.key)})") from None
     return out
 
 
+def _parts(v: Variant) -> VariantParts:
+    insts = build.instances(v.config)
+    params = [build.evolve_params(v.config, i.params) for i in insts]
+    return VariantParts(insts, params, build.eval_params_of(v.config), build.build_task(v.config))
+
+
 def _whose(variants: Sequence[Variant], v: Variant, key: str) -> str:
-    """Who set the field ``key`` that variant ``v`` fails on: the variant
-    itself, or (a value every variant shares, e.g. from ``--set``) all of
-    them."""
-    value = getattr(v.config, key, None) if key in Config.__dataclass_fields__ else None
-    if len(variants) > 1 and value is not None and all(getattr(w.config, key) == value for w in variants):
+    """Whom a failure of variant ``v`` on field ``key`` belongs to: ``v``,
+    or every variant when each of them fails on the same field."""
+    def fails(w):
+        try:
+            _parts(w)
+        except ConfigError as e:
+            return e.key == key
+        return False
+
+    if len(variants) > 1 and all(fails(w) for w in variants if w is not v):
         return "in every variant"
     return f"variant {v.label!r}"
 

@@ -99,6 +99,9 @@ CONFIGS = {
     "sensorname.toml": "terminals = ['F', 'XX']\n",
     "run_multi.toml": "[[variants]]\nlabel = 'a'\n[[variants]]\nlabel = 'b'\nactivation = 'linear'\n",
     "rooms_table.toml": "rooms = {a = 1}\n",
+    "nullabel.toml": "[[variants]]\nlabel = \"a\\u0000b\"\n",
+    "newlinelabel.toml": "[[variants]]\nlabel = \"a\\nb\"\n",
+    "tablabel.toml": "[[variants]]\nlabel = \"a\\tb\"\n",
     "latin1.toml": None,  # bytes, below
     "nul.toml": None,
 }
@@ -509,6 +512,23 @@ CASES: list[tuple[str, list[str], str]] = [
     ("evaluate", ["evaluate", "{t}/toy", "--room", "env9"], "env9"),
     ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/open.txt"], "not closed"),
     ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/binary.txt"], "binary.txt"),
+    # --- messages that must name the right thing ---------------------------
+    ("command line", S + ["--set", "runs", "5"], "--set runs=5"),
+    ("command line", S + ["--set", "activation", "ramp", "--out", "{t}/x"], "--set activation=ramp"),
+    ("command line", S + ["--out", ""], "--out"),
+    ("command line", S + ["--out", "  "], "--out"),
+    ("command line", S + ["--checkpoint-dir", ""], "--checkpoint-dir"),
+    ("rooms", ["sweep", "{quick}", "--set", "rooms=env3"], "in every variant"),
+    ("rooms", ["sweep", "{quick}", "--set", "gepnn-ramp.rooms=['env3']"], "rooms"),
+    ("variants", ["sweep", "{quick}", "--set", "gepnn-ramp.ramp_eps=5"], "variant 'gepnn-ramp'"),
+    ("variants", ["sweep", "{t}/nullabel.toml"], "label"),
+    ("variants", ["sweep", "{t}/newlinelabel.toml"], "label"),
+    ("variants", ["sweep", "{t}/tablabel.toml"], "label"),
+    ("report", ["report", "{t}/good", "--out", ""], "--out"),
+    ("report", ["report", "{t}/good", "--out", "{t}/afile"], "--out"),
+    ("report", ["report", "{t}/good", "--out", "{t}/locked"], "--out"),
+    ("report", ["report", "{t}/nonexistent", "--out", "{t}/reportcopy"], "nonexistent"),
+    ("export", ["export", "{t}/toy", "--best-of", "zz"], "zz"),
 ]
 
 
@@ -551,12 +571,15 @@ def run_cli(argv: list[str]) -> tuple[str, int | None, list[str]]:
 def no_compile(monkeypatch):
     """Replace everything that would compile or run a program by a stub
     that raises :class:`WouldCompile`."""
-    from gepjax.experiments import bench, demo, sweep
+    from gepjax.experiments import bench, demo, status, sweep
 
     def stub(*a, **k):
         raise WouldCompile()
 
     monkeypatch.setattr(sweep, "_programs", stub)
+    # Status lines (a slow plan's "checking the config ...") are not errors:
+    # these cases count the lines of the error itself.
+    monkeypatch.setattr(status, "_quiet", True)
     monkeypatch.setattr(bench, "main", stub)
     monkeypatch.setattr(demo, "main", stub)
     import jax
@@ -690,6 +713,18 @@ def test_a_field_of_another_task_warns(files, no_compile):
     outcome, rc, lines = run_cli(["sweep", XOR, "--set", "seconds=10", "--out", str(files / "othertask")])
     assert outcome == ACCEPTED and len(lines) == 1, lines
     assert lines[0].startswith("gepjax: warning: seconds") and "'xor'" in lines[0]
+
+
+def test_a_toy_task_warns_of_rooms_it_does_not_read(files, no_compile):
+    outcome, rc, lines = run_cli(["sweep", XOR, "--set", "rooms=['env1', 'env2']", "--out", str(files / "toyrooms")])
+    assert outcome == ACCEPTED and len(lines) == 1, lines
+    assert lines[0].startswith("gepjax: warning: rooms") and "'xor'" in lines[0]
+
+
+def test_a_checkpoint_folder_without_checkpoints_warns(files, no_compile):
+    outcome, rc, lines = run_cli(["sweep", XOR, "--checkpoint-dir", str(files / "ck"), "--out", str(files / "ckout")])
+    assert outcome == ACCEPTED and len(lines) == 1, lines
+    assert lines[0].startswith("gepjax: warning: checkpoint_dir") and "checkpoint_every = 0" in lines[0]
 
 
 def test_the_generic_command_imports_no_simulator_and_catches_user_errors_only():
