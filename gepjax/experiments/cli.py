@@ -242,10 +242,12 @@ def _report_copy(results_dir: str, out: str) -> pathlib.Path:
 
 
 def _cmd_report(args) -> int:
-    from gepjax.experiments import report, status
+    from gepjax.experiments import status
 
     where = _report_copy(args.results_dir, args.out) if args.out is not None else args.results_dir
     with status.waiting(f"writing the report of {where} ...", delay=1.0):
+        from gepjax.experiments import report  # matplotlib: seconds to import
+
         paths = report.report(where)
     for p in paths:
         print(p)

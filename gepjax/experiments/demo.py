@@ -23,6 +23,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from gepjax import karva, program
+    from gepjax.experiments import status
     from gepjax.genome import Population
     from gepjax.problems import boolean
     from gepjax.task import succeeded
@@ -35,8 +36,10 @@ def main(argv=None) -> int:
         f"{problem.n_generations} generations (seed {args.seed})"
     )
     t = time.perf_counter()
-    states, metrics = boolean.evolve_setup(problem, seed=args.seed, n_runs=args.runs)
-    best = np.asarray(metrics.best_so_far)
+    with status.waiting(f"compiling and running the {args.runs} runs ...", repeat="compiling and running ...",
+                        delay=1.0):
+        states, metrics = boolean.evolve_setup(problem, seed=args.seed, n_runs=args.runs)
+        best = np.asarray(metrics.best_so_far)
     secs = time.perf_counter() - t
     ok = np.asarray(succeeded(problem.task, best[:, -1], float(problem.params.task.y.shape[0])))
     print(f"solved in {int(ok.sum())}/{args.runs} runs ({secs:.1f} s, compilation included)")

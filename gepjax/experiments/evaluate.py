@@ -300,6 +300,8 @@ def _default_out(source: pathlib.Path, all: bool) -> pathlib.Path:
 def _cmd_evaluate(args) -> int:
     src = pathlib.Path(args.controller)
     ctrls = load_controllers(src, variant=args.variant, train_room=args.train_room, run=args.run, all=args.all)
+    if args.out is not None and not args.out.strip():
+        raise UserError("--out", "is empty; give a folder name, or leave --out out for its default")
     out = pathlib.Path(args.out) if args.out else _default_out(src, args.all)
     rooms = args.room or None
     if args.starts is not None and args.start == "map" and args.starts != 1:
@@ -318,7 +320,9 @@ def _cmd_evaluate(args) -> int:
         return 0
     for line in ev.lines():
         print(line)
-    for p in ev.pictures(out, 0, gif=not args.no_gif):
+    with status.waiting(f"drawing the trajectories into {out}/ ...", delay=1.0):
+        pictures = ev.pictures(out, 0, gif=not args.no_gif)
+    for p in pictures:
         print(p)
     return 0
 

@@ -5,13 +5,21 @@ from __future__ import annotations
 
 import pathlib
 
+from gepjax.errors import UserError
+
 from .document import SELECTION_RULE, export_document, write
 from .format import FORMATS, SUFFIX
 
 
 def _cmd_export(args) -> int:
+    from gepjax.experiments import status
+
     fmt = args.format
-    doc = export_document(args.results_dir, args.variant, args.room, args.run)
+    if args.output is not None and not args.output.strip():
+        raise UserError("--output", "is empty; give a file name, or leave -o out for its default")
+    with status.waiting(f"reading {args.results_dir} and checking the controller against its test vectors ...",
+                        repeat="reading and checking the controller ...", delay=1.0):
+        doc = export_document(args.results_dir, args.variant, args.room, args.run)
     if args.output:
         path = pathlib.Path(args.output)
     else:
