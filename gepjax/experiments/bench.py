@@ -403,9 +403,11 @@ def plot_scaling(data: dict, path: str) -> None:
 
 def scaling_main(args) -> int:
     smoke = getattr(args, "smoke", False)
-    data = scaling(batches=(1_000, 4_000) if smoke else BATCHES, heads=(4, 8) if smoke else HEADS,
-                   steps=50 if smoke else 200, head_robots=1_000 if smoke else 2_000, first_generation=not smoke,
-                   room_counts=(1, 2) if smoke else ROOM_COUNTS, room_robots=1_000 if smoke else 4_000)
+    with status.waiting("timing the scaling curves (robot batches, heads, rooms): a compile and a run each ...",
+                        repeat="timing the scaling curves ..."):
+        data = scaling(batches=(1_000, 4_000) if smoke else BATCHES, heads=(4, 8) if smoke else HEADS,
+                       steps=50 if smoke else 200, head_robots=1_000 if smoke else 2_000, first_generation=not smoke,
+                       room_counts=(1, 2) if smoke else ROOM_COUNTS, room_robots=1_000 if smoke else 4_000)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(data, f, indent=2)
@@ -444,7 +446,8 @@ def gpu_preset(args) -> int:
     out = {"machine": machine(), "smoke": smoke}
     small = ["population=8", "runs=2", "seconds=2.5"] if smoke else ["population=100", "runs=20"]
     G = 2 if smoke else 10
-    r = time_to_first_generation("gepnn-ramp", ["rooms=['env1', 'env2']"] + small, G, chunk=G)
+    with status.waiting("timing Table IV's throughput (GEP-NN ramp, both rooms) ...", repeat="timing Table IV ..."):
+        r = time_to_first_generation("gepnn-ramp", ["rooms=['env1', 'env2']"] + small, G, chunk=G)
     out["table4_throughput"] = {"config": "gepnn-ramp", "rooms": ["env1", "env2"], "generations": G, **r}
     print(f"Table IV throughput (GEP-NN ramp, both rooms): {r['robot_steps_per_s'] / 1e6:.2f} M robot-steps/s, "
           f"{r['before_first_generation_s']:.1f} s before the first generation", flush=True)
@@ -452,7 +455,8 @@ def gpu_preset(args) -> int:
     cfg = sweeps.resolve(_config_path("gepnn-ramp"), ["rooms=['env2']"] + steps)
     out["batch"] = []
     for b in ((1_024, 4_096) if smoke else GPU_BATCHES):
-        rb = rollout_speed(cfg, b, repeat=1)
+        with status.waiting(f"timing a rollout of {b} robots: compile, then run ..."):
+            rb = rollout_speed(cfg, b, repeat=1)
         out["batch"].append(rb)
         print(f"batch {rb['robots']:8d}: compile {rb['compile_s']:.1f} s, run {rb['run_s']:.3f} s = "
               f"{rb['robot_steps_per_s'] / 1e6:.1f} M robot-steps/s", flush=True)
@@ -462,7 +466,8 @@ def gpu_preset(args) -> int:
     if smoke:  # one variant: the program the throughput above compiled
         t4 = t4.replace(variants=tuple(v for v in t4.variants if v.label == "gepnn-ramp"))
     t = time.perf_counter()
-    res = gepjax.sweep(t4, progress=False)
+    with status.waiting(f"running configs/table4.toml{' (smoke)' if smoke else ''} ...", repeat="running table4 ..."):
+        res = gepjax.sweep(t4, progress=False)
     wall = time.perf_counter() - t
     out["table4_full"] = {"variants": res.variants, "rooms": res.rooms, "runs": t4.runs,
                           "generations": t4.generations, "wall_s": round(wall, 2),

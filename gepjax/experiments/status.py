@@ -27,7 +27,7 @@ from typing import Callable, Iterator
 
 # Seconds between the repeats of one wait: below 5 s with room for a loaded
 # machine's scheduling delays.
-EVERY = 3.0
+EVERY = 2.5
 
 _lock = threading.Lock()
 _quiet = False

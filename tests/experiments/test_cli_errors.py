@@ -529,6 +529,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("report", ["report", "{t}/good", "--out", "{t}/locked"], "--out"),
     ("report", ["report", "{t}/nonexistent", "--out", "{t}/reportcopy"], "nonexistent"),
     ("export", ["export", "{t}/toy", "--best-of", "zz"], "zz"),
+    ("export", ["export", "{t}/toy", "-o", ""], "--output"),
+    ("evaluate", ["evaluate", "{t}/toy", "--out", ""], "--out"),
 ]
 
 

@@ -519,3 +519,20 @@ def test_the_export_tables_are_the_engines():
     assert f"#define GEPJAX_SATURATION {csource._cf(activations.SATURATION)}" in src
     assert f"#define GEPJAX_DIV_EPS {csource._cf(activations.PROTECTED_DIV_EPS)}" in src
     assert all(f"gepjax_{a}(float x" in src for a in activations.ACTIVATIONS if a not in ("linear", "ramp"))
+
+
+def test_export_states_how_it_picked_the_run(tiny, tmp_path, capsys):
+    from gepjax.experiments.export.document import SELECTION_RULE
+
+    assert cli.main(["export", str(tiny), "-o", str(tmp_path / "a.json")]) == 0
+    assert json.loads((tmp_path / "a.json").read_text())["provenance"]["selection"] == (
+        f"nothing given; the rest chosen by {SELECTION_RULE}")
+    assert cli.main(["export", str(tiny), "--best-of", "mogep", "-o", str(tmp_path / "b.json")]) == 0
+    p = json.loads((tmp_path / "b.json").read_text())["provenance"]
+    assert p["variant"] == "mogep" and p["selection"].startswith("variant 'mogep' given; the rest chosen by")
+    assert cli.main(["export", str(tiny), "--best-of", "mogep", "--room", "env1", "--run", "1", "-o",
+                     str(tmp_path / "c.json")]) == 0
+    assert json.loads((tmp_path / "c.json").read_text())["provenance"]["selection"] == "variant, room and run given"
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["export", "--help"])
+    assert "ties go to the first in the config's order" in " ".join(capsys.readouterr().out.split())
