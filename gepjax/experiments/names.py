@@ -1,9 +1,11 @@
-"""File names made from labels (variants, rooms): one rule for every writer."""
+"""Names made from labels (variants, rooms): file names, one rule for every writer, and the name of a
+group of variants in status lines."""
 
 from __future__ import annotations
 
 import hashlib
 import pathlib
+from typing import Sequence
 
 
 def safe_name(label: str) -> str:
@@ -27,3 +29,15 @@ def safe_name(label: str) -> str:
     if is_path:
         out = f"{out}_{hashlib.sha1(text.encode()).hexdigest()[:6]}"
     return out or "_"
+
+
+def group_name(labels: Sequence[str], width: int = 48) -> str:
+    """The name of a compiled program's variants in its status line and
+    progress bar: the one label, every label when they fit in ``width``
+    characters, else their count and the first and last."""
+    if len(labels) == 1:
+        return labels[0]
+    every = ", ".join(labels)
+    if len(every) <= width:
+        return f"{len(labels)} variants: {every}"
+    return f"{len(labels)} variants: {labels[0]} ... {labels[-1]}"

@@ -45,7 +45,7 @@ from gepjax.errors import UserError
 from gepjax.experiments import build, safeio, status
 from gepjax.experiments import checkpoint as ckpt
 from gepjax.experiments.config import Config, ConfigError, load_config, loads_config
-from gepjax.experiments.names import safe_name
+from gepjax.experiments.names import group_name, safe_name
 from gepjax.experiments.programs import (  # noqa: F401  (make_mesh, in_blocks, _shard_mode: the sweep's API)
     SHARD_MODES, Batch, Program, _mesh_of, _programs, _run_block, _shard_mode, _Static, _to_host, in_blocks,
     make_mesh, run_program,
@@ -423,18 +423,6 @@ def _run(p: Plan, progress: bool) -> list[ProgramRun]:
         genes, weights = _to_host((states.best_genes, states.best_weights))
         runs.append(ProgramRun(h_best[:n], h_mean[:n], genes[:n], weights[:n], start, compile_s))
     return runs
-
-
-def group_name(labels: Sequence[str], width: int = 48) -> str:
-    """The name of a compiled program's variants in its status line and
-    progress bar: the one label, every label when they fit in ``width``
-    characters, else their count and the first and last."""
-    if len(labels) == 1:
-        return labels[0]
-    every = ", ".join(labels)
-    if len(every) <= width:
-        return f"{len(labels)} variants: {every}"
-    return f"{len(labels)} variants: {labels[0]} ... {labels[-1]}"
 
 
 def _comparable(cfg: Config) -> dict:

@@ -88,7 +88,7 @@ def test_quiet_silences_what_starts_inside_it(fast):
 
 
 def test_a_group_is_named_whole():
-    from gepjax.experiments.sweep import group_name
+    from gepjax.experiments.names import group_name
 
     assert group_name(["gepnn-ramp"]) == "gepnn-ramp"
     assert group_name(["a", "b"]) == "2 variants: a, b"
