@@ -206,3 +206,29 @@ def test_quiet_sweep_prints_no_status(tmp_path):
            "--quiet", "--out", str(tmp_path / "q")]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == "", r.stderr
+
+
+def _slow_refusal(*a, **k):
+    from gepjax.errors import UserError
+
+    time.sleep(1.4)
+    raise UserError("stub", "stops here")
+
+
+@pytest.mark.parametrize("argv, module, name, expect", [
+    (["export", "x"], "gepjax.experiments.export.command", "export_document", "gepjax: reading x and checking"),
+    (["evaluate", "c.json"], "gepjax.experiments.evaluate", "evaluate", "gepjax: evaluating 1 controller(s)"),
+    (["demo", "--runs", "2"], "gepjax.problems.boolean", "evolve_setup", "gepjax: compiling and running the 2 runs"),
+])
+def test_export_evaluate_and_demo_say_what_they_wait_for(fast, monkeypatch, argv, module, name, expect):
+    import importlib
+
+    from gepjax.experiments import evaluate
+
+    monkeypatch.setattr(importlib.import_module(module), name, _slow_refusal)
+    monkeypatch.setattr(evaluate, "load_controllers", lambda *a, **k: [object()])
+    with contextlib.redirect_stdout(io.StringIO()):
+        lines = _stderr(cli.main, argv)
+    assert lines[0].startswith(expect) and lines[-1] == "gepjax: stub: stops here", lines
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert _stderr(cli.main, argv + ["--quiet"]) == ["gepjax: stub: stops here"]
