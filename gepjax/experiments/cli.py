@@ -304,9 +304,15 @@ def _cmd_demo(args) -> int:
 def _check_set_words(argv: list[str]) -> None:
     """Refuse ``--set KEY VALUE`` (two words), which argparse would report
     only as an unrecognized VALUE, with the one word it needs."""
-    for flag, key, value in zip(argv, argv[1:], argv[2:]):
-        if flag == "--set" and "=" not in key and not key.startswith("-") and not value.startswith("-"):
-            raise UserError("--set", f"takes one KEY=VALUE word: write --set {key}={value}, not --set {key} {value}")
+    for i, word in enumerate(argv):
+        if word == "--set" and i + 2 < len(argv):
+            key, value, given = argv[i + 1], argv[i + 2], f"--set {argv[i + 1]} {argv[i + 2]}"
+        elif word.startswith("--set=") and i + 1 < len(argv):  # --set=KEY VALUE
+            key, value, given = word[len("--set="):], argv[i + 1], f"{word} {argv[i + 1]}"
+        else:
+            continue
+        if key and "=" not in key and not key.startswith("-") and not value.startswith("-"):
+            raise UserError("--set", f"takes one KEY=VALUE word: write --set {key}={value}, not {given}")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -515,6 +515,7 @@ CASES: list[tuple[str, list[str], str]] = [
     # --- messages that must name the right thing ---------------------------
     ("command line", S + ["--set", "runs", "5"], "--set runs=5"),
     ("command line", S + ["--set", "activation", "ramp", "--out", "{t}/x"], "--set activation=ramp"),
+    ("command line", S + ["--set=runs", "5"], "--set runs=5"),
     ("command line", S + ["--out", ""], "--out"),
     ("command line", S + ["--out", "  "], "--out"),
     ("command line", S + ["--checkpoint-dir", ""], "--checkpoint-dir"),
