@@ -303,13 +303,19 @@ def _default_out(source: pathlib.Path, all: bool) -> pathlib.Path:
 def _cmd_evaluate(args) -> int:
     src = pathlib.Path(args.controller)
     ctrls = load_controllers(src, variant=args.variant, train_room=args.train_room, run=args.run, all=args.all)
+    if args.out is not None and not args.out.strip():
+        raise UserError("--out", "is empty; give a folder name, or leave --out out for its default")
     out = pathlib.Path(args.out) if args.out else _default_out(src, args.all)
     rooms = args.room or None
     if args.starts is not None and args.start == "map" and args.starts != 1:
         raise UserError("starts", "the map's start is one pose: --starts K needs --start random")
     starts = args.starts if args.starts is not None else (1 if args.start == "map" else 4)
-    ev = evaluate(ctrls, rooms, steps=args.steps, start=args.start, starts=starts, seed=args.seed,
-                  trajectories=not args.all)
+    from gepjax.experiments import status
+
+    with status.waiting(f"evaluating {len(ctrls)} controller(s): compiling and running the rollouts ...",
+                        repeat="evaluating: compiling and running the rollouts ...", delay=1.0):
+        ev = evaluate(ctrls, rooms, steps=args.steps, start=args.start, starts=starts, seed=args.seed,
+                      trajectories=not args.all)
     if args.all:
         print(ev.table())
         print(ev.write_csv(out / "generalisation.csv"))
@@ -317,7 +323,9 @@ def _cmd_evaluate(args) -> int:
         return 0
     for line in ev.lines():
         print(line)
-    for p in ev.pictures(out, 0, gif=not args.no_gif):
+    with status.waiting(f"drawing the trajectories into {out}/ ...", delay=1.0):
+        pictures = ev.pictures(out, 0, gif=not args.no_gif)
+    for p in pictures:
         print(p)
     return 0
 
