@@ -21,16 +21,20 @@ Examples:
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import os
 import pathlib
 import secrets
+import shutil
 import socket
+import stat
 import time
 import warnings
 import zipfile
 from collections.abc import Iterator
+from typing import NamedTuple
 
 import numpy as np
 
@@ -59,6 +63,102 @@ def _fsync_dir(folder: pathlib.Path) -> None:
         os.close(fd)
 
 
+# Text files a user gives (configs, controllers) are read whole; anything
+# larger is not one of them (``/dev/zero`` would never end).
+MAX_TEXT_BYTES = 64 * 2**20
+
+
+def special_kind(path: str | os.PathLike) -> str | None:
+    """What ``path`` is when it is neither a regular file nor a folder (a
+    FIFO, a device, a socket, a symbolic-link loop), in words; ``None`` for a
+    regular file, a folder or a missing path.  Reading a FIFO blocks until
+    someone writes it and ``/dev/zero`` never ends, so callers refuse these
+    before opening them.
+
+    Examples:
+        >>> special_kind("/dev/null")
+        'a character device'
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as e:
+        return "a symbolic-link loop" if e.errno == errno.ELOOP else None
+    except ValueError:  # a NUL byte in the name
+        return "not a valid path"
+    for test, what in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return what
+    return None
+
+
+def read_text_file(path: str | os.PathLike, field: str | None = None, limit: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of a regular file the user named, refused in one line
+    naming it when it is missing, a folder, special (:func:`special_kind`),
+    over ``limit`` bytes, unreadable or not UTF-8.
+
+    Args:
+        path: the file.
+        field: what to name in the error (default: the path).
+        limit: the largest size accepted, in bytes.
+
+    Returns:
+        The text.
+    """
+    p = pathlib.Path(path)
+    field = str(p) if field is None else field
+    where = "" if field == str(p) else f"{p}: "
+    kind = special_kind(p)
+    if kind:
+        raise UserError(field, f"{where}is {kind}, not a regular file; give a text file")
+    try:
+        with open(p, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise UserError(field, f"{where}is a folder, not a file")
+            data = fh.read(limit + 1)
+    except FileNotFoundError:
+        raise UserError(field, f"{where}no such file") from None
+    except IsADirectoryError:
+        raise UserError(field, f"{where}is a folder, not a file") from None
+    except OSError as e:
+        raise UserError(field, f"{where}cannot be read ({e.strerror or e})") from None
+    if len(data) > limit:
+        raise UserError(field, f"{where}is over {limit // 2**20} MiB: not a config or controller file")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise UserError(field, f"{where}is not UTF-8 text ({e.reason} at byte {e.start}); give a text file") from None
+
+
+def check_output_file(path: str | os.PathLike, field: str = "output") -> pathlib.Path:
+    """Make sure ``path`` can be (re)written as a regular file before any
+    work: not empty, not a folder or a special file (``/dev/full``, a FIFO),
+    in a folder this process can write (created if missing).
+
+    Args:
+        path: the file to write.
+        field: what to name in the error (the option it came from).
+
+    Returns:
+        The path as a :class:`pathlib.Path`.
+
+    Raises:
+        UserError: naming ``path`` and what is allowed.
+    """
+    if str(path) == "":
+        raise UserError(field, "is empty; give a file name")
+    p = pathlib.Path(path)
+    kind = special_kind(p)
+    if kind:
+        raise UserError(field, f"{p} is {kind}, not a regular file; give a file name")
+    if p.is_dir():
+        raise UserError(field, f"{p} is a folder; give a file name")
+    check_writable_folder(p.parent, field)
+    if p.exists() and not os.access(p, os.W_OK):
+        raise UserError(field, f"{p} cannot be written (permission denied)")
+    return p
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
     """Write a file atomically through a temporary path.
@@ -82,6 +182,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
         [0, 1, 2]
     """
     path = pathlib.Path(path)
+    kind = special_kind(path)
+    if kind:  # a rename would replace the device node (or FIFO) by a file
+        raise UserError(str(path), f"is {kind}, not a regular file; give a file name")
     tmp = _tmp_name(path)
     try:
         yield tmp
@@ -175,7 +278,12 @@ def check_writable_folder(path: str | os.PathLike, field: str = "out") -> pathli
         UserError: naming ``path`` when it is a file, lies under a file, or
             cannot be created or written.
     """
+    if str(path) == "":
+        raise UserError(field, "is empty; give a folder name")
     path = pathlib.Path(path)
+    kind = special_kind(path)
+    if kind:
+        raise UserError(field, f"{path} is {kind}, not a folder; choose a folder")
     if path.exists() and not path.is_dir():
         raise UserError(field, f"{path} is a file, not a folder; choose a folder for the results")
     for parent in path.parents:
@@ -197,11 +305,79 @@ def check_writable_folder(path: str | os.PathLike, field: str = "out") -> pathli
 
 
 # --------------------------------------------------------------------------
+# Replacing a folder's files as one unit
+
+STAGE_PREFIX = ".saving-"
+SWAP_NAME = ".swapping"
+
+
+def replace_files(folder: str | os.PathLike, files: dict[str, bytes], remove=(), last: str | None = None) -> list[pathlib.Path]:
+    """Replace files of ``folder`` as one unit: write them all beside (the
+    hidden folder ``.saving-<pid>-...`` inside it, flushed to disk), then
+    move them in with ``os.replace``, ``last`` last.
+
+    A full disk or a crash while writing leaves the folder's old files as
+    they were (the staging folder is removed, or skipped by readers and by
+    the next save).  The moves need no space; while they run the staging
+    folder is named ``.swapping``, so a crash among them leaves a folder
+    that readers refuse (and that ``last``, a manifest of the other files,
+    would not match).
+
+    Args:
+        folder: the folder (created if missing).
+        files: file name -> content.
+        remove: names to delete (stale files), before ``last`` moves in.
+        last: the name to move in last (e.g. the manifest).
+
+    Returns:
+        The paths written.
+    """
+    d = pathlib.Path(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    for old in list(d.glob(STAGE_PREFIX + "*")) + [d / SWAP_NAME]:  # left by a killed save
+        if old.is_dir():
+            shutil.rmtree(old, ignore_errors=True)
+    stage = d / f"{STAGE_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
+    stage.mkdir()
+    try:
+        for name, data in files.items():
+            with open(stage / name, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        _fsync_dir(stage)
+        swap = d / SWAP_NAME
+        os.rename(stage, swap)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    order = [n for n in files if n != last] + ([last] if last in files else [])
+    for name in order:
+        if name == last:
+            for stale in remove:
+                with contextlib.suppress(FileNotFoundError):
+                    (d / stale).unlink()
+        os.replace(swap / name, d / name)
+    if last not in files:
+        for stale in remove:
+            with contextlib.suppress(FileNotFoundError):
+                (d / stale).unlink()
+    swap.rmdir()
+    _fsync_dir(d)
+    return [d / n for n in files]
+
+
+# --------------------------------------------------------------------------
 # The folder lock
 
 
+# Linux's largest pid is 2**22; larger numbers (and those beyond C's int,
+# which os.kill cannot even take) name no process.
+_PID_MAX = 2**22
+
+
 def _pid_running(pid: int) -> bool:
-    if pid <= 0:
+    if not 0 < pid <= _PID_MAX:
         return False
     try:
         os.kill(pid, 0)
@@ -209,9 +385,42 @@ def _pid_running(pid: int) -> bool:
         return False
     except PermissionError:  # exists, owned by someone else
         return True
-    except OSError:
+    except (OSError, OverflowError):
         return False
     return True
+
+
+class LockRecord(NamedTuple):
+    """What a ``.lock`` file says: its holder's ``host`` and ``pid`` (``None``
+    when the file is empty, damaged or not a gepjax lock), whether that
+    process runs (``live``: on this host and running, or on another host,
+    which cannot be checked) and whether it is this process (``own``)."""
+
+    path: pathlib.Path
+    host: str | None
+    pid: int | None
+    live: bool
+    own: bool
+
+
+def read_lock(folder: str | os.PathLike) -> LockRecord | None:
+    """The lock of ``folder`` (see :class:`FolderLock`), or ``None`` when it
+    holds none.  Never raises for a damaged lock: its holder is ``None``."""
+    path = pathlib.Path(folder) / LOCK_NAME
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    except OSError:
+        return LockRecord(path, None, None, False, False)
+    try:
+        rec = json.loads(data.decode("utf-8"))
+        host, pid = str(rec["host"]), int(rec["pid"])
+    except (ValueError, KeyError, TypeError, OverflowError):
+        return LockRecord(path, None, None, False, False)
+    here = host == socket.gethostname()
+    own = here and pid == os.getpid()
+    return LockRecord(path, host, pid, own or (_pid_running(pid) if here else True), own)
 
 
 class FolderLock:
@@ -266,32 +475,40 @@ class FolderLock:
                 continue
             except OSError as e:
                 raise UserError(self.field, f"cannot create the lock {self.path}: {e.strerror or e}") from None
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(self._record())
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(self._record())
+            except OSError as e:  # a full disk: leave no empty lock behind
+                with contextlib.suppress(OSError):
+                    self.path.unlink()
+                raise UserError(self.field, f"cannot write the lock {self.path}: {e.strerror or e}") from None
             self._held = True
             return self
         raise UserError(self.field, f"cannot take the lock {self.path}: another process keeps taking it")
 
     def _take_over_if_stale(self) -> None:
         try:
-            text = self.path.read_text(encoding="utf-8")
+            size = self.path.stat().st_size
             age = time.time() - self.path.stat().st_mtime
         except FileNotFoundError:
             return  # released meanwhile: try again
-        try:
-            rec = json.loads(text)
-            host, pid = str(rec["host"]), int(rec["pid"])
-        except (ValueError, KeyError, TypeError):
-            if age < 10.0:  # being written right now by another process
-                raise UserError(self.field, f"{self.folder} is being written by another sweep ({self.path})") from None
-            host, pid = socket.gethostname(), -1  # unreadable and old: stale
-        if host != socket.gethostname():
-            raise UserError(self.field, f"{self.folder} is locked by pid {pid} on host {host} ({self.path}); "
+        rec = read_lock(self.folder)
+        if rec is None:
+            return
+        if rec.pid is None:
+            if size == 0 and age < 10.0:  # created, its record not yet written, by another process
+                raise UserError(self.field, f"{self.folder} is being written by another sweep ({self.path})")
+            what = "an empty lock" if size == 0 else "a damaged lock (not a gepjax lock record)"
+            warnings.warn(f"{self.path}: taking over {what}, left by a sweep that stopped", stacklevel=4)
+        elif rec.host != socket.gethostname():
+            raise UserError(self.field, f"{self.folder} is locked by pid {rec.pid} on host {rec.host} ({self.path}); "
                             "if no sweep runs there any more, delete that file")
-        if _pid_running(pid):
-            raise UserError(self.field, f"{self.folder} is being written by another sweep (pid {pid} on this host); "
-                            "wait for it or choose another folder")
-        warnings.warn(f"{self.path}: taking over the stale lock of pid {pid} (no longer running)", stacklevel=4)
+        elif rec.live:
+            raise UserError(self.field, f"{self.folder} is being written by another sweep (pid {rec.pid} on this "
+                            "host); wait for it or choose another folder")
+        else:
+            warnings.warn(f"{self.path}: taking over the stale lock of pid {rec.pid} (no longer running)",
+                          stacklevel=4)
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
 
@@ -309,5 +526,6 @@ class FolderLock:
         self.release()
 
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_save_npz", "npz_bytes",
+__all__ = ["MAX_TEXT_BYTES", "STAGE_PREFIX", "SWAP_NAME", "LockRecord", "check_output_file", "read_lock",
+           "read_text_file", "replace_files", "special_kind", "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_save_npz", "npz_bytes",
            "check_writable_folder", "FolderLock", "LOCK_NAME"]

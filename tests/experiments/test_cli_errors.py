@@ -143,6 +143,10 @@ def _results_folders(t: pathlib.Path) -> None:
     good = t / "good"
     res.save(good)
     (good / "config.toml").unlink()  # a synthetic result has no config to replay
+    (good / "manifest.json").unlink()
+    from gepjax.experiments.results.manifest import add_manifest
+
+    add_manifest(good)
 
     def copy(name, edit=None):
         d = t / name
@@ -212,11 +216,11 @@ def _results_folders(t: pathlib.Path) -> None:
     spec, label = cfg.spec(), cfg.expand()[0].label
     robot = SweepResult.from_history([label], ["env1", "env2"], best[:1], best[:1] - 1.0, [72.0, 76.0],
                                      config_toml=cfg.to_toml())
-    robot.save(t / "toy")
     genes = np.zeros((R, N, spec.n_genes, spec.gene_len), np.int32)
     genes[..., : spec.expr_len] = spec.n_functions  # the first terminal everywhere
-    np.savez(t / "toy" / f"best_{label}.npz", genes=genes,
-             weights=np.zeros((R, N, spec.n_genes, spec.array_size), np.float32))
+    robot.best_arrays = {label: {"genes": genes, "weights": np.zeros((R, N, spec.n_genes, spec.array_size),
+                                                                     np.float32)}}
+    robot.save(t / "toy")
     (t / "r_only_history").mkdir()
     (t / "r_only_history" / "history.csv").write_text(hist)
 

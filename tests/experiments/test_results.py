@@ -56,7 +56,7 @@ def test_save_writes_every_file_with_exact_columns(tmp_path):
     written = res.save(tmp_path)
     names = {p.name for p in written}
     assert names == {"config.toml", "history.csv", "summary.json", "success.md", "success.csv",
-                     "best_chromosomes.md", "best_chromosomes.json", "run.json"}
+                     "best_chromosomes.md", "best_chromosomes.json", "run.json", "manifest.json"}
     with open(tmp_path / "history.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == HISTORY_COLUMNS == ("variant", "room", "run", "generation", "best_fitness", "mean_fitness")

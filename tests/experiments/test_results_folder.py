@@ -26,7 +26,7 @@ from gepjax.experiments.results import SweepResult
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 MAP = ROOT / "sims" / "wallfollow" / "maps" / "env1.txt"
 SAME_BYTES = ["config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.json",
-              "best_chromosomes.md"]
+              "best_chromosomes.md", "manifest.json"]
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +119,9 @@ def test_old_folder_with_meta_in_summary_loads(two_map_runs, tmp_path):
     summary["meta"] = json.loads((old / "run.json").read_text())
     (old / "summary.json").write_text(json.dumps(summary))
     (old / "run.json").unlink()
-    back = SweepResult.load(old)
+    (old / "manifest.json").unlink()  # older than the manifest too
+    with pytest.warns(UserWarning, match="has no manifest.json"):
+        back = SweepResult.load(old)
     assert back.meta["machine"] == summary["meta"]["machine"] and back.meta["resumed_from"] == [0]
 
 

@@ -79,6 +79,19 @@ def _check_summary(path: Path) -> dict:
     return s
 
 
+def _check_success(path: Path, cell: dict, v: str, r: str, first: list) -> None:
+    """The success counts of one (variant, room) agree with its runs'
+    ``first_success``."""
+    n = sum(g >= 0 for g in first)
+    rate = n / len(first)
+    want = {"successes": n, "runs": len(first), "success_rate": rate, "success_percent": round(100.0 * rate, 6)}
+    for key, value in want.items():
+        got = cell.get(key, value)
+        if isinstance(got, bool) or not isinstance(got, (int, float)) or abs(got - value) > 1e-9 * max(1.0, value):
+            raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].{key} is {got!r}, but first_success "
+                                     f"gives {value!r} ({n} of {len(first)} runs succeeded): an edited summary.json")
+
+
 def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
     """The ``(V, R, runs, G)`` best and mean fitness of ``history.csv``, every
     row checked against ``summary.json``."""
@@ -128,6 +141,13 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
                         values[(i, *idx)] = float(text)
                     except ValueError:
                         raise ResultsFolderError(where, f"{at}, column {name}: {text!r} is not a number") from None
+                # A generation without one finite fitness is written as best -inf, mean nan (evolve's rule);
+                # any other non-finite value was not written by a sweep.
+                bf, mf = values[(0, *idx)], values[(1, *idx)]
+                if not (np.isfinite(bf) and np.isfinite(mf)) and not (bf == -np.inf and np.isnan(mf)):
+                    name, text = ("best_fitness", b) if not np.isfinite(bf) else ("mean_fitness", m)
+                    raise ResultsFolderError(where, f"{at}, column {name}: {text!r} is not a finite number (a "
+                                             "sweep writes a non-finite value only as best -inf with mean nan)")
                 if seen[idx]:
                     raise ResultsFolderError(where, f"{at} repeats variant {v!r}, room {r!r}, run {k}, "
                                              f"generation {g}")
@@ -161,23 +181,138 @@ def _read_chromosomes(path: Path, s: dict) -> list[dict]:
     return runs
 
 
-def _check_npz(path: Path, s: dict) -> None:
+def _check_npz(path: Path, s: dict, spec=None) -> dict:
+    """The ``{"genes", "weights"}`` of a ``best_<variant>.npz``, checked:
+    shapes ``(rooms, runs, ...)``, integer genes and finite float weights,
+    and with the variant's genome ``spec`` the exact shapes, every gene
+    position's range (head: any symbol, tail: terminals only, Dw/Dt: weight
+    indices) and the weight range."""
     R, N = len(s["rooms"]), s["runs"]
     try:
         with np.load(path, allow_pickle=False) as z:
             names = set(z.files)
             if not {"genes", "weights"} <= names:
                 raise ResultsFolderError(str(path), f"must hold arrays genes and weights, holds {sorted(names)}")
-            for name in ("genes", "weights"):
-                shape = z[name].shape
-                if shape[:2] != (R, N):
-                    raise ResultsFolderError(str(path), f"{name} must start with (rooms, runs) = {(R, N)}, "
-                                             f"got shape {shape}")
+            arrays = {name: np.asarray(z[name]) for name in ("genes", "weights")}
     except ResultsFolderError:
         raise
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
         raise ResultsFolderError(str(path), f"not a readable .npz file ({e}); the file is damaged: rerun the "
                                  "sweep or delete it (the report then skips its figures)") from None
+    genes, weights = arrays["genes"], arrays["weights"]
+    if spec is not None:
+        want = {"genes": (R, N, spec.n_genes, spec.gene_len), "weights": (R, N, spec.n_genes, spec.array_size)}
+    else:
+        want = {name: (R, N) + a.shape[2:] for name, a in arrays.items()}
+    for name, a in arrays.items():
+        if a.shape != want[name] or a.ndim != 4:
+            raise ResultsFolderError(str(path), f"{name} must have shape (rooms, runs, genes, length) = "
+                                     f"{want[name] if a.ndim == 4 else (R, N, '...')}, got {a.shape}")
+    if genes.dtype.kind not in "iu":
+        raise ResultsFolderError(str(path), f"genes must be integers (symbol and weight indices), got {genes.dtype}")
+    if weights.dtype.kind != "f":
+        raise ResultsFolderError(str(path), f"weights must be floats, got {weights.dtype}")
+    if not np.isfinite(weights).all():
+        at = tuple(int(i) for i in np.argwhere(~np.isfinite(weights))[0])
+        raise ResultsFolderError(str(path), f"weights{list(at)} is {weights[at]}: weights must be finite")
+    if spec is None:
+        return arrays
+    F, S, A = spec.n_functions, spec.n_symbols, max(spec.array_size, 1)
+    low = np.array([0] * spec.head + [F] * spec.tail + [0] * (spec.dw_len + spec.dt_len))
+    high = np.array([S] * spec.expr_len + [A] * (spec.dw_len + spec.dt_len))
+    bad = (genes < low) | (genes >= high)
+    if bad.any():
+        at = tuple(int(i) for i in np.argwhere(bad)[0])
+        pos = at[-1]
+        part = "head" if pos < spec.head else "tail" if pos < spec.expr_len else "Dw/Dt domain"
+        allowed = {"head": f"a symbol in [0, {S})", "tail": f"a terminal in [{F}, {S}) (no function in the tail)",
+                   "Dw/Dt domain": f"a weight index in [0, {A})"}[part]
+        raise ResultsFolderError(str(path), f"genes{list(at)} = {int(genes[at])} at {part} position {pos}: must be "
+                                 f"{allowed}")
+    if spec.array_size:
+        lo, hi = (float(np.float32(x)) for x in spec.weight_range)
+        out = (weights < lo) | (weights > hi)
+        if out.any():
+            at = tuple(int(i) for i in np.argwhere(out)[0])
+            raise ResultsFolderError(str(path), f"weights{list(at)} = {float(weights[at])} is outside weight_range "
+                                     f"[{lo:g}, {hi:g}]")
+    return arrays
+
+
+def _check_karva(path: Path, arrays: dict, spec, v: int, s: dict, karva: list | None) -> None:
+    """The Karva strings of ``best_chromosomes.json`` are the npz genes'."""
+    if karva is None:
+        return
+    from gepjax.karva import to_karvas
+
+    R, N = len(s["rooms"]), s["runs"]
+    texts = to_karvas(spec, arrays["genes"].reshape((R * N,) + arrays["genes"].shape[2:]))
+    for r in range(R):
+        for k in range(N):
+            written = karva[v][r][k]
+            if written and written != " | ".join(texts[r * N + k]):
+                raise ResultsFolderError(str(path.with_name("best_chromosomes.json")), f"the karva of variant "
+                                         f"{s['variants'][v]!r}, room {s['rooms'][r]!r}, run {k} is not the "
+                                         f"chromosome in {path.name}: one of the two files was edited or copied "
+                                         "from another run")
+
+
+def _variant_specs(d: Path, s: dict) -> dict | None:
+    """variant label -> genome spec from the folder's ``config.toml`` (``None``
+    without one; a config that cannot be loaded any more, e.g. naming a map
+    file that moved, gives ``None`` too: the report does not need it)."""
+    config = d / "config.toml"
+    if not config.is_file():
+        return None
+    try:
+        from gepjax.experiments.config import expand_variants, loads_config
+
+        return {v.label: v.config.spec() for v in expand_variants(loads_config(config.read_text(encoding="utf-8")))}
+    except (UserError, ValueError, OSError):
+        return None
+
+
+def _check_lock(d: Path) -> None:
+    """Refuse a folder that a running sweep is writing; warn about a lock
+    left by one that stopped."""
+    from gepjax.experiments.safeio import SWAP_NAME, read_lock
+
+    rec = read_lock(d)
+    if rec is not None and not rec.own:
+        if rec.live:
+            raise ResultsFolderError(str(rec.path), f"a sweep is writing {d} (pid {rec.pid} on {rec.host}): wait for "
+                                     "it to finish, then read the folder")
+        who = f"pid {rec.pid}, no longer running" if rec.pid is not None else "an empty or damaged lock"
+        _warn_once(d, f"{rec.path}: a sweep into this folder stopped without finishing ({who}); reading the "
+                   "results of the last complete save")
+    if (d / SWAP_NAME).exists():
+        raise ResultsFolderError(str(d / SWAP_NAME), "a save into this folder stopped while replacing its files: "
+                                 "they are a mix of two runs; rerun the sweep (the same command resumes it)")
+
+
+_WARNED: set = set()
+
+
+def _warn_once(d: Path, text: str) -> None:
+    import warnings
+
+    key = (str(d.resolve()), text)
+    if key not in _WARNED:
+        _WARNED.add(key)
+        warnings.warn(text, UserWarning, stacklevel=3)
+
+
+def _check_manifest(d: Path, s: dict) -> None:
+    from gepjax.experiments.names import safe_name
+
+    from .manifest import MANIFEST_NAME, RESULT_FILES, read_manifest, verify
+
+    m = read_manifest(d)
+    if m is None:
+        _warn_once(d, f"{d}: has no {MANIFEST_NAME} (written before gepjax wrote one), so its files are read "
+                   "without checking that they belong together")
+        return
+    verify(d, m, set(RESULT_FILES) | {f"best_{safe_name(v)}.npz" for v in s["variants"]})
 
 
 def _read_folder(d: Path) -> tuple[dict, SweepResult]:
@@ -192,21 +327,31 @@ def _read_folder(d: Path) -> tuple[dict, SweepResult]:
         what = "is empty" if not any(d.iterdir()) else "has no summary.json"
         raise ResultsFolderError(str(d), f"{what}: not a results folder (a sweep writes summary.json, history.csv "
                                  "and config.toml there); give the --out folder of a finished sweep")
+    _check_lock(d)
     s = _check_summary(summary)
     best, mean = _read_history(d / "history.csv", s)
+    for v in s["variants"]:
+        for r in s["rooms"]:
+            _check_success(summary, s["results"][v][r], v, r, s["results"][v][r]["first_success"])
     chromosomes = d / "best_chromosomes.json"
     records = _read_chromosomes(chromosomes, s) if chromosomes.exists() else None
     run = d / "run.json"
     meta = _read_json(run) if run.exists() else s.get("meta", {})
     if run.exists() and not isinstance(meta, dict):
         raise ResultsFolderError(str(run), "must hold a JSON object")
+    result = _result(d, s, best, mean, records, meta)
     from gepjax.experiments.names import safe_name
 
-    names = {f"best_{safe_name(v)}.npz" for v in s["variants"]}
-    for p in sorted(d.glob("best_*.npz")):
-        if p.name in names:
-            _check_npz(p, s)
-    return s, _result(d, s, best, mean, records, meta)
+    specs = _variant_specs(d, s) if any(d.glob("best_*.npz")) else None
+    for v, label in enumerate(s["variants"]):
+        p = d / f"best_{safe_name(label)}.npz"
+        if p.exists():
+            spec = (specs or {}).get(label)
+            arrays = _check_npz(p, s, spec)
+            if spec is not None:
+                _check_karva(p, arrays, spec, v, s, result.best_karva if records is not None else None)
+    _check_manifest(d, s)
+    return s, result
 
 
 def _result(d: Path, s: dict, best, mean, records: list[dict] | None, meta: dict) -> SweepResult:
@@ -303,6 +448,11 @@ class ResultsFolder:
             raise UserError(str(d / "config.toml"), str(e)) from None
         self.result = read_results(d) if result is None else result
         self.variants = {v.label: v.config for v in expand_variants(self.config)}
+        res = self.result
+        if list(self.variants) != list(res.variants) or self.config.runs != res.n_runs:
+            raise UserError(str(d / "config.toml"), f"does not belong to this results folder: its variants "
+                            f"{list(self.variants)} and runs = {self.config.runs} are not summary.json's "
+                            f"{list(res.variants)} and runs = {res.n_runs} (a config.toml of another run)")
         self.problem = self.config.problem
         if need_export:
             self.export_hook()
@@ -330,8 +480,9 @@ class ResultsFolder:
         f = self._arrays_file(variant)
         if not f.is_file():
             raise UserError(str(f), f"missing: the results folder holds no best chromosomes of variant {variant!r}")
-        with np.load(f) as z:
-            return {"genes": np.asarray(z["genes"]), "weights": np.asarray(z["weights"])}
+        res = self.result
+        s = {"rooms": res.rooms, "runs": res.n_runs}
+        return _check_npz(f, s, self.variants[variant].spec() if variant in self.variants else None)
 
     def select(self, variant: str | None = None, room: str | None = None, run: int | None = None) -> tuple[int, int, int]:
         """``(variant, room, run)`` indices: the given ones, the others chosen

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from gepjax.experiments._text import csv_text, jsonable, md_table
-from gepjax.experiments.safeio import atomic_write_text
+from gepjax.experiments.safeio import npz_bytes, replace_files
 
 HISTORY_COLUMNS = ("variant", "room", "run", "generation", "best_fitness", "mean_fitness")
 # Table I: the maximum fitness of each room = its number of wall-adjacent cells.
@@ -252,8 +252,13 @@ class SweepResult:
 
     # --- files --------------------------------------------------------------
     def save(self, directory: str | os.PathLike) -> list[Path]:
-        """Write the results folder (see the module docstring), every file
-        atomically.
+        """Write the results folder (see the module docstring) as one unit
+        (:func:`~gepjax.experiments.safeio.replace_files`): the files are
+        written beside and moved in, ``manifest.json`` last.  The best
+        chromosomes of a sweep's result (its ``best_arrays`` attribute,
+        variant label -> ``{"genes", "weights"}``) become
+        ``best_<variant>.npz``, and stale ones of other variants are
+        removed.
 
         Args:
             directory: the folder (created if missing).
@@ -261,23 +266,30 @@ class SweepResult:
         Returns:
             The paths written.
         """
+        from gepjax.experiments.names import safe_name
+
+        from .manifest import MANIFEST_NAME, manifest_bytes
+
         d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        written = []
-
-        def put(name: str, text: str):
-            written.append(atomic_write_text(d / name, text))
-
-        put("config.toml", self.config_toml)
-        put("history.csv", self.history_csv())
-        put("summary.json", json.dumps(self.summary(), indent=2, allow_nan=False) + "\n")
-        put("success.md", self.success_table("md"))
-        put("success.csv", self.success_table("csv"))
         records = self._chromosome_records()
-        put("best_chromosomes.json", json.dumps({"variants": self.variants, "rooms": self.rooms, "runs": records}, indent=2, allow_nan=False) + "\n")
-        put("best_chromosomes.md", self._chromosomes_md(records))
-        put("run.json", json.dumps(jsonable(self.meta), indent=2, allow_nan=False) + "\n")
-        return written
+        texts = {
+            "config.toml": self.config_toml,
+            "history.csv": self.history_csv(),
+            "summary.json": json.dumps(self.summary(), indent=2, allow_nan=False) + "\n",
+            "success.md": self.success_table("md"),
+            "success.csv": self.success_table("csv"),
+            "best_chromosomes.json": json.dumps({"variants": self.variants, "rooms": self.rooms, "runs": records},
+                                                indent=2, allow_nan=False) + "\n",
+            "best_chromosomes.md": self._chromosomes_md(records),
+            "run.json": json.dumps(jsonable(self.meta), indent=2, allow_nan=False) + "\n",
+        }
+        files = {name: text.encode("utf-8") for name, text in texts.items()}
+        arrays = getattr(self, "best_arrays", None) or {}
+        for label, arrs in arrays.items():
+            files[f"best_{safe_name(label)}.npz"] = npz_bytes(arrs)
+        stale = [p.name for p in d.glob("best_*.npz") if p.name not in files] if arrays else []
+        files[MANIFEST_NAME] = manifest_bytes(files)
+        return replace_files(d, files, remove=stale, last=MANIFEST_NAME)
 
     def history_csv(self) -> str:
         """``history.csv`` as text (floats written with ``repr``: exact)."""
