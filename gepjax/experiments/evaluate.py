@@ -42,6 +42,7 @@ from gepjax.errors import UserError
 from gepjax.experiments._text import csv_text, md_table
 from gepjax.experiments.export import Controller, load_controller
 from gepjax.experiments.results import ResultsFolder
+from gepjax.experiments.safeio import atomic_path, atomic_write_text, check_writable_folder, special_kind
 
 CSV_COLUMNS = ("variant", "train_rooms", "run", "test_room", "start", "fitness", "max_fitness", "normalised_fitness",
                "covered", "wall_adjacent", "collisions", "wandering")
@@ -70,6 +71,9 @@ def load_controllers(source, *, variant: str | None = None, train_room: str | No
     if isinstance(source, ResultsFolder):
         return _folder_controllers(source, variant, train_room, run, all)
     p = pathlib.Path(source)
+    kind = special_kind(p)
+    if kind:
+        raise UserError("controller", f"{p} is {kind}; give a controller .json file or a results folder")
     if p.is_file():
         if all or variant is not None or train_room is not None or run is not None:
             raise UserError("controller", f"{p} is a controller file; --all, --variant, --train-room and --run "
@@ -197,10 +201,8 @@ class Evaluation:
 
     # --- files ------------------------------------------------------------------
     def write_csv(self, path) -> pathlib.Path:
-        p = pathlib.Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        p.write_text(self.csv(), encoding="utf-8")
-        return p
+        pathlib.Path(path).parent.mkdir(parents=True, exist_ok=True)
+        return atomic_write_text(path, self.csv())
 
     def heatmap(self, path) -> pathlib.Path:
         """A heat map PNG: the share of rollouts that reach the test room's
@@ -228,7 +230,8 @@ class Evaluation:
         fig.colorbar(im, ax=ax, shrink=0.9, label="reached the maximum")
         p = pathlib.Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(p, dpi=110)
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=110)
         return p
 
     def pictures(self, directory, index: int = 0, gif: bool = True) -> list[pathlib.Path]:
@@ -299,8 +302,10 @@ def _default_out(source: pathlib.Path, all: bool) -> pathlib.Path:
 
 def _cmd_evaluate(args) -> int:
     src = pathlib.Path(args.controller)
+    if args.out is not None:  # a file, a device or '' refused before the minutes of evaluation
+        check_writable_folder(args.out, "--out")
     ctrls = load_controllers(src, variant=args.variant, train_room=args.train_room, run=args.run, all=args.all)
-    out = pathlib.Path(args.out) if args.out else _default_out(src, args.all)
+    out = check_writable_folder(args.out if args.out is not None else _default_out(src, args.all), "--out")
     rooms = args.room or None
     if args.starts is not None and args.start == "map" and args.starts != 1:
         raise UserError("starts", "the map's start is one pose: --starts K needs --start random")

@@ -5,14 +5,18 @@ from __future__ import annotations
 
 import pathlib
 
+from gepjax.experiments.safeio import check_output_file
+
 from .document import export_document, write
 from .format import FORMATS, SUFFIX
 
 
 def _cmd_export(args) -> int:
     fmt = args.format
+    if args.output is not None:  # refused before the folder is read
+        check_output_file(args.output, "--output")
     doc = export_document(args.results_dir, args.variant, args.room, args.run)
-    if args.output:
+    if args.output is not None:
         path = pathlib.Path(args.output)
     else:
         from gepjax.experiments.names import safe_name

@@ -249,18 +249,19 @@ def write(doc: dict, path, format: str = "json") -> list[pathlib.Path]:
     written."""
     if format not in FORMATS:
         raise UserError("format", f"must be one of {FORMATS}, got {format!r}")
-    p = pathlib.Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    from gepjax.experiments.safeio import atomic_write_text, check_output_file
+
+    p = check_output_file(path, "output")
     if format == "json":
-        p.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+        atomic_write_text(p, json.dumps(doc, indent=1, allow_nan=False) + "\n")
         return [p]
     if format == "python":
-        p.write_text(to_python(doc), encoding="utf-8")
+        atomic_write_text(p, to_python(doc))
         return [p]
-    header = p.with_suffix(".h")
+    header = check_output_file(p.with_suffix(".h"), "output")
     src, hdr = to_c(doc, header_name=header.name)
-    p.write_text(src, encoding="utf-8")
-    header.write_text(hdr, encoding="utf-8")
+    atomic_write_text(p, src)
+    atomic_write_text(header, hdr)
     return [p, header]
 
 

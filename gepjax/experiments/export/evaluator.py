@@ -284,13 +284,17 @@ def load_controller(path) -> Controller:
         >>> load_controller(path)(np.zeros((3, 8))).shape
         (3, 2)
     """
+    from gepjax.experiments.safeio import read_text_file
+
     p = pathlib.Path(path)
+    if not p.exists() and not p.is_symlink():
+        raise UserError(str(p), "cannot read the controller file (no such file)")
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise UserError(str(p), f"cannot read the controller file ({e.strerror or e})") from None
-    except UnicodeDecodeError as e:
-        raise UserError(str(p), f"not a controller file: not UTF-8 text (byte {e.start})") from None
+        text = read_text_file(p)  # a FIFO, a device or a huge file refused before reading
+    except UserError as e:
+        raise UserError(str(p), f"not a controller file: {e.message}") from None
+    try:
+        doc = json.loads(text)
     except json.JSONDecodeError as e:
         raise UserError(str(p), f"not JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
     return Controller(doc, source=str(p))

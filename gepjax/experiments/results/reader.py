@@ -448,14 +448,14 @@ class ResultsFolder:
             raise UserError(str(d / "config.toml"), str(e)) from None
         self.result = read_results(d) if result is None else result
         self.variants = {v.label: v.config for v in expand_variants(self.config)}
+        self.problem = self.config.problem
+        if need_export:
+            self.export_hook()
         res = self.result
         if list(self.variants) != list(res.variants) or self.config.runs != res.n_runs:
             raise UserError(str(d / "config.toml"), f"does not belong to this results folder: its variants "
                             f"{list(self.variants)} and runs = {self.config.runs} are not summary.json's "
                             f"{list(res.variants)} and runs = {res.n_runs} (a config.toml of another run)")
-        self.problem = self.config.problem
-        if need_export:
-            self.export_hook()
 
     def export_hook(self):
         """The problem's ``export`` hook (:class:`UserError` when it has none)."""
