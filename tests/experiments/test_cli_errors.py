@@ -120,6 +120,9 @@ def files(tmp_path_factory):
     (t / "nul.toml").write_bytes(b"head = 4\x00\n")
     (t / "image.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
     (t / "afile").write_text("not a folder\n")
+    os.mkfifo(t / "fifo")
+    (t / "hdir").mkdir()
+    (t / "hdir" / "c.h").mkdir()  # the C header's name taken by a folder
     _results_folders(t)
     # --out folders that must be refused before anything compiles
     (t / "other").mkdir()
@@ -214,15 +217,97 @@ def _results_folders(t: pathlib.Path) -> None:
 
     cfg = load_config(RAMP).replace(runs=N)
     spec, label = cfg.spec(), cfg.expand()[0].label
-    robot = SweepResult.from_history([label], ["env1", "env2"], best[:1], best[:1] - 1.0, [72.0, 76.0],
-                                     config_toml=cfg.to_toml())
-    genes = np.zeros((R, N, spec.n_genes, spec.gene_len), np.int32)
-    genes[..., : spec.expr_len] = spec.n_functions  # the first terminal everywhere
-    robot.best_arrays = {label: {"genes": genes, "weights": np.zeros((R, N, spec.n_genes, spec.array_size),
-                                                                     np.float32)}}
-    robot.save(t / "toy")
+    from gepjax.karva import to_karvas
+
+    def robot_folder(name, terminal, shift):
+        genes = np.zeros((R, N, spec.n_genes, spec.gene_len), np.int32)
+        genes[..., : spec.expr_len] = spec.n_functions + terminal  # one terminal everywhere
+        karva = [[[" | ".join(g) for g in to_karvas(spec, genes[r])] for r in range(R)]]
+        robot = SweepResult.from_history([label], ["env1", "env2"], best[:1] + shift, best[:1] - 1.0, [72.0, 76.0],
+                                         config_toml=cfg.replace(seed=shift).to_toml(), best_karva=karva)
+        robot.best_arrays = {label: {"genes": genes, "weights": np.zeros((R, N, spec.n_genes, spec.array_size),
+                                                                         np.float32)}}
+        robot.save(t / name)
+
+    robot_folder("toy", 0, 0)
+    robot_folder("toy2", 1, 1)  # another run of another config: the source of swapped files
+    _manifest_folders(t, label)
     (t / "r_only_history").mkdir()
     (t / "r_only_history" / "history.csv").write_text(hist)
+
+
+def _manifest_folders(t: pathlib.Path, label: str) -> None:
+    """Copies of the robot folder ``toy`` whose files do not belong together
+    (each caught by the manifest, or by the reader's own checks first)."""
+    import shutil
+
+    npz = f"best_{label}.npz"
+
+    def copy(name, edit):
+        d = t / name
+        shutil.copytree(t / "toy", d)
+        edit(d)
+
+    def swap(name):
+        return lambda d: shutil.copy(t / "toy2" / name, d / name)
+
+    def sub(name, old, new, count=1):
+        def edit(d):
+            p = d / name
+            text = p.read_text()
+            assert old in text, (name, old)
+            p.write_text(text.replace(old, new, count))
+        return edit
+
+    def arrays(**change):
+        def edit(d):
+            with np.load(d / npz) as z:
+                a = {k: z[k] for k in z.files}
+            for k, f in change.items():
+                a[k] = f(a[k])
+            np.savez(d / npz, **a)
+        return edit
+
+    def at(value, where=(0, 0, 0, 0)):
+        def f(a):
+            a = a.copy()
+            a[where] = value
+            return a
+        return f
+
+    for short, name in (("summary", "summary.json"), ("history", "history.csv"), ("config", "config.toml"),
+                        ("chromosomes", "best_chromosomes.json"), ("npz", npz)):
+        copy("m_other_" + short, swap(name))
+    def edit_rate(d):
+        s = json.loads((d / "summary.json").read_text())
+        s["results"][label]["env1"]["success_rate"] = 1.0
+        (d / "summary.json").write_text(json.dumps(s, indent=2))
+
+    copy("m_success_rate", edit_rate)
+    copy("m_karva", sub("best_chromosomes.json", '"karva": "', '"karva": "D'))
+    hist = (t / "toy" / "history.csv").read_text().splitlines()[1]
+    copy("m_hist_nan", sub("history.csv", hist, ",".join(hist.split(",")[:4] + ["nan", "1.0"])))
+    copy("m_hist_inf", sub("history.csv", hist, ",".join(hist.split(",")[:4] + ["1.0", "inf"])))
+    copy("m_genes_float", arrays(genes=lambda g: g.astype(np.float32) + 0.5))
+    copy("m_genes_tail_fn", arrays(genes=at(0, (0, 0, 0, 10))))
+    copy("m_genes_range", arrays(genes=at(999)))
+    copy("m_weights_nan", arrays(weights=at(np.nan)))
+    copy("m_weights_inf", arrays(weights=at(np.inf)))
+    copy("m_weights_range", arrays(weights=at(1e6)))
+    copy("m_npz_empty", lambda d: (d / npz).write_bytes(b""))
+    copy("m_config_edit", sub("config.toml", "population = ", "population = 1"))
+    copy("m_manifest_broken", lambda d: (d / "manifest.json").write_text("{\"files\": "))
+    copy("m_manifest_edit", sub("manifest.json", '"fingerprint": "', '"fingerprint": "0'))
+    copy("m_missing_md", lambda d: (d / "success.md").unlink())
+    def unlist(d):
+        m = json.loads((d / "manifest.json").read_text())
+        del m["files"][npz]
+        (d / "manifest.json").write_text(json.dumps(m))
+
+    copy("m_unlisted_npz", unlist)
+    copy("m_swapping", lambda d: (d / ".swapping").mkdir())
+    copy("m_locked", lambda d: (d / ".lock").write_text(json.dumps({"host": socket.gethostname(),
+                                                                     "pid": os.getppid(), "since": "now"})))
 
 
 # --------------------------------------------------------------------------
@@ -513,6 +598,55 @@ CASES: list[tuple[str, list[str], str]] = [
     ("evaluate", ["evaluate", "{t}/toy", "--room", "env9"], "env9"),
     ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/open.txt"], "not closed"),
     ("evaluate", ["evaluate", "{t}/toy", "--room", "{t}/binary.txt"], "binary.txt"),
+    # --- results folders whose files do not belong together (manifest.json) ---
+    ("results folder", ["report", "{t}/m_other_summary"], "summary.json"),
+    ("results folder", ["report", "{t}/m_other_history"], "history.csv"),
+    ("results folder", ["report", "{t}/m_other_config"], "config.toml"),
+    ("results folder", ["report", "{t}/m_other_chromosomes"], "best_chromosomes.json"),
+    ("results folder", ["report", "{t}/m_success_rate"], "success_rate"),
+    ("results folder", ["report", "{t}/m_karva"], "karva"),
+    ("results folder", ["report", "{t}/m_hist_nan"], "finite"),
+    ("results folder", ["report", "{t}/m_hist_inf"], "finite"),
+    ("results folder", ["report", "{t}/m_genes_float"], "integers"),
+    ("results folder", ["report", "{t}/m_genes_tail_fn"], "tail"),
+    ("results folder", ["report", "{t}/m_genes_range"], "head"),
+    ("results folder", ["report", "{t}/m_weights_nan"], "finite"),
+    ("results folder", ["report", "{t}/m_weights_inf"], "finite"),
+    ("results folder", ["report", "{t}/m_weights_range"], "weight_range"),
+    ("results folder", ["report", "{t}/m_npz_empty"], ".npz"),
+    ("results folder", ["report", "{t}/m_config_edit"], "config.toml"),
+    ("results folder", ["report", "{t}/m_manifest_broken"], "manifest.json"),
+    ("results folder", ["report", "{t}/m_manifest_edit"], "manifest.json"),
+    ("results folder", ["report", "{t}/m_missing_md"], "success.md"),
+    ("results folder", ["report", "{t}/m_unlisted_npz"], "not listed"),
+    ("results folder", ["report", "{t}/m_swapping"], ".swapping"),
+    ("results folder", ["report", "{t}/m_locked"], "a sweep is writing"),
+    ("results folder", ["export", "{t}/m_other_chromosomes"], "best_chromosomes.json"),
+    ("results folder", ["export", "{t}/m_genes_tail_fn"], "tail"),
+    ("results folder", ["export", "{t}/m_weights_nan"], "finite"),
+    ("results folder", ["export", "{t}/m_npz_empty"], ".npz"),
+    ("results folder", ["export", "{t}/m_config_edit"], "config.toml"),
+    ("results folder", ["export", "{t}/m_other_config"], "config.toml"),
+    ("results folder", ["export", "{t}/m_locked"], "a sweep is writing"),
+    ("results folder", ["evaluate", "{t}/m_other_npz"], "best_"),
+    ("results folder", ["evaluate", "{t}/m_genes_float"], "integers"),
+    ("results folder", ["evaluate", "{t}/m_genes_range"], "head"),
+    ("results folder", ["evaluate", "{t}/m_other_summary"], "summary.json"),
+    ("results folder", ["evaluate", "{t}/m_swapping"], ".swapping"),
+    ("results folder", ["evaluate", "{t}/m_locked"], "a sweep is writing"),
+    # --- files that are not regular files; outputs that cannot be written ---
+    ("file types", ["export", "{t}/toy", "-o", "/dev/full"], "character device"),
+    ("file types", ["export", "{t}/toy", "-o", "/proc/version"], "/proc"),
+    ("file types", ["export", "{t}/toy", "-o", ""], "empty"),
+    ("file types", ["export", "{t}/toy", "-o", "{t}/fifo"], "FIFO"),
+    ("file types", ["export", "{t}/toy", "--format", "c", "-o", "{t}/hdir/c.c"], "hdir/c.h"),
+    ("file types", ["evaluate", "{t}/fifo"], "FIFO"),
+    ("file types", ["evaluate", "/dev/zero"], "character device"),
+    ("file types", ["evaluate", "{t}/toy", "--out", "{t}/afile"], "afile"),
+    ("file types", ["evaluate", "{t}/toy", "--out", ""], "empty"),
+    ("file types", ["evaluate", "{t}/toy", "--out", "/dev/null"], "character device"),
+    ("file types", ["report", "/dev/null"], "/dev/null"),
+    ("file types", ["report", "{t}/fifo"], "fifo"),
 ]
 
 

@@ -317,6 +317,11 @@ def _check_manifest(d: Path, s: dict) -> None:
 
 def _read_folder(d: Path) -> tuple[dict, SweepResult]:
     """``(summary.json, result)`` of folder ``d``, every file checked."""
+    from gepjax.experiments.safeio import special_kind
+
+    kind = special_kind(d)
+    if kind:
+        raise ResultsFolderError(str(d), f"is {kind}, not a results folder (give the folder a sweep wrote)")
     if not d.exists():
         raise ResultsFolderError(str(d), "no such results folder")
     if not d.is_dir():
@@ -436,7 +441,8 @@ class ResultsFolder:
 
         d = Path(directory)
         if not d.is_dir():
-            raise UserError(str(d), "is not a results folder (no such directory)")
+            what = "a file" if d.is_file() else "no such directory" if not d.exists() else "not a folder"
+            raise UserError(str(d), f"is not a results folder ({what})")
         for name in ("config.toml", "summary.json", "history.csv"):
             if not (d / name).is_file():
                 raise UserError(str(d / name), "missing: not a complete results folder (a sweep writes config.toml, "
