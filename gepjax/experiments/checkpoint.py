@@ -54,7 +54,9 @@ FILE = "checkpoint.npz"
 _META = "__meta__"
 # Config fields that may differ between the run that wrote a checkpoint and
 # the one that resumes it.
-RESUMABLE_FIELDS = ("generations", "checkpoint_every", "test_rooms", "test_starts")  # report-only fields too
+# Fields that may change between a sweep and its resume: the length, the
+# checkpoint spacing, and fields that only the report or a reader uses.
+RESUMABLE_FIELDS = ("generations", "checkpoint_every", "test_rooms", "test_starts", "description")
 
 
 class CorruptCheckpoint(Exception):
@@ -136,7 +138,7 @@ def check_fingerprint(stored: dict, current: dict, where: pathlib.Path) -> None:
         raise ConfigError("variants", f"the checkpoint in {where} holds another config (variants "
                           f"{stored.get('labels')}, the config has {current['labels']}){other}")
     for s, c, label in zip(stored.get("configs", []), current["configs"], current["labels"]):
-        for key in list(c) + [k for k in s if k not in c]:
+        for key in list(c) + [k for k in s if k not in c and k not in RESUMABLE_FIELDS]:
             if s.get(key) != c.get(key):
                 raise ConfigError(key, f"the checkpoint in {where} holds another config ({label}: {key} = "
                                   f"{fmt_value(s.get(key))} there, {fmt_value(c.get(key))} here){other}")

@@ -15,19 +15,28 @@ unreadable or binary file, a bad option) ends the command with exit status
 2 and one line on stderr, ``gepjax: <field or file>: <what is allowed>``,
 without a traceback unless ``--debug`` (or the environment variable
 ``GEPJAX_DEBUG=1``).  Anything else is a bug: its traceback is shown,
-under a line asking for a report.  Ctrl-C ends with status 130 and one line
-saying whether the run can be resumed.  Warnings are one line each,
-``gepjax: warning: ...``.
+under a line asking for a report; ``--debug`` shows the traceback and
+still exits 2.  A full disk, a read-only or forbidden folder
+(:data:`USER_ERRNOS`) is the user's too.  Ctrl-C ends with status 130, and
+SIGTERM with 143, after one line saying whether the run can be resumed (the
+folder's lock is released either way).  A closed standard output (``gepjax
+evaluate ... | head``) ends the command quietly with status 0, as Unix tools
+do.  Warnings are one line each, ``gepjax: warning: ...``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import importlib
 import os
 import pathlib
+import signal
 import sys
+import threading
 import time
+import traceback
 import warnings
 
 from gepjax.errors import UserError
@@ -41,6 +50,11 @@ _STUDIES = "gepjax.problems.wallfollow.studies"
 
 EXIT_USER_ERROR = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, what a shell reports for a process the signal ended
+# Errors of the user's own disk and files, not bugs: a full disk or quota, a
+# read-only or forbidden place, a file too large, a name too long, a closed pipe.
+USER_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG,
+                         errno.ENAMETOOLONG, errno.EPIPE})
 # Heads above this get a warning: the evaluation's cost per robot-step grows
 # faster than the head (docs/scaling-cpu.json); the config refuses heads above
 # ``config.MAX_HEAD``.
@@ -109,10 +123,14 @@ def error_line(e: BaseException) -> str:
         text = f"a file is not UTF-8 text ({e.reason} at byte {e.start}); give a text file"
     elif isinstance(e, OSError) and e.filename is not None:
         text = f"{e.filename}: {e.strerror or e}"
+    elif isinstance(e, OSError) and e.errno is not None:
+        text = f"writing the output: {e.strerror or e}"
     elif isinstance(e, UserError) or str(e):
         text = str(e)
     else:
         text = type(e).__name__
+    if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT):
+        text += " (the disk is full: free some space or write elsewhere)"
     return "gepjax: " + " ".join(text.split())
 
 
@@ -197,7 +215,10 @@ def _cmd_sweep(args) -> int:
     if unused:
         warnings.warn(f"{', '.join(unused)}: set, but task {variants[0].config.task!r} does not use "
                       f"{'them' if len(unused) > 1 else 'it'} (fields of another task)", UserWarning, stacklevel=1)
-    out = pathlib.Path(args.out) if args.out else pathlib.Path("results") / cfg.name
+    for flag, value in (("--out", args.out), ("--checkpoint-dir", args.checkpoint_dir)):
+        if value == "":
+            raise UserError(flag, "is empty; give a folder name (or leave the option out for the default)")
+    out = pathlib.Path(args.out) if args.out is not None else pathlib.Path("results") / cfg.name
     ckpt = args.checkpoint_dir or (out / "checkpoints" if cfg.checkpoint_every else None)
     args.interrupt_line = _interrupt_line(cfg, ckpt)
     t0 = time.perf_counter()
@@ -333,6 +354,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c():
+    """While the command runs, SIGTERM does what Ctrl-C does (only where no
+    one else handles it: the main thread, the default handler)."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) != signal.SIG_DFL:
+        yield
+        return
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _say(line: str) -> None:
+    with contextlib.suppress(OSError, ValueError):  # stderr itself closed or full
+        print(line, file=sys.stderr, flush=True)
+
+
+def _drop_stdout() -> None:
+    """After standard output failed (a closed pipe, a full disk), point it at
+    /dev/null, so that the interpreter's last flush does not fail again."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        if sys.stdout is sys.__stdout__:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+
+
+def _user_error(e: BaseException, debug: bool) -> int:
+    if debug:
+        with contextlib.suppress(OSError, ValueError):
+            traceback.print_exception(e, file=sys.stderr)
+    _say(error_line(e))
+    return EXIT_USER_ERROR
+
+
 def main(argv=None) -> int:
     """Run the ``gepjax`` command line.
 
@@ -340,13 +404,15 @@ def main(argv=None) -> int:
         argv: the arguments (default ``sys.argv[1:]``).
 
     Returns:
-        The exit status: 0 on success, 2 for a user error (one line on
-        stderr), 130 after Ctrl-C; a command's own status otherwise.  A bug
-        is re-raised after a line asking for a report.
+        The exit status: 0 on success (and after standard output was
+        closed), 2 for a user error (one line on stderr; with ``--debug``
+        after its traceback), 130 after Ctrl-C, 143 after SIGTERM; a
+        command's own status otherwise.  A bug is re-raised after a line
+        asking for a report.
     """
     debug = os.environ.get("GEPJAX_DEBUG", "") not in ("", "0")
     args = None
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _sigterm_as_ctrl_c():
         warnings.showwarning = _one_line_warning
         try:
             parser = build_parser()
@@ -356,17 +422,29 @@ def main(argv=None) -> int:
                 return e.code if isinstance(e.code, int) else 0
             debug = debug or bool(getattr(args, "debug", False))
             _setup_devices(args)
-            return args.fn(args)
-        except KeyboardInterrupt:
-            print(getattr(args, "interrupt_line", None) or "gepjax: interrupted", file=sys.stderr, flush=True)
-            return EXIT_INTERRUPTED
+            rc = args.fn(args)
+            sys.stdout.flush()  # a full or closed stdout fails here, inside the error path
+            return rc
+        except KeyboardInterrupt as e:
+            line = getattr(args, "interrupt_line", None) or "gepjax: interrupted"
+            if isinstance(e, _Terminated):
+                line = line.replace("gepjax: interrupted", "gepjax: terminated (SIGTERM)", 1)
+            _say(line)
+            return EXIT_TERMINATED if isinstance(e, _Terminated) else EXIT_INTERRUPTED
+        except BrokenPipeError:
+            _drop_stdout()
+            return 0
         except user_error_types() as e:
-            if debug:
+            return _user_error(e, debug)
+        except OSError as e:
+            if e.errno not in USER_ERRNOS:
+                _say(_BUG_LINE)
                 raise
-            print(error_line(e), file=sys.stderr, flush=True)
-            return EXIT_USER_ERROR
+            if e.filename is None:
+                _drop_stdout()
+            return _user_error(e, debug)
         except Exception:
-            print(_BUG_LINE, file=sys.stderr, flush=True)
+            _say(_BUG_LINE)
             raise
 
 

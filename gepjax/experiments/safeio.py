@@ -191,9 +191,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[pathlib.Path]:
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(e, OSError) and e.filename is None and e.errno is not None:  # a full disk: name the file
+            raise OSError(e.errno, e.strerror, str(path)) from None
         raise
     _fsync_dir(path.parent)
 
@@ -213,6 +215,18 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> pathlib.Path:
         with open(tmp, "wb") as fh:
             fh.write(data)
     return path
+
+
+@contextlib.contextmanager
+def _naming(path: pathlib.Path):
+    """Give an ``OSError`` of writing ``path`` (a full disk) the file's name,
+    which ``write`` and ``fsync`` do not."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None and e.errno is not None:
+            raise OSError(e.errno, e.strerror, str(path)) from None
+        raise
 
 
 def atomic_write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> pathlib.Path:
@@ -341,7 +355,7 @@ def replace_files(folder: str | os.PathLike, files: dict[str, bytes], remove=(),
     stage.mkdir()
     try:
         for name, data in files.items():
-            with open(stage / name, "wb") as fh:
+            with _naming(d / name), open(stage / name, "wb") as fh:
                 fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())

@@ -180,11 +180,25 @@ def _build(variants: Sequence[Variant]) -> list[VariantParts]:
     return out
 
 
+# The longest file-name part a label or room may give: a file name joins up
+# to three of them (an evaluation's trajectory_<variant>_<room>_run<k>_<test
+# room>.gif) plus a temporary-name suffix, and must stay under the 255 bytes
+# of NAME_MAX.
+MAX_NAME_PART = 64
+
+
 def _check_file_names(variants: Sequence[Variant], instances: Sequence[Instance]) -> None:
-    """Refuse labels or rooms that would write to the same file."""
+    """Refuse labels or rooms that would write to the same file, or to a file
+    name too long for the file system (before anything runs)."""
     for field, labels in (("variants", [v.label for v in variants]), ("rooms", [i.name for i in instances])):
         seen: dict[str, str] = {}
         for label in labels:
+            n = len(safe_name(label).encode("utf-8"))
+            if n > MAX_NAME_PART:
+                what = "label" if field == "variants" else "room"
+                raise ConfigError(field, f"the {what} {label[:40]!r}... gives a file-name part of {n} bytes, over "
+                                  f"{MAX_NAME_PART} (file names must stay under the file system's 255-byte limit); "
+                                  f"shorten it")
             other = seen.setdefault(safe_name(label), label)
             if other != label:
                 raise ConfigError(field, f"{other!r} and {label!r} give the same file name "
@@ -503,8 +517,9 @@ def _meta(p: Plan, runs: list[ProgramRun], wall: float, checkpoint_dir) -> dict:
 def save(result: SweepResult, out, report: bool = False) -> pathlib.Path:
     """Write the results folder: :meth:`SweepResult.save`, the best
     chromosomes as arrays (``best_<variant>.npz``, byte-reproducible; stale
-    ones of variants no longer in the result are removed) and, with
-    ``report``, the report.  Every file is written atomically.
+    ones of variants no longer in the result are removed) and
+    ``manifest.json``, all replaced as one unit, then, with ``report``, the
+    report.
 
     Args:
         result: the result (its ``best_arrays`` hold variant label ->
@@ -516,15 +531,7 @@ def save(result: SweepResult, out, report: bool = False) -> pathlib.Path:
         The folder as a :class:`pathlib.Path`.
     """
     out = pathlib.Path(out)
-    result.save(out)
-    arrays = result.best_arrays
-    names = {f"best_{safe_name(label)}.npz" for label in arrays}
-    for label, arrs in arrays.items():
-        safeio.atomic_save_npz(out / f"best_{safe_name(label)}.npz", **arrs)
-    if arrays:
-        for p in out.glob("best_*.npz"):
-            if p.name not in names:
-                p.unlink()
+    result.save(out)  # one unit: the npz and manifest.json with the rest
     if report:
         from gepjax.experiments import report as rep
 
