@@ -423,7 +423,12 @@ def main(argv=None) -> int:
             debug = debug or bool(getattr(args, "debug", False))
             _setup_devices(args)
             rc = args.fn(args)
-            sys.stdout.flush()  # a full or closed stdout fails here, inside the error path
+            try:
+                sys.stdout.flush()  # a full or closed stdout fails here, inside the error path
+            except BrokenPipeError:
+                raise
+            except OSError as e:
+                raise OSError(e.errno, e.strerror, "<standard output>") from None
             return rc
         except KeyboardInterrupt as e:
             line = getattr(args, "interrupt_line", None) or "gepjax: interrupted"

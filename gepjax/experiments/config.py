@@ -518,9 +518,16 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> Config:
         data = dict(source)
     else:
         path = os.fspath(source)
+        from gepjax.experiments.safeio import MAX_TEXT_BYTES, special_kind
+
+        kind = special_kind(path)  # a FIFO would block the open, /dev/zero never end
+        if kind:
+            raise ConfigError(path, f"is {kind}, not a config file; give a TOML config file")
         try:
             with open(path, "rb") as fh:
-                raw = fh.read()
+                raw = fh.read(MAX_TEXT_BYTES + 1)
+            if len(raw) > MAX_TEXT_BYTES:
+                raise ConfigError(path, f"is over {MAX_TEXT_BYTES // 2**20} MiB: not a TOML config file")
         except IsADirectoryError:
             raise ConfigError(path, "is a folder; give a TOML config file (e.g. configs/quick.toml)") from None
         except FileNotFoundError:

@@ -99,6 +99,8 @@ CONFIGS = {
     "sensorname.toml": "terminals = ['F', 'XX']\n",
     "run_multi.toml": "[[variants]]\nlabel = 'a'\n[[variants]]\nlabel = 'b'\nactivation = 'linear'\n",
     "rooms_table.toml": "rooms = {a = 1}\n",
+    "longlabel.toml": "[[variants]]\nlabel = '" + "x" * 300 + "'\n",
+    "longlabel_axis.toml": "[[variants]]\nlabel = '" + "y" * 50 + "'\nactivation = ['linear', 'ramp']\n",
     "latin1.toml": None,  # bytes, below
     "nul.toml": None,
 }
@@ -647,6 +649,16 @@ CASES: list[tuple[str, list[str], str]] = [
     ("file types", ["evaluate", "{t}/toy", "--out", "/dev/null"], "character device"),
     ("file types", ["report", "/dev/null"], "/dev/null"),
     ("file types", ["report", "{t}/fifo"], "fifo"),
+    ("file types", ["sweep", "{t}/fifo"], "FIFO"),
+    ("file types", ["sweep", "/dev/zero"], "character device"),
+    ("file types", ["run", "{t}/fifo"], "FIFO"),
+    ("file types", ["evaluate", "{t}/toy", "--room", "env1", "--out", "{t}/fifo"], "FIFO"),
+    ("file types", S + ["--out", ""], "--out"),
+    ("file types", S + ["--checkpoint-dir", ""], "--checkpoint-dir"),
+    ("file types", S + ["--out", "/dev/null"], "character device"),
+    ("file types", S + ["--out", "{t}/fifo"], "FIFO"),
+    ("faults", ["sweep", "{t}/longlabel.toml"], "255-byte"),
+    ("faults", ["sweep", "{t}/longlabel_axis.toml"], "255-byte"),
 ]
 
 
@@ -770,16 +782,16 @@ def test_help_is_not_an_error(capsys):
     assert "usage: gepjax sweep" in capsys.readouterr().out
 
 
-def test_debug_shows_the_traceback(files, no_compile, monkeypatch):
-    from gepjax.errors import UserError
-
-    with pytest.raises(UserError, match="head"):
-        cli.main(["sweep", XOR, "--set", "head=0", "--debug"])
-    with pytest.raises(UserError, match="head"):
-        cli.main(["--debug", "sweep", XOR, "--set", "head=0"])
-    monkeypatch.setenv("GEPJAX_DEBUG", "1")
-    with pytest.raises(UserError, match="head"):
-        cli.main(["sweep", XOR, "--set", "head=0"])
+def test_debug_shows_the_traceback_and_still_exits_2(files, no_compile, monkeypatch):
+    for argv, env in ((["sweep", XOR, "--set", "head=0", "--debug"], None),
+                      (["--debug", "sweep", XOR, "--set", "head=0"], None), (["sweep", XOR, "--set", "head=0"], "1")):
+        if env:
+            monkeypatch.setenv("GEPJAX_DEBUG", env)
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            rc = cli.main(argv)
+        lines = err.getvalue().splitlines()
+        assert rc == 2 and "Traceback" in lines[0] and lines[-1].startswith("gepjax: head"), lines
 
 
 def test_a_bug_shows_its_traceback_and_asks_for_a_report(files, monkeypatch):
