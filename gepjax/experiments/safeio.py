@@ -5,7 +5,13 @@ flushed to disk and then renamed over the target (``os.replace``, atomic on
 POSIX and Windows), so a reader or a crash sees the old file or the new one,
 never half of one.  A folder that a sweep is writing holds ``.lock`` (the
 host and process id of the writer); a second writer is refused, and a lock
-whose process is gone from this host is stale and taken over.
+whose process is gone from this host (or that is empty, damaged or names an
+impossible pid) is stale and taken over.  :func:`replace_files` replaces
+several files of a folder as one unit.  Paths the user names are checked
+for what they are before they are opened (:func:`special_kind`,
+:func:`read_text_file`, :func:`check_output_file`): a FIFO blocks a reader,
+``/dev/zero`` never ends, and an atomic rename over ``/dev/full`` would
+replace the device.
 
 Examples:
     >>> import pathlib, tempfile
@@ -325,7 +331,8 @@ STAGE_PREFIX = ".saving-"
 SWAP_NAME = ".swapping"
 
 
-def replace_files(folder: str | os.PathLike, files: dict[str, bytes], remove=(), last: str | None = None) -> list[pathlib.Path]:
+def replace_files(folder: str | os.PathLike, files: dict[str, bytes], remove=(),
+                  last: str | None = None) -> list[pathlib.Path]:
     """Replace files of ``folder`` as one unit: write them all beside (the
     hidden folder ``.saving-<pid>-...`` inside it, flushed to disk), then
     move them in with ``os.replace``, ``last`` last.
@@ -541,5 +548,5 @@ class FolderLock:
 
 
 __all__ = ["MAX_TEXT_BYTES", "STAGE_PREFIX", "SWAP_NAME", "LockRecord", "check_output_file", "read_lock",
-           "read_text_file", "replace_files", "special_kind", "atomic_path", "atomic_write_bytes", "atomic_write_text", "atomic_save_npz", "npz_bytes",
-           "check_writable_folder", "FolderLock", "LOCK_NAME"]
+           "read_text_file", "replace_files", "special_kind", "atomic_path", "atomic_write_bytes",
+           "atomic_write_text", "atomic_save_npz", "npz_bytes", "check_writable_folder", "FolderLock", "LOCK_NAME"]

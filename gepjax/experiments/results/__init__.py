@@ -22,10 +22,13 @@ Results folder (every file written by :meth:`SweepResult.save`):
   ``best_chromosomes.md``: the same for reading.
 - ``run.json``: ``meta``, the facts of this particular run (wall and
   compile times, date, machine, devices, processes, ``resumed_from``).
+- ``manifest.json``: the SHA-256 of every file above but ``run.json`` (and
+  of the ``best_<variant>.npz``), written last (:mod:`.manifest`).
 
 Every file but ``run.json`` depends on the config alone, so two runs of the
-same command write byte-identical files.  Each is written atomically, so a
-crash leaves the old file or the new one.  A folder older than ``run.json``
+same command write byte-identical files.  A save replaces them as one unit
+(written beside, then moved in, the manifest last), so a crash or a full
+disk leaves the old results or the new ones.  A folder older than ``run.json``
 keeps ``meta`` in ``summary.json``; the reader takes either.
 """
 
