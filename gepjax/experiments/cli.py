@@ -260,8 +260,12 @@ def _cmd_study(args) -> int:
 def _cmd_bench(args) -> int:
     from gepjax.experiments import bench
 
-    if args.json:  # refuse a path that cannot be written before the minutes of timing
+    if args.json is not None:  # refuse a path that cannot be written before the minutes of timing
         path = pathlib.Path(args.json)
+        from gepjax.experiments.safeio import special_kind
+
+        if str(args.json) == "" or special_kind(path):
+            raise UserError("--json", f"{args.json!r} is {special_kind(path) or 'empty'}; give a file name")
         if path.is_dir():
             raise UserError("--json", f"{path} is a folder; give a file name")
         if not path.parent.is_dir():
@@ -446,6 +450,9 @@ def main(argv=None) -> int:
                 _say(_BUG_LINE)
                 raise
             if e.filename is None:
+                if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                    # gepjax's own writers name their file (safeio): a nameless full disk is a print's
+                    e = OSError(e.errno, e.strerror, "<standard output>")
                 _drop_stdout()
             return _user_error(e, debug)
         except Exception:

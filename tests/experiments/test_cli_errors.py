@@ -659,6 +659,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("file types", S + ["--out", "{t}/fifo"], "FIFO"),
     ("faults", ["sweep", "{t}/longlabel.toml"], "255-byte"),
     ("faults", ["sweep", "{t}/longlabel_axis.toml"], "255-byte"),
+    ("file types", ["bench", "--json", "/dev/full"], "character device"),
+    ("file types", ["bench", "--json", ""], "empty"),
 ]
 
 
