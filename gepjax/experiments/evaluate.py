@@ -302,8 +302,8 @@ def _default_out(source: pathlib.Path, all: bool) -> pathlib.Path:
 
 def _cmd_evaluate(args) -> int:
     src = pathlib.Path(args.controller)
-    if args.out is not None:  # a file, a device or '' refused before the minutes of evaluation
-        check_writable_folder(args.out, "--out")
+    if args.out is not None and (args.out == "" or os.path.lexists(args.out)):  # a file, a device or '' refused
+        check_writable_folder(args.out, "--out")  # before the minutes of evaluation
     ctrls = load_controllers(src, variant=args.variant, train_room=args.train_room, run=args.run, all=args.all)
     out = check_writable_folder(args.out if args.out is not None else _default_out(src, args.all), "--out")
     rooms = args.room or None

@@ -3,6 +3,7 @@ written as a controller file."""
 
 from __future__ import annotations
 
+import os
 import pathlib
 
 from gepjax.experiments.safeio import check_output_file
@@ -13,7 +14,7 @@ from .format import FORMATS, SUFFIX
 
 def _cmd_export(args) -> int:
     fmt = args.format
-    if args.output is not None:  # refused before the folder is read
+    if args.output is not None and (args.output == "" or os.path.lexists(args.output)):  # before the folder is read
         check_output_file(args.output, "--output")
     doc = export_document(args.results_dir, args.variant, args.room, args.run)
     if args.output is not None:
