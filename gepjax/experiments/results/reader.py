@@ -458,7 +458,8 @@ class ResultsFolder:
         if need_export:
             self.export_hook()
         res = self.result
-        if list(self.variants) != list(res.variants) or self.config.runs != res.n_runs:
+        # Rebuilding controllers needs the config that wrote the arrays (a report's figures do not).
+        if need_export and (list(self.variants) != list(res.variants) or self.config.runs != res.n_runs):
             raise UserError(str(d / "config.toml"), f"does not belong to this results folder: its variants "
                             f"{list(self.variants)} and runs = {self.config.runs} are not summary.json's "
                             f"{list(res.variants)} and runs = {res.n_runs} (a config.toml of another run)")
