@@ -3,9 +3,11 @@ written as a controller file."""
 
 from __future__ import annotations
 
+import os
 import pathlib
 
 from gepjax.errors import UserError
+from gepjax.experiments.safeio import check_output_file
 
 from .document import SELECTION_RULE, export_document, write
 from .format import FORMATS, SUFFIX
@@ -17,10 +19,12 @@ def _cmd_export(args) -> int:
     fmt = args.format
     if args.output is not None and not args.output.strip():
         raise UserError("--output", "is empty; give a file name, or leave -o out for its default")
+    if args.output is not None and os.path.lexists(args.output):  # before the folder is read
+        check_output_file(args.output, "--output")
     with status.waiting(f"reading {args.results_dir} and checking the controller against its test vectors ...",
                         repeat="reading and checking the controller ...", delay=1.0):
         doc = export_document(args.results_dir, args.variant, args.room, args.run)
-    if args.output:
+    if args.output is not None:
         path = pathlib.Path(args.output)
     else:
         from gepjax.experiments.names import safe_name
