@@ -1,43 +1,45 @@
 """Checkpoints of a sweep: every run's evolutionary state and history, saved
 at chunk boundaries so that an interrupted sweep resumes bit-exactly.
 
-Layout: ``<checkpoint_dir>/group<i>/<step>/checkpoint.npz``, one folder per
-compiled program (group of variants) and per saved generation count
-``step``.  A checkpoint is one uncompressed ``.npz`` (any shape, zero-size
-arrays included: moGEP genes carry empty weight arrays) written atomically
-(:func:`gepjax.experiments.safeio.atomic_write_bytes`); its zip CRCs catch a
-damaged file.  Next to the arrays it holds ``__meta__``, a JSON record of
-the step and of the *fingerprint*: every variant's resolved config (except
-``generations`` and ``checkpoint_every``, which may change between runs),
-the number of runs in the group, a digest of the traced parameters (room
-arrays included, so an edited map file is noticed), the gepjax, JAX and
+One ``orbax.checkpoint.CheckpointManager`` per compiled program (group of
+variants) writes ``<checkpoint_dir>/group<i>/<step>/``, one step per saved
+generation count: item ``state`` (a standard orbax PyTree of arrays: the
+state, key as key data, and the history ``best``/``mean``) and item
+``meta`` (JSON: the step, the *fingerprint*, and the shape and dtype of
+every array, zero-size ones included, which orbax does not store: moGEP
+genes carry empty weight arrays, rebuilt from their shape on restore).
+Orbax writes a step into a temporary folder and renames it when complete,
+so a save killed at any point leaves the older steps intact; the
+``checkpoint_keep`` most recently written steps are kept (``max_to_keep``).
+Under several processes each writes its own shards of the sharded state.
+
+The fingerprint holds every variant's resolved config (except the
+:data:`RESUMABLE_FIELDS`, which may change between runs), the number of
+runs in the group, a digest of the traced parameters (room arrays
+included, so an edited map file is noticed), the gepjax, JAX and
 random-stream versions.  A checkpoint resumes only when its fingerprint
 equals the sweep's; otherwise :class:`ConfigError` names the first field
-that differs.
-
-Only the real runs are stored (not the copies that pad the batch to the
-device count), so a checkpoint resumes on any number of devices.  The
-:data:`KEEP` newest steps are kept; steps past the one just written (of a
-longer run of the same config) are kept too.
+that differs.  Steps written as ``checkpoint.npz`` by older versions are
+refused in one line.  Orbax is imported here only when a checkpoint is
+opened, never by ``import gepjax``.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import pathlib
 import shutil
 import warnings
-import zipfile
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from gepjax.experiments.fields import ConfigError
-from gepjax.experiments.safeio import atomic_write_bytes, npz_bytes
 
 # The version of the random key schedule (evolve.run_key, the per-generation
 # key splits, the draws of every operator and of the task).  Every change of
@@ -45,15 +47,19 @@ from gepjax.experiments.safeio import atomic_write_bytes, npz_bytes
 # would resume into a run that no uninterrupted run reproduces, so it is
 # refused.
 STREAM_VERSION = 1
-# Checkpoint format version (the layout of checkpoint.npz).
-FORMAT_VERSION = 1
-# Newest steps kept per group: the newest and one to fall back on.
+# Checkpoint format version (the items of a step and their layout).
+FORMAT_VERSION = 2
+# Default of checkpoint_keep: the newest step and one to fall back on.
 KEEP = 2
-FILE = "checkpoint.npz"
-_META = "__meta__"
+# The orbax items of a step.
+_STATE, _META = "state", "meta"
+# The single file of a step in the older format, refused by resume_point.
+NPZ_FILE = "checkpoint.npz"
+# Orbax's suffix of a step being written.
+TMP_SUFFIX = ".orbax-checkpoint-tmp"
 # Config fields that may differ between the run that wrote a checkpoint and
 # the one that resumes it.
-RESUMABLE_FIELDS = ("generations", "checkpoint_every", "test_rooms", "test_starts")  # report-only fields too
+RESUMABLE_FIELDS = ("generations", "checkpoint_every", "checkpoint_keep", "test_rooms", "test_starts")  # report-only fields too
 
 
 class CorruptCheckpoint(Exception):
@@ -211,22 +217,89 @@ def pad(x: np.ndarray, batch: int) -> np.ndarray:
 @dataclasses.dataclass
 class Restored:
     """A checkpoint read back: ``step`` generations done, the flat
-    ``arrays`` saved with it and its ``meta`` record."""
+    ``arrays`` saved with it (numpy, or jax arrays in the shardings asked
+    for) and its ``meta`` record."""
 
     step: int
-    arrays: dict[str, np.ndarray]
+    arrays: dict[str, Any]
     meta: dict[str, Any]
 
 
+def _nest(flat: dict) -> dict:
+    """``a/b/c`` names -> nested dicts (orbax names a leaf by its path)."""
+    tree: dict = {}
+    for name, v in flat.items():
+        *path, leaf = name.split("/")
+        d = tree
+        for k in path:
+            d = d.setdefault(k, {})
+        d[leaf] = v
+    return tree
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in tree.items():
+        out.update(_flat(v, f"{prefix}{k}/") if isinstance(v, dict) else {prefix + k: v})
+    return out
+
+
+def _layout(arrays: dict) -> dict:
+    return {n: {"shape": [int(d) for d in a.shape], "dtype": np.dtype(a.dtype).name} for n, a in arrays.items()}
+
+
+def _empty(spec: dict) -> bool:
+    return math.prod(spec["shape"]) == 0
+
+
+def _zero_size(shape, dtype, sharding):
+    """A zero-size array (it holds no values) in ``sharding``, or numpy."""
+    if sharding is None:
+        return np.empty(shape, dtype)
+    return jax.jit(lambda: jnp.zeros(shape, dtype), out_shardings=sharding)()
+
+
+def _one_line(e: Exception) -> str:
+    lines = str(e).strip().splitlines() or [""]
+    return f"{type(e).__name__}: {lines[0][:200]}"
+
+
+def _ocp():
+    import orbax.checkpoint as ocp  # only a checkpointing sweep pays for the import
+
+    return ocp
+
+
 class GroupCheckpoints:
-    """The checkpoints of one group (one compiled program) in ``folder``.
+    """The checkpoints of one group (one compiled program) in ``folder``,
+    through one orbax ``CheckpointManager``.
 
     Args:
         folder: ``<checkpoint_dir>/group<i>``.
+        keep: the most recently written steps kept (``max_to_keep``).
+        async_save: write in a background thread (orbax's async save);
+            :meth:`close` waits for the last save.
     """
 
-    def __init__(self, folder: str | pathlib.Path):
+    def __init__(self, folder: str | pathlib.Path, keep: int = KEEP, async_save: bool = False):
         self.folder = pathlib.Path(folder)
+        self.keep, self.async_save = int(keep), bool(async_save)
+        self._manager = None
+
+    def _open(self):
+        if self._manager is None:
+            ocp = _ocp()
+            options = ocp.CheckpointManagerOptions(max_to_keep=self.keep, enable_async_checkpointing=self.async_save,
+                                                   cleanup_tmp_directories=True, create=True)
+            self._manager = ocp.CheckpointManager(self.folder.absolute(), options=options, item_names=(_STATE, _META))
+        return self._manager
+
+    def close(self) -> None:
+        """Wait for a save in flight and release the manager."""
+        if self._manager is not None:
+            self._manager.wait_until_finished()
+            self._manager.close()
+            self._manager = None
 
     def steps(self) -> list[int]:
         """The saved steps (generation counts), ascending.
@@ -238,33 +311,30 @@ class GroupCheckpoints:
             return []
         return sorted(int(p.name) for p in self.folder.iterdir() if p.is_dir() and p.name.isdigit())
 
-    def save(self, step: int, arrays: dict[str, np.ndarray], fp: dict) -> pathlib.Path:
-        """Write step ``step`` atomically, then drop old steps (see the module
-        docstring).
+    def save(self, step: int, arrays: dict[str, Any], fp: dict) -> pathlib.Path:
+        """Write step ``step`` (asynchronously with ``async_save``), then
+        drop the steps past ``keep`` (see the module docstring).
 
         Args:
             step: generations done.
-            arrays: flat name -> host array.
+            arrays: flat name -> array: numpy, or jax arrays (sharded over
+                processes: each writes its own shards).
             fp: the fingerprint (:func:`fingerprint`).
 
         Returns:
-            The file written.
+            The step's folder.
         """
-        meta = {"step": int(step), "fingerprint": fp}
-        blob = npz_bytes({**arrays, _META: np.frombuffer(json.dumps(meta).encode(), np.uint8)})
-        d = self.folder / str(int(step))
-        d.mkdir(parents=True, exist_ok=True)
-        path = atomic_write_bytes(d / FILE, blob)
-        older = [s for s in self.steps() if s < step]
-        for s in older[: max(0, len(older) - (KEEP - 1))]:
-            shutil.rmtree(self.folder / str(s), ignore_errors=True)
-        return path
-
-    def _meta(self, zf: zipfile.ZipFile, step: int) -> dict:
-        meta = json.loads(np.lib.format.read_array(zf.open(_META + ".npy")).tobytes().decode())
-        if meta.get("step") != step:
-            raise CorruptCheckpoint(f"records step {meta.get('step')}")
-        return meta
+        ocp = _ocp()
+        layout = _layout(arrays)
+        # A background save reads host arrays later: copies, so the caller may reuse its buffers.
+        kept = {n: np.array(a) if isinstance(a, np.ndarray) else a for n, a in arrays.items() if not _empty(layout[n])}
+        meta = {"step": int(step), "fingerprint": fp, "arrays": layout}
+        m = self._open()
+        if int(step) in m.all_steps():  # a damaged step that the resume skipped
+            m.delete(int(step))
+        m.save(int(step), args=ocp.args.Composite(**{_STATE: ocp.args.StandardSave(_nest(kept)),
+                                                     _META: ocp.args.JsonSave(meta)}), force=True)
+        return self.folder / str(int(step))
 
     def read_meta(self, step: int) -> dict:
         """The ``meta`` record of a step, without reading its arrays.
@@ -272,34 +342,66 @@ class GroupCheckpoints:
         Raises:
             CorruptCheckpoint: when it cannot be read.
         """
+        ocp = _ocp()
         try:
-            with zipfile.ZipFile(self.folder / str(step) / FILE) as zf:
-                return self._meta(zf, step)
-        except CorruptCheckpoint:
-            raise
-        except Exception as e:  # zipfile, numpy and json raise many kinds
-            raise CorruptCheckpoint(f"{type(e).__name__}: {e}") from None
+            meta = self._open().restore(step, args=ocp.args.Composite(**{_META: ocp.args.JsonRestore()}))[_META]
+        except Exception as e:  # orbax, tensorstore and json raise many kinds
+            raise CorruptCheckpoint(_one_line(e)) from None
+        if not isinstance(meta, dict) or meta.get("step") != step or not isinstance(meta.get("arrays"), dict):
+            raise CorruptCheckpoint(f"its metadata does not record step {step}")
+        return meta
 
-    def load(self, step: int) -> Restored:
-        """Read a step completely (every CRC checked).
+    def load(self, step: int, shardings: dict | None = None) -> Restored:
+        """Read a step completely.
+
+        Args:
+            step: the step.
+            shardings: name -> the ``jax.sharding.Sharding`` to restore that
+                array into (each process reads its own shards); arrays not
+                named come back as numpy.
 
         Raises:
             CorruptCheckpoint: when it is missing, truncated or damaged.
         """
+        ocp = _ocp()
+        meta = self.read_meta(step)
+        shardings = shardings or {}
+        specs = {n: (tuple(s["shape"]), np.dtype(s["dtype"])) for n, s in meta["arrays"].items()}
+        want = {n: np.empty(shape, dt) if shardings.get(n) is None else jax.ShapeDtypeStruct(shape, dt, sharding=shardings[n])
+                for n, (shape, dt) in specs.items() if math.prod(shape) > 0}
         try:
-            with zipfile.ZipFile(self.folder / str(step) / FILE) as zf:
-                meta = self._meta(zf, step)
-                arrays = {}
-                for name in zf.namelist():
-                    if name != _META + ".npy":
-                        with zf.open(name) as fh:
-                            arrays[name[: -len(".npy")]] = np.lib.format.read_array(fh, allow_pickle=False)
-                            fh.read()  # to the end: the CRC is checked there
-        except CorruptCheckpoint:
-            raise
+            got = {}
+            if want:
+                args = ocp.args.Composite(**{_STATE: ocp.args.StandardRestore(_nest(want))})
+                got = _flat(self._open().restore(step, args=args)[_STATE])
         except Exception as e:
-            raise CorruptCheckpoint(f"{type(e).__name__}: {e}") from None
+            raise CorruptCheckpoint(_one_line(e)) from None
+        arrays = {n: got[n] if n in got else _zero_size(shape, dt, shardings.get(n)) for n, (shape, dt) in specs.items()}
+        for n, (shape, dt) in specs.items():
+            if tuple(arrays[n].shape) != shape or np.dtype(arrays[n].dtype) != dt:
+                raise CorruptCheckpoint(f"array {n!r} does not match its metadata")
         return Restored(step, arrays, meta)
+
+    def _clear(self) -> None:
+        """Delete every step (``overwrite``): a fresh sweep starts here."""
+        if self._manager is not None:
+            self._manager.close()
+            self._manager = None
+        if jax.process_index() == 0:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        _barrier(f"gepjax-clear-{self.folder}")
+
+    def _refuse_npz(self, overwrite: bool) -> bool:
+        """Refuse (or with ``overwrite`` delete) steps of the older ``.npz``
+        format; True when they were deleted."""
+        if not any((self.folder / str(s) / NPZ_FILE).is_file() for s in self.steps()):
+            return False
+        if not overwrite:
+            raise ConfigError("checkpoint_every", f"the checkpoint in {self.folder} is in the older .npz format, which "
+                              "this version does not read; restart the sweep from generation 0 with overwrite=True "
+                              "(--overwrite), or use another checkpoint folder")
+        self._clear()
+        return True
 
     def resume_point(self, generations: int, fp: dict, overwrite: bool = False) -> Restored | None:
         """The newest intact checkpoint of this config with at most
@@ -312,16 +414,20 @@ class GroupCheckpoints:
         Args:
             generations: the generations the sweep asks for.
             fp: the sweep's fingerprint of this group.
-            overwrite: delete checkpoints of another config or code, or past
-                ``generations``, instead of refusing.
+            overwrite: delete checkpoints of another config or code, of the
+                older ``.npz`` format, or past ``generations``, instead of
+                refusing.
 
         Returns:
-            The :class:`Restored` checkpoint, or ``None``.
+            The :class:`Restored` checkpoint (numpy arrays), or ``None``.
 
         Raises:
             ConfigError: a checkpoint of another config or code version
-                (naming the field), or only checkpoints past ``generations``.
+                (naming the field), of the older format, or only checkpoints
+                past ``generations``.
         """
+        if self._refuse_npz(overwrite):
+            return None
         beyond = []
         for step in reversed(self.steps()):
             try:
@@ -331,18 +437,18 @@ class GroupCheckpoints:
                 except ConfigError:
                     if not overwrite:
                         raise
-                    shutil.rmtree(self.folder, ignore_errors=True)
+                    self._clear()
                     return None
                 if step > generations:
                     beyond.append(step)
                     continue
                 return self.load(step)
             except CorruptCheckpoint as e:
-                warnings.warn(f"{self.folder / str(step) / FILE} is damaged ({e}); "
-                              "resuming from an older checkpoint", stacklevel=3)
+                warnings.warn(f"{self.folder / str(step)} is damaged ({e}); resuming from an older checkpoint",
+                              stacklevel=3)
         if beyond:
             if overwrite:
-                shutil.rmtree(self.folder, ignore_errors=True)
+                self._clear()
                 return None
             raise ConfigError("generations", f"the checkpoint in {self.folder} is at generation {min(beyond)}, past "
                               f"generations = {generations}; set generations >= {min(beyond)} to finish it "
@@ -351,10 +457,19 @@ class GroupCheckpoints:
         return None
 
     def remove_temporaries(self) -> None:
-        """Delete temporary files left by an interrupted save."""
-        for p in self.folder.glob("*/.*.tmp-*"):
-            with contextlib.suppress(OSError):
-                p.unlink()
+        """Delete the temporary folders of an interrupted save (orbax's
+        ``<step>.orbax-checkpoint-tmp-*``; the manager does it too when it
+        opens)."""
+        if jax.process_index() == 0 and self.folder.is_dir():
+            for p in self.folder.glob(f"*{TMP_SUFFIX}*"):
+                shutil.rmtree(p, ignore_errors=True)
+
+
+def _barrier(name: str) -> None:
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(name)
 
 
 __all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "GroupCheckpoints", "Restored", "CorruptCheckpoint", "fingerprint",

@@ -197,6 +197,7 @@ class Config:
     # (each registered problem's fields are inserted here, see _with_problem_fields)
     # --- host side ------------------------------------------------------
     checkpoint_every: int = _f(0, _int(0), "generations between checkpoints (0 = off)")
+    checkpoint_keep: int = _f(2, _int(1), "checkpoints kept per program (the newest, and older ones to fall back on)")
     # --- [[variants]] tables (not a field of its own in the flat file) --
     variants: tuple = dataclasses.field(default=(), metadata={"check": None, "doc": "", "sweepable": False})
 

@@ -118,7 +118,7 @@ def test_fewer_generations_resume_from_a_kept_checkpoint_or_are_refused(cfg, ful
     with pytest.raises(ConfigError, match=r"at generation 4, past generations = 2; set generations >= 4") as e:
         sweeps.sweep(cfg.replace(generations=2), checkpoint_dir=ck, progress=False)
     assert e.value.key == "generations" and "\n" not in str(e.value)
-    assert (ck / "group0" / "4" / ckpt.FILE).is_file(), "a refusal deletes nothing"
+    assert ckpt.GroupCheckpoints(ck / "group0").steps() == [4], "a refusal deletes nothing"
 
 
 @pytest.fixture
