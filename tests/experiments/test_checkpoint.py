@@ -7,8 +7,14 @@ anything compiles, naming the field."""
 
 from __future__ import annotations
 
+import json
+import os
 import pathlib
 import shutil
+import signal
+import subprocess
+import sys
+import time
 import warnings
 
 import numpy as np
@@ -162,3 +168,96 @@ def test_long_sweep_without_checkpoints_warns_once(cfg, full, monkeypatch):
             sweeps.sweep(cfg.replace(generations=2, checkpoint_every=every), progress=False)
         msgs = [str(w.message) for w in caught if "checkpoint_every = 0" in str(w.message)]
         assert len(msgs) == expected, (every, msgs)
+
+
+# A subprocess sweep that says when each save begins, so that the test can
+# kill it at chosen moments into the save.
+_KILLED_SWEEP = """
+import sys
+from gepjax.experiments import checkpoint as ckpt, sweep as sweeps
+real = ckpt.GroupCheckpoints.save
+def save(self, step, arrays, fp):
+    print("save", step, flush=True)
+    return real(self, step, arrays, fp)
+ckpt.GroupCheckpoints.save = save
+sweeps.sweep(sweeps.resolve(sys.argv[1], sys.argv[3:]), checkpoint_dir=sys.argv[2], progress=False)
+print("done", flush=True)
+"""
+XOR_KILL = ["runs=2", "population=10", "generations=5", "chunk=1", "checkpoint_every=1"]
+
+
+def test_sigkill_at_any_point_of_a_save_leaves_a_folder_that_resumes(tmp_path):
+    """``kill -9`` of a sweep at several moments after its third save began
+    (before, during and after orbax's rename of the step's temporary
+    folder): every folder resumes, bit-exactly."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
+    delays = (0.003, 0.02, 0.1)
+    procs = [subprocess.Popen([sys.executable, "-c", _KILLED_SWEEP, str(ROOT / "configs" / "xor.toml"),
+                               str(tmp_path / f"k{i}"), *XOR_KILL], env=env, stdout=subprocess.PIPE, text=True)
+             for i in range(len(delays))]
+    for p, delay in zip(procs, delays):  # they run side by side; each is killed at its own moment
+        for line in p.stdout:
+            if line.strip() == "save 3":
+                time.sleep(delay)
+                p.send_signal(signal.SIGKILL)
+                break
+    for p in procs:
+        p.wait(timeout=120)
+        assert p.returncode == -signal.SIGKILL, "killed before its third save"
+    cfg = sweeps.resolve(ROOT / "configs" / "xor.toml", XOR_KILL)
+    full = sweeps.sweep(cfg, progress=False)
+    starts = []
+    for i in range(len(delays)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the killed sweep's stale lock is taken over with a warning
+            res = sweeps.sweep(cfg, checkpoint_dir=tmp_path / f"k{i}", progress=False)
+        starts.append(res.meta["resumed_from"][0])
+        np.testing.assert_array_equal(res.best_fitness, full.best_fitness)
+        np.testing.assert_array_equal(res.mean_fitness, full.mean_fitness)
+        assert res.best_karva == full.best_karva
+        assert not list((tmp_path / f"k{i}" / "group0").glob(f"*{ckpt.TMP_SUFFIX}*"))
+    assert set(starts) <= {2, 3} and 2 in starts, starts
+
+
+def _arrays():
+    return {"state/population/genes": np.arange(24, dtype=np.int32).reshape(2, 3, 4),
+            "state/population/weights": np.zeros((2, 3, 0), np.float32),  # moGEP: no weight domain
+            "state/key": np.arange(4, dtype=np.uint32).reshape(2, 2), "best": np.linspace(0, 1, 6).reshape(2, 3)}
+
+
+def test_zero_size_arrays_live_in_the_metadata_and_come_back_empty(tmp_path):
+    store = ckpt.GroupCheckpoints(tmp_path / "g")
+    store.save(3, _arrays(), {"x": 1})
+    store.close()
+    meta = json.loads((tmp_path / "g" / "3" / "meta" / "metadata").read_text())  # plain JSON
+    assert meta["arrays"]["state/population/weights"] == {"shape": [2, 3, 0], "dtype": "float32"}
+    assert meta["fingerprint"] == {"x": 1} and meta["step"] == 3
+    assert "weights" not in (tmp_path / "g" / "3" / "state" / "_METADATA").read_text(), "orbax holds no empty array"
+    back = ckpt.GroupCheckpoints(tmp_path / "g").load(3)
+    for name, a in _arrays().items():
+        assert back.arrays[name].dtype == a.dtype and back.arrays[name].shape == a.shape, name
+        np.testing.assert_array_equal(back.arrays[name], a)
+
+
+def test_checkpoint_keep_is_max_to_keep_and_saves_can_run_in_the_background(tmp_path):
+    for keep, async_save in ((1, False), (3, True)):
+        store = ckpt.GroupCheckpoints(tmp_path / f"k{keep}", keep=keep, async_save=async_save)
+        for step in (1, 2, 3, 4):
+            arrays = _arrays()
+            store.save(step, arrays, {})
+            arrays["best"][:] = -1  # the caller reuses its buffers: the save holds its own copies
+        store.close()
+        assert store.steps() == [4, 3, 2, 1][:keep][::-1]
+        np.testing.assert_array_equal(store.load(4).arrays["best"], _arrays()["best"])
+
+
+def test_older_npz_checkpoints_are_refused_in_one_line(tmp_path):
+    old = tmp_path / "g" / "2"
+    old.mkdir(parents=True)
+    np.savez(old / ckpt.NPZ_FILE, best=np.zeros(2))
+    store = ckpt.GroupCheckpoints(tmp_path / "g")
+    with pytest.raises(ConfigError, match=r"older \.npz format.*restart the sweep .* overwrite=True") as e:
+        store.resume_point(4, {})
+    assert e.value.key == "checkpoint_every" and "\n" not in str(e.value)
+    assert (old / ckpt.NPZ_FILE).is_file(), "a refusal deletes nothing"
+    assert store.resume_point(4, {}, overwrite=True) is None and store.steps() == []
