@@ -36,3 +36,16 @@ def test_no_unwrapping_and_no_task_name_tests_outside_problems():
         assert "__wrapped__" not in text, path
         if "problems" not in path.relative_to(root).parts:
             assert not re.search(r"\.task *(==|!=| in )", text), f"{path} tests a task's name"
+
+
+def test_only_a_checkpointing_sweep_loads_orbax(tmp_path):
+    """The runner imports orbax when it opens a checkpoint, not before:
+    ``import gepjax.experiments.sweep`` and a sweep without checkpoints
+    leave it unloaded."""
+    code = ("import sys, numpy as np\n"
+            "from gepjax.experiments import checkpoint, sweep\n"
+            "before = any(m.startswith('orbax') for m in sys.modules)\n"
+            "checkpoint.GroupCheckpoints(sys.argv[1]).save(1, {'a': np.zeros(2)}, {})\n"
+            "print(before, any(m.startswith('orbax') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "g")], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
