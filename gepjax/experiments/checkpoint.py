@@ -157,14 +157,14 @@ def check_fingerprint(stored: dict, current: dict, where: pathlib.Path) -> None:
                           f"(a map file or room changed since){other}")
 
 
-def state_arrays(state, n: int) -> dict[str, np.ndarray]:
-    """The first ``n`` runs of a host :class:`~gepjax.evolve.State` (key as
-    ``key_data``) as flat arrays named ``state/<field>``
-    (``state/population/<field>``).
+def state_arrays(state, n: int | None = None) -> dict[str, Any]:
+    """The runs of a :class:`~gepjax.evolve.State` (key as ``key_data``) as
+    flat arrays named ``state/<field>`` (``state/population/<field>``).
 
     Args:
-        state: a State of numpy arrays with a leading batch axis.
-        n: the real runs to keep (the rest pad the batch).
+        state: a State with a leading batch axis.
+        n: keep the first ``n`` runs, as numpy (the rest pad the batch);
+            ``None``: every leaf as it is (sharded arrays stay sharded).
 
     Returns:
         name -> array.
@@ -172,22 +172,27 @@ def state_arrays(state, n: int) -> dict[str, np.ndarray]:
     out = {}
     for k, v in state._asdict().items():
         if k == "population":
-            out.update({f"state/population/{f}": np.asarray(x)[:n] for f, x in v._asdict().items()})
+            out.update({f"state/population/{f}": _rows(x, n) for f, x in v._asdict().items()})
         else:
-            out[f"state/{k}"] = np.asarray(v)[:n]
+            out[f"state/{k}"] = _rows(v, n)
     return out
 
 
-def state_from_arrays(arrays: dict[str, np.ndarray], batch: int):
+def _rows(x, n):
+    return x if n is None else np.asarray(x)[:n]
+
+
+def state_from_arrays(arrays: dict[str, Any], batch: int | None = None):
     """The inverse of :func:`state_arrays`, padded to ``batch`` runs with
     copies of the last one (the padding of a batch is such copies).
 
     Args:
         arrays: as written by :func:`state_arrays`.
-        batch: the padded batch size.
+        batch: the padded batch size (numpy arrays); ``None``: the arrays
+            as they are.
 
     Returns:
-        A host :class:`~gepjax.evolve.State` with ``key`` as uint32 key data.
+        A :class:`~gepjax.evolve.State` with ``key`` as uint32 key data.
 
     Raises:
         CorruptCheckpoint: when a field is missing.
@@ -198,11 +203,12 @@ def state_from_arrays(arrays: dict[str, np.ndarray], batch: int):
     def get(name):
         if name not in arrays:
             raise CorruptCheckpoint(f"no array {name!r}")
-        return pad(arrays[name], batch)
+        return arrays[name] if batch is None else pad(arrays[name], batch)
 
     pop = Population(**{f: get(f"state/population/{f}") for f in Population._fields})
     fields = {f: get(f"state/{f}") for f in State._fields if f != "population"}
-    fields["key"] = fields["key"].astype(np.uint32)
+    if fields["key"].dtype != np.uint32:
+        fields["key"] = fields["key"].astype(np.uint32)
     return State(population=pop, **fields)
 
 
@@ -212,6 +218,31 @@ def pad(x: np.ndarray, batch: int) -> np.ndarray:
     if len(x) >= batch:
         return x[:batch]
     return np.concatenate([x, np.repeat(x[-1:], batch - len(x), axis=0)])
+
+
+def fit_rows(x, like, n: int):
+    """A restored array ``x`` (its first ``n`` rows the real runs) in the
+    shape and sharding of ``like``: those rows, padded by copies of the
+    last one, laid out by one jitted function (no copy through the host).
+
+    Args:
+        x: a jax or numpy array with a leading batch axis.
+        like: an array (or ``jax.ShapeDtypeStruct`` with a sharding) of the
+            program's batch.
+        n: the real runs.
+
+    Returns:
+        ``x`` itself when it fits already, else the fitted jax array.
+    """
+    if tuple(x.shape) == tuple(like.shape) and getattr(x, "sharding", None) == like.sharding:
+        return x
+    batch = like.shape[0]
+
+    def fit(a):
+        a = a[:n]
+        return jnp.concatenate([a, jnp.repeat(a[-1:], batch - n, axis=0)]) if batch > n else a
+
+    return jax.jit(fit, out_shardings=like.sharding)(x)
 
 
 @dataclasses.dataclass
@@ -351,22 +382,22 @@ class GroupCheckpoints:
             raise CorruptCheckpoint(f"its metadata does not record step {step}")
         return meta
 
-    def load(self, step: int, shardings: dict | None = None) -> Restored:
+    def load(self, step: int, sharding=None) -> Restored:
         """Read a step completely.
 
         Args:
             step: the step.
-            shardings: name -> the ``jax.sharding.Sharding`` to restore that
-                array into (each process reads its own shards); arrays not
-                named come back as numpy.
+            sharding: ``sharding(name, shape)`` -> the ``jax.sharding.Sharding``
+                to restore that array into (each process reads its own
+                shards), or ``None``: numpy; no function: numpy throughout.
 
         Raises:
             CorruptCheckpoint: when it is missing, truncated or damaged.
         """
         ocp = _ocp()
         meta = self.read_meta(step)
-        shardings = shardings or {}
         specs = {n: (tuple(s["shape"]), np.dtype(s["dtype"])) for n, s in meta["arrays"].items()}
+        shardings = {n: sharding(n, shape) if sharding else None for n, (shape, _) in specs.items()}
         want = {n: np.empty(shape, dt) if shardings.get(n) is None else jax.ShapeDtypeStruct(shape, dt, sharding=shardings[n])
                 for n, (shape, dt) in specs.items() if math.prod(shape) > 0}
         try:
@@ -403,7 +434,7 @@ class GroupCheckpoints:
         self._clear()
         return True
 
-    def resume_point(self, generations: int, fp: dict, overwrite: bool = False) -> Restored | None:
+    def resume_point(self, generations: int, fp: dict, overwrite: bool = False, sharding=None) -> Restored | None:
         """The newest intact checkpoint of this config with at most
         ``generations`` generations, or ``None`` to start afresh.
 
@@ -417,9 +448,10 @@ class GroupCheckpoints:
             overwrite: delete checkpoints of another config or code, of the
                 older ``.npz`` format, or past ``generations``, instead of
                 refusing.
+            sharding: where to restore each array (:meth:`load`).
 
         Returns:
-            The :class:`Restored` checkpoint (numpy arrays), or ``None``.
+            The :class:`Restored` checkpoint, or ``None``.
 
         Raises:
             ConfigError: a checkpoint of another config or code version
@@ -442,7 +474,7 @@ class GroupCheckpoints:
                 if step > generations:
                     beyond.append(step)
                     continue
-                return self.load(step)
+                return self.load(step, sharding)
             except CorruptCheckpoint as e:
                 warnings.warn(f"{self.folder / str(step)} is damaged ({e}); resuming from an older checkpoint",
                               stacklevel=3)
@@ -472,5 +504,5 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "GroupCheckpoints", "Restored", "CorruptCheckpoint", "fingerprint",
-           "check_fingerprint", "digest", "RESUMABLE_FIELDS"]
+__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "fit_rows", "GroupCheckpoints", "Restored",
+           "CorruptCheckpoint", "fingerprint", "check_fingerprint", "digest", "RESUMABLE_FIELDS"]
