@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gepjax.errors import UserError
 from gepjax.experiments.fields import ConfigError
 
 # The version of the random key schedule (evolve.run_key, the per-generation
@@ -497,6 +498,27 @@ class GroupCheckpoints:
                 shutil.rmtree(p, ignore_errors=True)
 
 
+def check_shared_folder(folder) -> None:
+    """Refuse a multi-process sweep whose processes name different
+    checkpoint folders (or only some of them one): each process writes its
+    shards into the one folder, on a file system they share.  Every process
+    calls it (a collective); a no-op in one process.
+
+    Raises:
+        UserError: naming ``checkpoint_dir``.
+    """
+    if jax.process_count() == 1:
+        return
+    from jax.experimental import multihost_utils
+
+    name = "" if folder is None else str(pathlib.Path(folder).resolve())
+    mine = np.frombuffer(hashlib.sha256(name.encode()).digest()[:8], np.uint32)
+    every = np.asarray(multihost_utils.process_allgather(mine))
+    if not (every == every[0]).all():
+        raise UserError("checkpoint_dir", "the processes of this sweep name different checkpoint folders; give every "
+                        "process the same --checkpoint-dir (or --out), on a file system they share")
+
+
 def _barrier(name: str) -> None:
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
@@ -504,5 +526,5 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "fit_rows", "GroupCheckpoints", "Restored",
+__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "fit_rows", "check_shared_folder", "GroupCheckpoints", "Restored",
            "CorruptCheckpoint", "fingerprint", "check_fingerprint", "digest", "RESUMABLE_FIELDS"]
