@@ -59,8 +59,8 @@ NPZ_FILE = "checkpoint.npz"
 # Orbax's suffix of a step being written.
 TMP_SUFFIX = ".orbax-checkpoint-tmp"
 # Config fields that may differ between the run that wrote a checkpoint and
-# the one that resumes it.
-RESUMABLE_FIELDS = ("generations", "checkpoint_every", "checkpoint_keep", "test_rooms", "test_starts")  # report-only fields too
+# the one that resumes it (test_rooms and test_starts are report-only).
+RESUMABLE_FIELDS = ("generations", "checkpoint_every", "checkpoint_keep", "test_rooms", "test_starts")
 
 
 class CorruptCheckpoint(Exception):
@@ -399,7 +399,8 @@ class GroupCheckpoints:
         meta = self.read_meta(step)
         specs = {n: (tuple(s["shape"]), np.dtype(s["dtype"])) for n, s in meta["arrays"].items()}
         shardings = {n: sharding(n, shape) if sharding else None for n, (shape, _) in specs.items()}
-        want = {n: np.empty(shape, dt) if shardings.get(n) is None else jax.ShapeDtypeStruct(shape, dt, sharding=shardings[n])
+        want = {n: np.empty(shape, dt) if shardings[n] is None
+                else jax.ShapeDtypeStruct(shape, dt, sharding=shardings[n])
                 for n, (shape, dt) in specs.items() if math.prod(shape) > 0}
         try:
             got = {}
@@ -408,7 +409,7 @@ class GroupCheckpoints:
                 got = _flat(self._open().restore(step, args=args)[_STATE])
         except Exception as e:
             raise CorruptCheckpoint(_one_line(e)) from None
-        arrays = {n: got[n] if n in got else _zero_size(shape, dt, shardings.get(n)) for n, (shape, dt) in specs.items()}
+        arrays = {n: got[n] if n in got else _zero_size(shape, dt, shardings[n]) for n, (shape, dt) in specs.items()}
         for n, (shape, dt) in specs.items():
             if tuple(arrays[n].shape) != shape or np.dtype(arrays[n].dtype) != dt:
                 raise CorruptCheckpoint(f"array {n!r} does not match its metadata")
@@ -526,5 +527,6 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "fit_rows", "check_shared_folder", "GroupCheckpoints", "Restored",
-           "CorruptCheckpoint", "fingerprint", "check_fingerprint", "digest", "RESUMABLE_FIELDS"]
+__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "fit_rows", "check_shared_folder",
+           "GroupCheckpoints", "Restored", "CorruptCheckpoint", "fingerprint", "check_fingerprint", "digest",
+           "RESUMABLE_FIELDS"]
