@@ -4,7 +4,7 @@ of the paper, Ferreira's Heaviside step, and protected arithmetic.
 Everything here is elementwise and traceable, so that one compiled evaluator
 serves every activation of a sweep (docs/design.md).
 
-Conventions fixed here (README "Reproduction notes" should repeat them):
+Conventions fixed here (the reproduction notes in docs/reproduction.md repeat them):
 
 - Logistic (equation 6). The paper prints ``1/(1+e^(s-theta))``, a *decreasing*
   function of the weighted sum; that is a sign typo (its stated range (0, 1)
@@ -22,21 +22,12 @@ Conventions fixed here (README "Reproduction notes" should repeat them):
   natural ranges ramp ``[-lambda, lambda]``, logistic ``[0, 1]``, hyperbolic
   ``[-1, 1]``, step ``[0, 1]``.  Linear has no range: asking to scale it is a
   config error, except in the mixed set, where linear nodes stay unscaled.
-- Protected division: ``a / b``, but 1 when ``|b| < 1e-6``.  Returning 1 on a
-  (near-)zero denominator is Koza's convention, used by ECJ and by geppy's
-  GEP examples (which also use the 1e-6 guard).
-- ``Q`` (square root) is protected as ``sqrt(|x|)``, the usual GP convention,
-  so it never creates NaN.
-- IFLTE (Koza): ``c if a <= b else d``.
+- Protected division: ``a / b``, but 1 when ``|b| < 1e-6`` (Koza's
+  convention, used by ECJ and by geppy's GEP examples with the same guard).
+- ``Q`` is protected as ``sqrt(|x|)``, the usual GP convention; IFLTE
+  (Koza): ``c if a <= b else d``.
 - Saturation: every node value (and every input) is clamped to
-  ``[-SATURATION, SATURATION]`` with ``SATURATION = 2**100`` (about 1.3e30,
-  exact in float32 and float64).  Unbounded programs (linear networks,
-  products of products) therefore saturate instead of reaching ``inf``; this
-  keeps ``0 * inf = NaN`` out of the dense contractions of
-  ``gepjax.program`` and means protected arithmetic on finite inputs never
-  produces NaN.  NaN inputs still propagate (as NaN outputs), and a neuron
-  whose weighted terms overflow float32 with opposite signs is undefined
-  (NaN); selection scores NaN fitness as the worst.
+  ``[-SATURATION, SATURATION]`` (:data:`SATURATION`).
 """
 
 from __future__ import annotations
@@ -97,6 +88,13 @@ def activation_table() -> dict[str, Activation]:
     """
     return {a.name: a for a in ACTIVATION_TABLE}
 
+# 2**100 (about 1.3e30) is exact in float32 and float64.  Unbounded programs
+# (linear networks, products of products) saturate instead of reaching
+# ``inf``; this keeps ``0 * inf = NaN`` out of the dense contractions of
+# ``gepjax.program`` and means protected arithmetic on finite inputs never
+# produces NaN.  NaN inputs still propagate (as NaN outputs), and a neuron
+# whose weighted terms overflow float32 with opposite signs is undefined
+# (NaN); selection scores NaN fitness as the worst.
 SATURATION = 2.0**100
 PROTECTED_DIV_EPS = 1e-6
 
