@@ -43,6 +43,7 @@ import contextlib
 import dataclasses
 import functools
 import json
+import math
 import os
 import pathlib
 import platform
@@ -382,8 +383,8 @@ def sweep(
     lock is removed at the end, also on an exception or Ctrl-C; a lock left
     by a killed process of this host is taken over with one warning.
 
-    Checkpoints (single-process sweeps only; a multi-process sweep needs
-    ``checkpoint_every = 0``): with ``cfg.checkpoint_every > 0`` every run's
+    Checkpoints (every process of a multi-process sweep names the same
+    folder and writes its own shards): with ``cfg.checkpoint_every > 0`` every run's
     state and history are saved to ``checkpoint_dir`` (default
     ``<out>/checkpoints``) at the first chunk boundary at least
     ``checkpoint_every`` generations after the last save, and at the end
@@ -444,9 +445,8 @@ def sweep(
         checkpoint_dir = pathlib.Path(out) / "checkpoints"
     if every == 0:
         checkpoint_dir = None
-    if checkpoint_dir is not None and jax.process_count() > 1:
-        raise ConfigError("checkpoint_every", "checkpoints are written by single-process sweeps only; "
-                          "set checkpoint_every = 0 for a multi-process run")
+    else:
+        ckpt.check_shared_folder(checkpoint_dir)
     mesh = _mesh_of(devices)
     if shard not in SHARD_MODES:
         raise UserError("shard", f"must be one of {', '.join(SHARD_MODES)}, not {shard!r}")
@@ -462,7 +462,7 @@ def sweep(
             checkpoint_dir = safeio.check_writable_folder(checkpoint_dir, "checkpoint_dir")
             inside = out is not None and writer and (out.resolve() == checkpoint_dir.resolve()
                                                      or out.resolve() in checkpoint_dir.resolve().parents)
-            if not inside:
+            if not inside and writer:  # one lock for the processes of a sweep, which share the folder
                 locks.enter_context(safeio.FolderLock(checkpoint_dir, "checkpoint_dir"))
         return _sweep(cfg, variants, mesh, out if writer else None, checkpoint_dir, progress, report, unroll, overwrite,
                       modes)
@@ -544,9 +544,10 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
                               jax.tree.map(lambda x: np.asarray(x)[: g.n_real], g.params))
         store = restored = None
         if checkpoint_dir is not None:
-            store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}")
+            store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}", c_first.checkpoint_keep,
+                                          async_save=True)
             store.remove_temporaries()
-            restored = store.resume_point(G, fp, overwrite)
+            restored = store.resume_point(G, fp, overwrite, _restore_sharding(mesh, mode))
         plans.append((idx, gv, g, fp, store, restored, block))
     rooms = plans[0][2].rooms
     R = len(rooms)
@@ -565,8 +566,12 @@ def _sweep(cfg, variants, mesh, out, checkpoint_dir, progress, report, unroll, o
         c0 = gv[0].config
         st = _Static(c0.spec(), build.build_task(c0, unroll, [v.config for v in gv]), c0.population, c0.elitism,
                      c0.chunk, c0.lengths(), modes[gi], block)
-        h_best, h_mean, states, start, cs = _run_group(st, mesh, g, c0, progress, store, fp, restored,
-                                                       f"[{gi + 1}/{len(groups)}] {gv[0].label}", timing)
+        try:
+            h_best, h_mean, states, start, cs = _run_group(st, mesh, g, c0, progress, store, fp, restored,
+                                                           f"[{gi + 1}/{len(groups)}] {gv[0].label}", timing)
+        finally:
+            if store is not None:
+                store.close()  # waits for a background save: the last checkpoint is on disk, also after an error
         resumed.append(start)
         compile_s.append(cs)
         h_best = h_best[: g.n_real].reshape(len(gv), R, K, G)
@@ -697,22 +702,36 @@ def _compiled_chunk(st: _Static, mesh: Mesh, chunk_fn, states, params):
     return _COMPILED[key], 0.0
 
 
+def _restore_sharding(mesh: Mesh, mode: str):
+    """Where orbax restores a checkpoint's arrays: the state split over the
+    devices as the program holds it (each process reads its own shards),
+    replicated when its batch does not split (another device count); the
+    history as numpy."""
+    split, whole = NamedSharding(mesh, P(AXIS)), NamedSharding(mesh, P())
+
+    def sharding(name: str, shape: tuple):
+        if not name.startswith("state/"):
+            return None
+        return split if mode == "runs" and shape[0] % mesh.devices.size == 0 and math.prod(shape) else whole
+
+    return sharding
+
+
 def _restore(restored: ckpt.Restored, g: _GroupRun, G: int, fresh):
     """The states and the (B, G) histories of a checkpoint; ``fresh``: an
-    initial state (key as key data), whose shapes and shardings it takes."""
+    initial state (key as key data), whose shapes and shardings it takes
+    (XLA replicates zero-size arrays, e.g. moGEP's weights)."""
     B, done = len(g.key_data), restored.step
-    host = ckpt.state_from_arrays(restored.arrays, B)
-    want = jax.tree.map(lambda s: (tuple(s.shape), np.dtype(s.dtype)), fresh)
-    have = jax.tree.map(lambda a: (a.shape, a.dtype), host)
-    if jax.tree.leaves(want) != jax.tree.leaves(have) or restored.arrays["best"].shape != (g.n_real, done):
+    saved = ckpt.state_from_arrays(restored.arrays)
+    fits = jax.tree.map(lambda a, s: a.shape[1:] == s.shape[1:] and a.dtype == s.dtype and len(a) >= g.n_real,
+                        saved, fresh)
+    if not all(jax.tree.leaves(fits)) or restored.arrays["best"].shape != (g.n_real, done):
         raise ConfigError("checkpoint_every", f"the checkpoint at generation {done} of {g.variants[0].label!r} does "
                           "not fit this program's shapes; start afresh in another folder or with overwrite=True")
     h_best, h_mean = np.zeros((B, G)), np.zeros((B, G))
     h_best[:, :done] = ckpt.pad(restored.arrays["best"], B)
     h_mean[:, :done] = ckpt.pad(restored.arrays["mean"], B)
-    # The shardings of a fresh state (XLA replicates zero-size arrays, e.g.
-    # moGEP's weights), so the compiled chunk program takes either.
-    states = jax.tree.map(lambda x, like: jax.make_array_from_callback(x.shape, like.sharding, lambda i: x[i]), host, fresh)
+    states = jax.tree.map(lambda a, like: ckpt.fit_rows(a, like, g.n_real), saved, fresh)
     return states._replace(key=jax.random.wrap_key_data(states.key)), h_best, h_mean
 
 
@@ -755,8 +774,8 @@ def _run_group(st: _Static, mesh: Mesh, g: _GroupRun, cfg: Config, progress: boo
             bar.set_postfix(best=f"{so_far.max():.1f}", succeeded=f"{ok}/{g.n_real}")
             bar.update(n)
         if store is not None and (done - last_ckpt >= cfg.checkpoint_every or done == G):
-            host = _to_host(_key_data(states))
-            arrays = ckpt.state_arrays(host, g.n_real)
+            # The sharded state as it is (each process saves its shards), written while the next chunk runs.
+            arrays = ckpt.state_arrays(_key_data(states))
             arrays["best"], arrays["mean"] = h_best[: g.n_real, :done], h_mean[: g.n_real, :done]
             store.save(done, arrays, fp)
             last_ckpt = done

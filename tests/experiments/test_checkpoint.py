@@ -261,3 +261,22 @@ def test_older_npz_checkpoints_are_refused_in_one_line(tmp_path):
     assert e.value.key == "checkpoint_every" and "\n" not in str(e.value)
     assert (old / ckpt.NPZ_FILE).is_file(), "a refusal deletes nothing"
     assert store.resume_point(4, {}, overwrite=True) is None and store.steps() == []
+
+
+def test_a_checkpoint_of_two_devices_resumes_on_one_and_on_two(tmp_path):
+    """3 runs pad to 4 on two devices, not on one: the restore keeps the
+    real runs and lays them out in the resuming program's sharding."""
+    import jax
+
+    cfg = sweeps.resolve(ROOT / "configs" / "xor.toml", ["runs=3", "population=10", "generations=4", "chunk=2",
+                                                         "checkpoint_every=2"])
+    one, two = jax.devices()[:1], jax.devices()[:2]
+    full = sweeps.sweep(cfg, progress=False, devices=one)
+    sweeps.sweep(cfg.replace(generations=2), checkpoint_dir=tmp_path / "two", progress=False, devices=two)
+    shutil.copytree(tmp_path / "two", tmp_path / "copy")
+    for where, devices in (("two", one), ("copy", two)):
+        res = sweeps.sweep(cfg, checkpoint_dir=tmp_path / where, progress=False, devices=devices)
+        assert res.meta["resumed_from"] == [2] and res.meta["device"].endswith(f"x{len(devices)}")
+        _same(res, full)
+    back = ckpt.GroupCheckpoints(tmp_path / "copy" / "group0").load(2)
+    assert back.arrays["state/fitness"].shape[0] == 4, "saved as the two-device program held it, padding included"

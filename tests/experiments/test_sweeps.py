@@ -6,7 +6,9 @@ the device count; checkpoints resume bit-exactly; two processes equal one."""
 from __future__ import annotations
 
 import csv
+import json
 import os
+import shutil
 import pathlib
 import socket
 import subprocess
@@ -188,22 +190,60 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def _two_processes(over: list[str], outs, extra=(), ok=True) -> list[str]:
+    """A CLI sweep of configs/xor.toml in two processes over loopback, one
+    host device each (``--set`` overrides ``over``, results folders
+    ``outs``); their output, after checking they succeed (``ok``)."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
+    port = _free_port()
+    cmd = [sys.executable, "-m", "gepjax.experiments.cli", "sweep", str(ROOT / "configs" / "xor.toml"),
+           *[a for o in over for a in ("--set", o)], "--quiet", "--no-report", "--cpu-devices", "1",
+           "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", *extra]
+    procs = [subprocess.Popen(cmd + ["--process-id", str(i), "--out", str(outs[i])], env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for i in range(2)]
+    logs = [p.communicate(timeout=300)[0] for p in procs]
+    for p, o in zip(procs, logs):
+        assert (p.returncode == 0) == ok, o[-3000:]
+    return logs
+
+
 def test_two_processes_on_localhost_equal_one(tmp_path):
     """JAX's multi-controller runtime over loopback: two processes, one host
     device each, each taking half of the batch (XOR, 4 runs)."""
-    over = ["--set", "runs=4", "--set", "generations=4", "--set", "chunk=2", "--set", "population=10"]
-    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
-    port = _free_port()
-    cmd = [sys.executable, "-m", "gepjax.experiments.cli", "sweep", str(ROOT / "configs" / "xor.toml"), *over, "--quiet",
-           "--no-report", "--cpu-devices", "1", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2"]
-    procs = [subprocess.Popen(cmd + ["--process-id", str(i), "--out", str(tmp_path / f"multi{i}")], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for i in range(2)]
-    outs = [p.communicate(timeout=300)[0] for p in procs]
-    for p, o in zip(procs, outs):
-        assert p.returncode == 0, o[-3000:]
-    single = sweeps.sweep(load_config(ROOT / "configs" / "xor.toml"), overrides=[o for o in over if o != "--set"],
-                          progress=False, out=tmp_path / "single")
+    over = ["runs=4", "generations=4", "chunk=2", "population=10"]
+    _two_processes(over, [tmp_path / "multi0", tmp_path / "multi1"])
+    single = sweeps.sweep(load_config(ROOT / "configs" / "xor.toml"), overrides=over, progress=False,
+                          out=tmp_path / "single")
     multi = (tmp_path / "multi0" / "history.csv").read_text()
     assert multi == (tmp_path / "single" / "history.csv").read_text()
     assert not (tmp_path / "multi1").exists(), "only process 0 writes results"
     assert single.meta["processes"] == 1
+
+
+def test_two_processes_checkpoint_their_shards_and_resume_in_one_or_two(tmp_path):
+    """Each of two processes writes its own shards of the sharded state
+    (3 runs padded to 4, two a process); the checkpoint resumes in one
+    process and in two, bit-identical to an uninterrupted run."""
+    over = ["runs=3", "generations=2", "chunk=2", "population=10", "checkpoint_every=2"]
+    ck = tmp_path / "ck"
+    _two_processes(over, [tmp_path / "first", tmp_path / "first1"], ["--checkpoint-dir", str(ck)])
+    state = ck / "group0" / "2" / "state"
+    assert sorted(p.name for p in state.glob("ocdbt.process_*")) == ["ocdbt.process_0", "ocdbt.process_1"]
+    shutil.copytree(ck, tmp_path / "copy")
+    longer = [o.replace("generations=2", "generations=4") for o in over]
+    xor = load_config(ROOT / "configs" / "xor.toml")
+    single = sweeps.sweep(xor, overrides=longer, progress=False, out=tmp_path / "single", devices=jax.devices()[:1])
+    one = sweeps.sweep(xor, overrides=longer, progress=False, checkpoint_dir=tmp_path / "copy", out=tmp_path / "one",
+                       devices=jax.devices()[:1])
+    assert one.meta["resumed_from"] == [2]
+    _two_processes(longer, [tmp_path / "two", tmp_path / "two1"], ["--checkpoint-dir", str(ck)])
+    assert json.loads((tmp_path / "two" / "run.json").read_text())["resumed_from"] == [2]
+    for name in ("one", "two"):
+        assert (tmp_path / name / "history.csv").read_text() == (tmp_path / "single" / "history.csv").read_text()
+
+
+def test_two_processes_refuse_different_checkpoint_folders(tmp_path):
+    logs = _two_processes(["runs=2", "generations=2", "population=10", "checkpoint_every=2"],
+                          [tmp_path / "a", tmp_path / "b"], ok=False)  # <out>/checkpoints: one folder each
+    for log in logs:
+        assert "gepjax: checkpoint_dir: the processes of this sweep name different checkpoint folders" in log, log
