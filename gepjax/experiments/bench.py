@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gepjax import evolve
-from gepjax.experiments import build
+from gepjax.experiments import build, programs
 from gepjax.experiments import sweep as sweeps
 from gepjax.genome import Population, random_population
 from gepjax.program import decode
@@ -146,8 +146,9 @@ def time_to_first_generation(name: str, overrides=(), generations: int = 4, chun
 def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
     """Robot-steps per second of ``gepjax.sweep`` after compile: population
     100, 20 runs, one room, ``generations`` generations: the best of three
-    calls after the first, as the bench takes the best of three chunks (on a
-    noisy machine the best of two made the ratio swing 0.76-1.45x)."""
+    calls after the first, as the bench takes the best of three chunks (a
+    shared machine's noise only slows a call down, so the best is the
+    steadiest statistic)."""
     r = time_to_first_generation(name, [f"rooms=['{room}']", "runs=20", "population=100"], generations,
                                  chunk=min(10, generations), calls=4)
     return r["robot_steps_per_s"]
@@ -161,19 +162,19 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
     cfg = _config(name, room, generations)
     variants = cfg.expand()
     mesh = sweeps.make_mesh()
-    g = sweeps._prepare_group(variants, mesh.devices.size)
+    g = sweeps.host_batch(variants, mesh.devices.size)
     c0 = variants[0].config
-    st = sweeps._Static(c0.spec(), build.build_task(c0), c0.population, c0.elitism, c0.chunk, c0.lengths())
-    init_fn, chunk_fn = sweeps._programs(st, mesh)
-    params = sweeps._to_global(g.params, mesh)
-    keys = sweeps._to_global(g.key_data, mesh)
+    st = programs._Static(c0.spec(), build.build_task(c0), c0.population, c0.elitism, c0.chunk, c0.lengths())
+    init_fn, chunk_fn = programs._programs(st, mesh)
+    params = programs._to_global(g.params, mesh)
+    keys = programs._to_global(g.key_data, mesh)
     n = jnp.asarray(generations, jnp.int32)
     t = time.perf_counter()
     init_c = init_fn.lower(keys).compile()
     compile_init = time.perf_counter() - t
     states = init_c(keys)
     jax.block_until_ready(states)
-    chunk_c, compile_chunk = sweeps._compiled_chunk(st, mesh, chunk_fn, states, params)
+    chunk_c, compile_chunk = programs._compiled_chunk(st, mesh, chunk_fn, states, params)
     chunk_memory = memory(chunk_c)
     gen_s = float("inf")
     for _ in range(TIMED_CHUNKS):  # best of several chunks: a shared machine's noise only slows a chunk down
@@ -195,12 +196,11 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
         "compile_chunk_s": round(compile_chunk, 2),
         "memory_bytes": chunk_memory,
     }
-    host = sweeps._to_host(states.population)
+    host = programs._to_host(states.population)
     genes = host.genes.reshape(robots, *host.genes.shape[2:])
     weights = host.weights.reshape(robots, *host.weights.shape[2:])
     ep = build.eval_params_of(c0)
-    robot = c0.problem.hook("bench")
-    robot = robot() if robot is not None else None
+    robot = c0.problem.bench() if c0.problem.supports("bench") else None
     if do_ablation and robot is not None:
         tp = build.instances(c0)[0].params
         progs = jax.vmap(decode, in_axes=(None, 0, None))(c0.spec(), Population(jnp.asarray(genes), jnp.asarray(weights)), ep)
@@ -309,8 +309,8 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
         print(f"batch {r['robots']:7d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s (compile {r['compile_s']:.1f} s, "
               f"program {r['memory'].get('total', 0) / 1e6:.0f} MB per device)", flush=True)
     for h in heads:
-        # best of 5: at 2000 robots a call is under a second, and this VM's
-        # single timings vary by up to 1.6x
+        # best of 5: a call on a small batch is short, so single timings are
+        # noisy
         r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base + [f"head={h}"]), head_robots, repeat=5)
         r["ns_per_robot_step"] = round(1e9 / r["robot_steps_per_s"], 1)
         r["ns_per_head_position"] = round(1e9 / r["robot_steps_per_s"] / h, 2)
