@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
+import math
 import time
 from typing import Any, NamedTuple, Sequence
 
@@ -292,8 +293,8 @@ def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timin
             bar.set_postfix(best=f"{so_far.max():.1f}", succeeded=f"{ok}/{g.n_real}")
             bar.update(n)
         if store is not None and (done - last_ckpt >= cfg.checkpoint_every or done == G):
-            host = _to_host(_key_data(states))
-            arrays = ckpt.state_arrays(host, g.n_real)
+            # The sharded state as it is (each process saves its shards), written while the next chunk runs.
+            arrays = ckpt.state_arrays(_key_data(states))
             arrays["best"], arrays["mean"] = h_best[: g.n_real, :done], h_mean[: g.n_real, :done]
             store.save(done, arrays, prog.fingerprint)
             last_ckpt = done
@@ -302,23 +303,36 @@ def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timin
     return h_best, h_mean, states, start, compile_s
 
 
+def restore_sharding(mesh: Mesh, mode: str):
+    """Where orbax restores a checkpoint's arrays: ``sharding(name, shape)``
+    gives the state split over the devices as a program of layout ``mode``
+    holds it (each process reads its own shards), replicated when its batch
+    does not split (another device count); the history as numpy (None)."""
+    split, whole = NamedSharding(mesh, P(AXIS)), NamedSharding(mesh, P())
+
+    def sharding(name: str, shape: tuple):
+        if not name.startswith("state/"):
+            return None
+        return split if mode == "runs" and shape[0] % mesh.devices.size == 0 and math.prod(shape) else whole
+
+    return sharding
+
+
 def _restore(restored: ckpt.Restored, g: Batch, G: int, fresh):
     """The states and the (B, G) histories of a checkpoint; ``fresh``: an
-    initial state (key as key data), whose shapes and shardings it takes."""
+    initial state (key as key data), whose shapes and shardings it takes
+    (XLA replicates zero-size arrays, e.g. moGEP's weights)."""
     B, done = len(g.key_data), restored.step
-    host = ckpt.state_from_arrays(restored.arrays, B)
-    want = jax.tree.map(lambda s: (tuple(s.shape), np.dtype(s.dtype)), fresh)
-    have = jax.tree.map(lambda a: (a.shape, a.dtype), host)
-    if jax.tree.leaves(want) != jax.tree.leaves(have) or restored.arrays["best"].shape != (g.n_real, done):
+    saved = ckpt.state_from_arrays(restored.arrays)
+    fits = jax.tree.map(lambda a, s: a.shape[1:] == s.shape[1:] and a.dtype == s.dtype and len(a) >= g.n_real,
+                        saved, fresh)
+    if not all(jax.tree.leaves(fits)) or restored.arrays["best"].shape != (g.n_real, done):
         raise ConfigError("checkpoint_every", f"the checkpoint at generation {done} of {g.variants[0].label!r} does "
                           "not fit this program's shapes; start afresh in another folder or with overwrite=True")
     h_best, h_mean = np.zeros((B, G)), np.zeros((B, G))
     h_best[:, :done] = ckpt.pad(restored.arrays["best"], B)
     h_mean[:, :done] = ckpt.pad(restored.arrays["mean"], B)
-    # The shardings of a fresh state (XLA replicates zero-size arrays, e.g.
-    # moGEP's weights), so the compiled chunk program takes either.
-    states = jax.tree.map(lambda x, like: jax.make_array_from_callback(x.shape, like.sharding, lambda i: x[i]),
-                          host, fresh)
+    states = jax.tree.map(lambda a, like: ckpt.fit_rows(a, like, g.n_real), saved, fresh)
     return states._replace(key=jax.random.wrap_key_data(states.key)), h_best, h_mean
 
 

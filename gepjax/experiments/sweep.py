@@ -48,7 +48,7 @@ from gepjax.experiments.config import Config, ConfigError, load_config, loads_co
 from gepjax.experiments.names import group_name, safe_name
 from gepjax.experiments.programs import (  # noqa: F401  (make_mesh, in_blocks, _shard_mode: the sweep's API)
     SHARD_MODES, Batch, Program, _mesh_of, _programs, _run_block, _shard_mode, _Static, _to_host, in_blocks,
-    make_mesh, run_program,
+    make_mesh, restore_sharding, run_program,
 )
 from gepjax.experiments.results import SweepResult, success_from_history
 from gepjax.experiments.variants import Variant, apply_overrides, expand_variants, group_variants
@@ -322,7 +322,8 @@ def sweep(
     ``checkpoint_every`` may change between the two; any other difference is
     refused, naming the field (``overwrite=True`` starts afresh).  Without
     checkpoints, a sweep predicted to take over :data:`LONG_SWEEP_S` warns
-    once.  Multi-process sweeps need ``checkpoint_every = 0``.
+    once.  The processes of a multi-process sweep name one folder and each
+    writes its own shards.
 
     Args:
         config: a TOML path, a mapping or a :class:`Config`.
@@ -378,9 +379,7 @@ def _checkpoint_folder(c_first: Config, out, checkpoint_dir):
         return None
     if checkpoint_dir is None and out is not None:
         checkpoint_dir = pathlib.Path(out) / "checkpoints"
-    if checkpoint_dir is not None and jax.process_count() > 1:
-        raise ConfigError("checkpoint_every", "checkpoints are written by single-process sweeps only; "
-                          "set checkpoint_every = 0 for a multi-process run")
+    ckpt.check_shared_folder(checkpoint_dir)
     return checkpoint_dir
 
 
@@ -395,7 +394,7 @@ def _open_folders(locks: contextlib.ExitStack, cfg: Config, out, checkpoint_dir,
         checkpoint_dir = safeio.check_writable_folder(checkpoint_dir, "checkpoint_dir")
         inside = out is not None and (out.resolve() == checkpoint_dir.resolve()
                                       or out.resolve() in checkpoint_dir.resolve().parents)
-        if not inside:
+        if not inside and jax.process_index() == 0:  # one lock for the processes of a sweep, which share the folder
             locks.enter_context(safeio.FolderLock(checkpoint_dir, "checkpoint_dir"))
     return out, checkpoint_dir
 
@@ -408,9 +407,11 @@ def _with_checkpoints(p: Plan, checkpoint_dir, overwrite: bool) -> Plan:
     generations = p.variants[0].config.generations
     programs = []
     for gi, prog in enumerate(p.programs):
-        store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}")
+        store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}", p.cfg.checkpoint_keep,
+                                      async_save=True)
         store.remove_temporaries()
-        restored = store.resume_point(generations, prog.fingerprint, overwrite)
+        restored = store.resume_point(generations, prog.fingerprint, overwrite,
+                                      restore_sharding(p.mesh, prog.static.shard))
         programs.append(prog._replace(store=store, restored=restored))
     return p._replace(programs=programs)
 
@@ -432,7 +433,11 @@ def _run(p: Plan, progress: bool) -> list[ProgramRun]:
         which = f"compiling program {gi + 1} of {len(p.programs)}"
         compiling = (f"{which} ({name}: {len(b.rooms)} room(s) x {b.runs} run(s) each) ...", f"{which} ...")
         fns = _programs(prog.static, p.mesh)  # looked up here, so that a test can refuse to compile
-        h_best, h_mean, states, start, compile_s = run_program(prog, fns, p.mesh, progress, desc, timing, compiling)
+        try:
+            h_best, h_mean, states, start, compile_s = run_program(prog, fns, p.mesh, progress, desc, timing, compiling)
+        finally:
+            if prog.store is not None:
+                prog.store.close()  # waits for a background save: the last checkpoint is on disk, also after an error
         n = prog.batch.n_real
         genes, weights = _to_host((states.best_genes, states.best_weights))
         runs.append(ProgramRun(h_best[:n], h_mean[:n], genes[:n], weights[:n], start, compile_s))

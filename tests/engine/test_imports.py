@@ -46,3 +46,16 @@ def test_import_loads_no_peer_library(module):
     mods = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
     bad = [m for m in mods if m.split(".")[0] in ("gymnax", "evosax", "flax", "geppy", "deap")]
     assert not bad, f"import {module} loaded {bad}"
+
+
+def test_only_a_checkpointing_sweep_loads_orbax(tmp_path):
+    """The runner imports orbax when it opens a checkpoint, not before:
+    ``import gepjax.experiments.sweep`` and a sweep without checkpoints
+    leave it unloaded."""
+    code = ("import sys, numpy as np\n"
+            "from gepjax.experiments import checkpoint, sweep\n"
+            "before = any(m.startswith('orbax') for m in sys.modules)\n"
+            "checkpoint.GroupCheckpoints(sys.argv[1]).save(1, {'a': np.zeros(2)}, {})\n"
+            "print(before, any(m.startswith('orbax') for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "g")], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
