@@ -235,7 +235,7 @@ def test_two_processes_checkpoint_their_shards_and_resume_in_one_or_two(tmp_path
     shutil.copytree(ck, tmp_path / "copy")
     longer = [o.replace("generations=2", "generations=4") for o in over]
     xor = load_config(ROOT / "configs" / "xor.toml")
-    single = sweeps.sweep(xor, overrides=longer, progress=False, out=tmp_path / "single", devices=jax.devices()[:1])
+    sweeps.sweep(xor, overrides=longer, progress=False, out=tmp_path / "single", devices=jax.devices()[:1])
     one = sweeps.sweep(xor, overrides=longer, progress=False, checkpoint_dir=tmp_path / "copy", out=tmp_path / "one",
                        devices=jax.devices()[:1])
     assert one.meta["resumed_from"] == [2]
