@@ -208,7 +208,7 @@ def _cmd_sweep(args) -> int:
     heads = sorted({v.config.head for v in variants if v.config.head > SLOW_HEAD})
     if heads:
         warnings.warn(f"head = {heads[-1]}: the evaluation's cost per robot-step grows faster than the head "
-                      f"(0.05 us at head 4, 0.45 us at 16, 1.1 us at 32 on a 2-core CPU; at most {MAX_HEAD}); "
+                      f"(docs/performance.md, 'Scaling curves'; heads go up to {MAX_HEAD}); "
                       "the compile does not",
                       UserWarning, stacklevel=1)
     unused = sorted({n for v in variants for n in unused_fields(v.config)})
