@@ -47,6 +47,8 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import FuncFormatter
 
 try:
     import tomllib
@@ -115,9 +117,13 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
     per variant, the median over runs, with a band of quantiles across runs
     (:func:`curve_bands`: ``"iqr"`` the interquartile range, ``"minmax"``
     the range), so no band leaves what the runs hold.  The room's maximum is
-    dashed.  A y-axis spanning large penalties (mean fitness with -1000 per
-    wandering step) turns symmetric-logarithmic, linear within the room's
-    maximum.
+    dashed.
+
+    The y-scale follows what is drawn (:func:`fitness_scale`): linear, or
+    symmetric-logarithmic (labelled so) when the drawn lines and bands reach
+    large penalties.  Every panel has ticks at 0 and at the room's maximum.
+    Each variant has its own marker, staggered between variants, and a
+    legend entry naming the variants whose line it hides under.
 
     Args:
         result: the results.
@@ -126,7 +132,8 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
         band: ``"iqr"`` or ``"minmax"``.
 
     Returns:
-        The matplotlib :class:`~matplotlib.figure.Figure`.
+        The matplotlib :class:`~matplotlib.figure.Figure`: ``fig.axes`` are
+        the rooms' panels, in order.
     """
     if which not in ("best", "mean"):
         raise ValueError(f"which must be 'best' or 'mean', got {which!r}")
@@ -135,31 +142,117 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
     data = result.best_fitness if which == "best" else result.mean_fitness  # (V, R, runs, G)
     V, R, N, G = data.shape
     gens = np.arange(G)
-    fig = Figure(figsize=(5.0 * R + 1.0, 3.8), layout="constrained")
+    fig = Figure(figsize=(5.0 * R + 1.0, 4.6), layout="constrained")
     axes = fig.subplots(1, R, squeeze=False, sharey=False)[0]
     colors = _colors(V)
+    step = max(V, G // 8)  # markers every `step` generations, each variant offset by step / V
+    hidden: dict[int, dict[int, list[str]]] = {}  # hidden line -> the line over it -> rooms
     for r, ax in enumerate(axes):
-        for v in range(V):
-            lo, mid, hi = curve_bands(data[v, r], band)
-            ax.plot(gens, mid, color=colors[v], lw=1.5, label=result.variants[v])
+        curves = [curve_bands(data[v, r], band) for v in range(V)]
+        top = float(result.max_fitness[r])
+        drawn = np.concatenate([np.ravel(c) for c in curves] + [[top]])
+        linthresh = fitness_scale(drawn, top)
+        if linthresh is not None:
+            ax.set_yscale("symlog", linthresh=linthresh)
+        for v, (lo, mid, hi) in enumerate(curves):
+            ax.plot(gens, mid, color=colors[v], lw=1.5, zorder=2)
+            # markers above every line, staggered, so a line hidden under another still shows its own
+            ax.plot(gens, mid, color=colors[v], ls="", marker=MARKERS[v % len(MARKERS)], ms=5, mfc="white",
+                    markevery=((v * step // V) % G, step), zorder=3)
             if N > 1:
                 ax.fill_between(gens, lo, hi, color=colors[v], alpha=0.18, lw=0)
-        top = result.max_fitness[r]
-        ax.axhline(top, color="0.3", ls="--", lw=0.8, label="room maximum" if r == R - 1 else None)
-        finite = data[:, r][np.isfinite(data[:, r])]
-        if finite.size and finite.min() < -10.0 * max(1.0, abs(top)):
-            # Linear up to the decade above the maximum, so that the
-            # success region stays readable and decade ticks stay clean.
-            ax.set_yscale("symlog", linthresh=10.0 ** math.ceil(math.log10(max(1.0, abs(top)))))
+        for v, w in _hidden_lines([c[1] for c in curves], ax):
+            hidden.setdefault(v, {}).setdefault(w, []).append(result.rooms[r])
+        ax.axhline(top, color="0.3", ls="--", lw=0.8)
+        name = "best fitness" if which == "best" else "mean population fitness"
+        _fitness_axis(ax, drawn, top, linthresh, name)
         ax.set_title(f"{result.rooms[r]} (max {top:g})")
         ax.set_xlabel("generation")
-        ax.set_ylabel(f"{which} fitness" if which == "best" else "mean population fitness")
         ax.grid(alpha=0.3)
     line, spread, _ = BANDS[band]
     what = "Best fitness of each generation" if which == "best" else "Mean population fitness"
     fig.suptitle(f"{what}: {line} of {N} run(s)" + (f", band = {spread} across runs" if N > 1 else ""))
-    axes[-1].legend(fontsize="small", loc="best")
+    handles = [Line2D([], [], color=colors[v], lw=1.5, marker=MARKERS[v % len(MARKERS)], ms=5, mfc="white",
+                      label=result.variants[v] + _overlap_note(result.variants, hidden.get(v, {}))) for v in range(V)]
+    handles.append(Line2D([], [], color="0.3", ls="--", lw=0.8, label="room maximum"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3), fontsize="small",
+               frameon=False)
     return fig
+
+
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
+
+
+def fitness_scale(drawn: np.ndarray, top: float) -> float | None:
+    """The y-scale of a fitness panel, chosen from what it draws: ``None``
+    (linear), or the ``linthresh`` of a symmetric-logarithmic axis when the
+    drawn lines and bands fall below ten times the room's maximum (mean
+    fitness with -1000 per wandering step), linear up to the decade above
+    the maximum so that the success region stays readable.  A single run far
+    below the rest does not count: only the plotted quantiles do."""
+    finite = np.asarray(drawn, np.float64)
+    finite = finite[np.isfinite(finite)]
+    scale = max(1.0, abs(top))
+    if finite.size and finite.min() < -10.0 * scale:
+        return 10.0 ** math.ceil(math.log10(scale))
+    return None
+
+
+def _fitness_axis(ax, drawn: np.ndarray, top: float, linthresh: float | None, name: str) -> None:
+    """Limits holding 0, the maximum and everything drawn; ticks at 0 and the
+    maximum, plus the scale's own ticks that keep clear of them; the label
+    saying when the scale is not linear."""
+    finite = np.asarray(drawn, np.float64)
+    finite = finite[np.isfinite(finite)]
+    lo, hi = min(0.0, top, finite.min(initial=0.0)), max(0.0, top, finite.max(initial=0.0))
+    tr = ax.yaxis.get_transform()
+    a, b = tr.transform(np.array([lo, hi], np.float64))
+    pad = 0.05 * (b - a) if b > a else 1.0
+    ax.set_ylim(*tr.inverted().transform(np.array([a - pad, b + pad])))
+    ymin, ymax = ax.get_ylim()
+    span = tr.transform(np.array([ymax]))[0] - tr.transform(np.array([ymin]))[0]
+    forced = np.array([0.0, top])
+    auto = np.asarray([t for t in ax.yaxis.get_major_locator()() if ymin <= t <= ymax and t not in forced])
+    if auto.size:  # a tick label needs about 8 % of the panel's height to itself
+        gap = np.abs(tr.transform(auto)[:, None] - tr.transform(forced)[None, :]).min(axis=1)
+        auto = auto[gap > 0.08 * span]
+    ax.set_yticks(np.unique(np.concatenate([auto, forced])))
+    ax.yaxis.set_major_formatter(FuncFormatter(_tick_label))
+    ax.set_ylim(ymin, ymax)
+    ax.set_ylabel(name if linthresh is None else f"{name}\n(symlog scale: linear within ±{linthresh:g})")
+
+
+def _tick_label(value: float, _pos=None) -> str:
+    """``0``, ``72``, ``-100``, ``-10^3`` (a power of ten of 1000 or more as a power)."""
+    if value == 0:
+        return "0"
+    e = math.log10(abs(value))
+    if abs(value) >= 1000 and abs(e - round(e)) < 1e-9:
+        return f"${'-' if value < 0 else ''}10^{{{round(e)}}}$"
+    return f"{value:g}".replace("-", "\N{MINUS SIGN}")
+
+
+def _overlap_note(variants: Sequence[str], over: dict[int, list[str]]) -> str:
+    """`` (overlaps b in env1, env2; c in env2)`` or ``""``."""
+    parts = [f"{variants[w]} in {', '.join(rooms)}" for w, rooms in sorted(over.items())]
+    return f" (overlaps {'; '.join(parts)})" if parts else ""
+
+
+def _hidden_lines(mids: list[np.ndarray], ax) -> list[tuple[int, int]]:
+    """``(v, w)`` for each line ``v`` that line ``w``, drawn after it, covers
+    over at least half of its generations (within 0.5 % of the panel's
+    height on its scale)."""
+    tr = ax.yaxis.get_transform()
+    ys = [tr.transform(np.asarray(m, np.float64)) for m in mids]
+    finite = np.concatenate([y[np.isfinite(y)] for y in ys] + [np.zeros(1)])
+    tol = 0.005 * max(finite.max() - finite.min(), 1e-12)
+    out = []
+    for v in range(len(ys)):
+        for w in range(v + 1, len(ys)):
+            ok = np.isfinite(ys[v]) & np.isfinite(ys[w])
+            if ok.any() and (np.abs(ys[v] - ys[w])[ok] <= tol).mean() >= 0.5:
+                out.append((v, w))
+    return out
 
 
 def _save_figure(fig: Figure, path: Path, **kw) -> Path:

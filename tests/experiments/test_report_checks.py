@@ -109,6 +109,70 @@ def test_the_default_band_is_the_interquartile_range(reported):
         rep.report(d, extra=[], band="std")
 
 
+def _ticks_hold_zero_and_the_maximum(ax, top):
+    ticks = list(ax.get_yticks())
+    lo, hi = ax.get_ylim()
+    assert 0.0 in ticks and top in ticks, (ax.get_title(), ticks)
+    assert lo < 0.0 < hi and lo < top < hi  # both visible
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert "0" in labels and f"{top:g}" in labels, labels
+
+
+def _outlier_result() -> SweepResult:
+    """Best fitness between 8 and 75 in every quantile, one run of one
+    variant far below (-5000): the data on which a scale chosen from every
+    run's values turned symlog with no tick at 0 or the maximum.  Variants 0
+    and 1 share one curve."""
+    V, R, N, G = 3, 2, 10, 12
+    g = np.linspace(0.0, 1.0, G)
+    best = np.empty((V, R, N, G))
+    for r in range(R):
+        best[0, r] = best[1, r] = 8.0 + 43.0 * g
+        best[2, r] = 8.0 + (MAXIMA[r] - 8.0) * g
+    best[2, 0, 3, :2] = -5000.0
+    mean = best - 3000.0
+    return SweepResult.from_history(["hyperbolic", "logistic", "ramp"], ["env1", "env2"], best, mean, MAXIMA)
+
+
+def test_the_scale_follows_what_is_drawn_with_ticks_at_zero_and_the_maximum():
+    res = _outlier_result()
+    fig = rep.curves_figure(res, "best")
+    for r, ax in enumerate(fig.axes[: len(res.rooms)]):
+        assert ax.get_yscale() == "linear"  # one run's dip below -720 is not drawn: the quantiles are
+        assert "symlog" not in ax.get_ylabel()
+        _ticks_hold_zero_and_the_maximum(ax, MAXIMA[r])
+    mean = rep.curves_figure(res, "mean")  # every quantile near -3000: symlog, and labelled so
+    for r, ax in enumerate(mean.axes[: len(res.rooms)]):
+        assert ax.get_yscale() == "symlog" and "symlog scale" in ax.get_ylabel()
+        _ticks_hold_zero_and_the_maximum(ax, MAXIMA[r])
+        assert min(ax.get_yticks()) <= -1000.0  # and the penalties have their decades
+
+
+def test_ticks_hold_zero_and_the_maximum_on_skewed_results(folder):
+    res = SweepResult.load(folder)
+    for which in ("best", "mean"):
+        for band in rep.BANDS:
+            fig = rep.curves_figure(res, which, band=band)
+            for r, ax in enumerate(fig.axes[: len(res.rooms)]):
+                _ticks_hold_zero_and_the_maximum(ax, MAXIMA[r])
+                assert (ax.get_yscale() == "symlog") == ("symlog scale" in ax.get_ylabel())
+
+
+def test_a_line_hidden_under_another_is_named_and_marked():
+    res = _outlier_result()
+    fig = rep.curves_figure(res, "best")
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert labels == ["hyperbolic (overlaps logistic in env1, env2)", "logistic", "ramp", "room maximum"]
+    ax = fig.axes[0]
+    markers = [ln for ln in ax.get_lines() if ln.get_linestyle() == "None"]
+    assert len(markers) == 3 and len({ln.get_marker() for ln in markers}) == 3
+    # the hidden line's markers fall between the other's and are drawn above every line
+    first, second = (set(np.arange(12)[ln.get_markevery()[0]::ln.get_markevery()[1]]) for ln in markers[:2])
+    assert first and not first <= second
+    assert min(ln.get_zorder() for ln in markers) > max(ln.get_zorder() for ln in ax.get_lines()
+                                                        if ln.get_linestyle() != "None")
+
+
 # --------------------------------------------------------------------------
 # Critical-difference diagrams and the statistics table
 
