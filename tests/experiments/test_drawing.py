@@ -5,6 +5,8 @@ API and without touching the user's backend."""
 
 from __future__ import annotations
 
+import itertools
+import pathlib
 import subprocess
 import sys
 
@@ -67,7 +69,8 @@ def test_network_drawing_names_functions_weights_thresholds_sensors_and_wheels(n
     # sensors sit at the bottom, the wheels at the top
     ax = fig.axes[0]
     y = {t.get_text(): t.get_position()[1] for t in ax.texts}
-    assert y["F"] == y["R"] < y["D  ramp\nθ = " + f"{network_doc['genes'][0]['nodes'][1]['threshold']:.2f}"] < y["left wheel"]
+    neuron = "D  ramp\nθ = " + f"{network_doc['genes'][0]['nodes'][1]['threshold']:.2f}"
+    assert y["F"] == y["R"] < y[neuron] < y["left wheel"]
     p = save_network(network_doc, tmp_path / "net.png")
     assert p.stat().st_size > 5000
 
@@ -83,6 +86,83 @@ def test_iflte_gene_is_an_expression_tree(iflte_doc, tmp_path):
     fig.savefig(tmp_path / "tree.png")
     one = gepjax.plot_network(iflte_doc["genes"][0])
     assert len(one.axes) == 1
+
+
+def _drawn_texts(fig):
+    fig.canvas.draw()
+    texts = list(fig.texts) + [t for leg in fig.legends for t in leg.get_texts()]
+    for ax in fig.axes:
+        texts += list(ax.texts) + [ax.title]
+    return [t for t in texts if t.get_visible() and t.get_text().strip()]
+
+
+def _overlapping_texts(fig) -> list[tuple[str, str]]:
+    """Pairs of drawn texts whose extents (as the renderer drew them) meet."""
+    renderer = fig.canvas.get_renderer()
+    boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in _drawn_texts(fig)]
+    return [(a, b) for (a, p), (b, q) in itertools.combinations(boxes, 2) if p.overlaps(q)]
+
+
+def _readable(fig):
+    assert not _overlapping_texts(fig)
+    assert min(t.get_fontsize() for t in _drawn_texts(fig)) >= 9.0
+
+
+def test_legend_names_every_symbol_drawn(network_doc, iflte_doc):
+    legend = " ".join(t.get_text() for t in gepjax.plot_network(network_doc).legends[0].get_texts())
+    assert "D, T, Q: neurons with 2, 3, 4 inputs" in legend and "threshold θ" in legend and "weight" in legend
+    for abbr, name in (("F", "front"), ("FL", "front-left"), ("R", "right"), ("B", "back"), ("BR", "back-right")):
+        assert f"{abbr} {name}" in legend
+    assert "BL back-left" not in legend  # only the sensors drawn
+    legend = " ".join(t.get_text() for t in gepjax.plot_network(iflte_doc).legends[0].get_texts())
+    assert "IFLTE(a, b, c, d) = c if a <= b else d" in legend and "neuron" not in legend
+
+
+def test_drawings_are_readable_and_no_two_texts_overlap(network_doc, iflte_doc):
+    for doc in (network_doc, iflte_doc, network_doc["genes"][0]):
+        _readable(gepjax.plot_network(doc))
+
+
+@pytest.mark.parametrize("functions, head, seed", [("neural", 5, 0), ("mixed", 6, 1), ("neural", 9, 2),
+                                                   ("iflte", 5, 3), ("arithmetic_sqrt", 6, 4)])
+def test_random_genomes_draw_without_overlapping_texts(functions, head, seed):
+    """A property over random chromosomes: the largest of a few random
+    individuals is drawn with every text clear of every other."""
+    import jax
+
+    from gepjax.genome import random_population
+
+    neural = functions in ("neural", "mixed")
+    spec = GenomeSpec(head=head, n_genes=2, functions=function_set(functions), terminals=SENSORS, neural=neural,
+                      has_dt=neural, weight_array_size=16 if neural else 0)
+    pop = random_population(jax.random.key(seed), spec, 12)
+    docs = [export.controller_document(spec, Population(np.asarray(pop.genes[i]), np.asarray(pop.weights[i])),
+                                       eval_params("ramp", spec=spec) if neural else eval_params("linear"),
+                                       task="wallfollow", inputs=SENSORS, outputs=("v_left", "v_right"))
+            for i in range(12)]
+    docs.sort(key=lambda d: -sum(len(g["nodes"]) for g in d["genes"]))
+    for doc in docs[:2]:
+        _readable(gepjax.plot_network(doc))
+
+
+COMMITTED = pathlib.Path(__file__).resolve().parents[2] / "docs" / "results"
+
+
+@pytest.mark.parametrize("folder, variants", [("table4", None), ("mixed", None),
+                                              ("fidelity", ["default[activation=linear]"])])
+def test_committed_networks_draw_without_overlapping_texts(folder, variants):
+    """Every network the report draws for Table IV and the mixed study, and
+    the widest of the fidelity study."""
+    from gepjax.experiments.export import export_document
+    from gepjax.experiments.results import read_results
+
+    d = COMMITTED / folder
+    res = read_results(d)
+    final = np.asarray(res.best_fitness)[..., -1]
+    for v, label in enumerate(res.variants):
+        for r, room in enumerate(res.rooms):
+            if variants is None or label in variants:
+                _readable(gepjax.plot_network(export_document(d, label, room, int(np.argmax(final[v, r])))))
 
 
 def test_plot_network_rejects_other_objects():
