@@ -3,8 +3,10 @@
 Shows what equation (8) rewards (the wall-adjacent cells of Table I, shaded)
 and what a controller did (its trajectory), with both axes in metres and a
 legend for the start pose, the path, the end pose and the wall-adjacent
-cells.  ``animate_rollout`` writes an animated GIF of a run (matplotlib's
-animation with the pillow writer).
+cells (one entry per path up to eight, a colour bar past that).
+``animate_rollout`` writes an animated GIF of a run (matplotlib's animation
+with the pillow writer), the robot labelled "robot" until the last frame's
+"end".
 
 Figures are ``matplotlib.figure.Figure`` objects saved through the Agg
 canvas: importing this module never selects a backend or touches pyplot, so
@@ -49,17 +51,44 @@ def _trajectories(trajectory) -> list[np.ndarray]:
     return [t] if t.ndim == 2 else list(t)
 
 
-def _legend(ax, n_paths: int) -> None:
+def path_colors(n: int) -> list:
+    """One colour per path: the named colours up to eight paths, then
+    evenly spaced colours of viridis (told apart by a colour bar)."""
+    if n <= len(PATH_COLORS):
+        return list(PATH_COLORS[:n])
+    from matplotlib import colormaps
+
+    return [colormaps["viridis"](i / (n - 1)) for i in range(n)]
+
+
+def _legend(ax, n_paths: int, end: str = "end") -> None:
+    """The legend below the room: the start, each path (one entry each up to
+    eight paths; past that a colour bar numbers them), the ``end`` marker
+    and the wall-adjacent cells."""
     handles = [Line2D([], [], color=START_COLOR, marker=">", ls="", ms=8, label="start")]
+    colors = path_colors(n_paths)
+    if n_paths == 1:
+        handles.append(Line2D([], [], color=colors[0], lw=1.2, label="path"))
+    elif n_paths <= len(PATH_COLORS):
+        handles += [Line2D([], [], color=c, lw=1.2, label=f"path {i + 1}") for i, c in enumerate(colors)]
+    elif n_paths:
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import BoundaryNorm, ListedColormap
+
+        norm = BoundaryNorm([i + 0.5 for i in range(n_paths + 1)], n_paths)
+        cax = ax.inset_axes((1.03, 0.0, 0.04, 1.0))  # exactly the room's height, beside it
+        bar = ax.figure.colorbar(ScalarMappable(norm, ListedColormap(colors)), cax=cax)
+        bar.set_label(f"path (one per start, {n_paths})", fontsize=8)
+        bar.set_ticks(sorted({1, n_paths, *range(5, n_paths + 1, 5)}))
+        handles.append(Line2D([], [], color=colors[n_paths // 2], lw=1.2, label=f"paths ({n_paths}, colour bar)"))
     if n_paths:
-        color = PATH_COLORS[0]
-        handles += [Line2D([], [], color=color, lw=1.2, label="path" if n_paths == 1 else f"paths ({n_paths})"),
-                    Line2D([], [], color=color, marker="o", mfc="none", ls="", ms=9, label="end")]
+        ring = colors[0] if n_paths == 1 else "0.2"
+        handles.append(Line2D([], [], color=ring, marker="o", mfc="none", ls="", ms=9, label=end))
     handles.append(Patch(color=ADJACENT_COLOR, label="wall-adjacent cell"))
     # below the x label whatever the room's aspect: anchored at the axes' bottom edge, pushed down by
     # borderaxespad (in font sizes) past the tick labels and the label
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.0, ncol=len(handles),
-              fontsize=8, frameon=False, handletextpad=0.4, columnspacing=1.2)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.0,
+              ncol=min(len(handles), 6), fontsize=8, frameon=False, handletextpad=0.4, columnspacing=1.2)
 
 
 def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, legend: bool = True):
@@ -89,8 +118,7 @@ def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, le
     for sx, sy, st in starts:
         ax.add_patch(FancyArrow(sx, sy, 0.6 * math.cos(st), 0.6 * math.sin(st), width=0.08, color=START_COLOR,
                                 length_includes_head=True, zorder=4))
-    for i, traj in enumerate(paths):
-        color = PATH_COLORS[i % len(PATH_COLORS)]
+    for traj, color in zip(paths, path_colors(len(paths))):
         ax.plot(traj[:, 0], traj[:, 1], color=color, lw=1.2, zorder=3)
         ax.add_patch(Circle(traj[-1, :2], RADIUS, fill=False, ec=color, lw=1.5, zorder=3))
     ax.set_xlim(0, n_cols)
@@ -115,13 +143,10 @@ def save_room_figure(room: Room, path, trajectory=None, title=None, dpi=100, vis
     return path
 
 
-def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 20, dpi: int = 60, title=None):
-    """Write an animated GIF of a run: one frame per ``stride`` steps.
-
-    ``trajectory``: (n_steps+1, 3) poses (``RolloutResult.trajectory`` or
-    the reference's).  At the default ``stride=10`` and ``fps=20`` a
-    50-second run plays in 5 seconds.
-    """
+def rollout_animation(room: Room, trajectory, stride: int = 10, title=None):
+    """The figure of :func:`animate_rollout`, its ``update(i)`` (draws frame
+    ``i``) and the number of frames.  The robot's disc is labelled "robot"
+    while it drives and "end" in the last frame."""
     traj = np.asarray(trajectory)
     frames = list(range(0, len(traj), stride))
     if frames[-1] != len(traj) - 1:
@@ -132,7 +157,8 @@ def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 2
     st = traj[0]
     ax.add_patch(FancyArrow(st[0], st[1], 0.6 * math.cos(st[2]), 0.6 * math.sin(st[2]), width=0.08,
                             color=START_COLOR, length_includes_head=True, zorder=4))
-    _legend(ax, 1)
+    _legend(ax, 1, end="robot")
+    marker = ax.get_legend().get_texts()[2]
     color = PATH_COLORS[0]
     (line,) = ax.plot([], [], color=color, lw=1.2)
     disc = Circle(traj[0, :2], RADIUS, fill=False, ec=color, lw=1.5)
@@ -145,8 +171,21 @@ def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 2
         x, y, t = traj[k]
         disc.center = (x, y)
         heading.set_data([x, x + RADIUS * math.cos(t)], [y, y + RADIUS * math.sin(t)])
-        return line, disc, heading
+        marker.set_text("end" if i == len(frames) - 1 else "robot")
+        return line, disc, heading, marker
 
-    anim = animation.FuncAnimation(fig, update, frames=len(frames), blit=False)
+    return fig, update, len(frames)
+
+
+def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 20, dpi: int = 60, title=None):
+    """Write an animated GIF of a run: one frame per ``stride`` steps
+    (:func:`rollout_animation`).
+
+    ``trajectory``: (n_steps+1, 3) poses (``RolloutResult.trajectory`` or
+    the reference's).  At the default ``stride=10`` and ``fps=20`` a
+    50-second run plays in 5 seconds.
+    """
+    fig, update, n = rollout_animation(room, trajectory, stride, title)
+    anim = animation.FuncAnimation(fig, update, frames=n, blit=False)
     anim.save(path, writer=animation.PillowWriter(fps=fps), dpi=dpi)
     return path

@@ -184,6 +184,40 @@ def test_trajectory_picture_has_metres_and_a_legend(tmp_path):
     assert (tmp_path / "t.png").stat().st_size > 5000
 
 
+def _paths(n):
+    t = np.linspace(0.0, 1.0, 30)
+    return [np.stack([2.0 + k + 3 * t, 2.0 + 0.5 * k + np.sin(5 * t), np.zeros(30)], axis=1) for k in range(n)]
+
+
+def test_each_start_has_its_own_legend_entry_or_a_colour_bar():
+    from sims.wallfollow.render import draw_room
+
+    room = load_room("env1")
+    ax = draw_room(room, trajectory=_paths(3))
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["start", "path 1", "path 2", "path 3", "end",
+                                                                    "wall-adjacent cell"]
+    assert len({ln.get_color() for ln in ax.get_lines()[-3:]}) == 3
+    ax = draw_room(room, trajectory=_paths(10))
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "paths (10, colour bar)" in labels and not any(t.startswith("path ") for t in labels)
+    bar = ax.child_axes  # the colour bar, inset beside the room
+    assert len(bar) == 1 and "one per start" in bar[0].get_ylabel()
+    assert len({tuple(ln.get_color()) for ln in ax.get_lines()[-10:]}) == 10  # ten colours, none repeated
+
+
+def test_gif_frames_label_the_robot_and_only_the_last_frame_says_end():
+    from sims.wallfollow.render import rollout_animation
+
+    fig, update, n = rollout_animation(load_room("env1"), _paths(1)[0], stride=10)
+    assert n == 4  # steps 0, 10, 20, 29
+
+    def marker(i):
+        update(i)
+        return fig.axes[0].get_legend().get_texts()[2].get_text()
+
+    assert [marker(i) for i in range(n)] == ["robot", "robot", "robot", "end"]
+
+
 def test_importing_and_drawing_keep_the_users_backend(network_doc, tmp_path):
     export.write(network_doc, tmp_path / "c.json")
     code = (
