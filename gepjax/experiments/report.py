@@ -38,9 +38,11 @@ directory) -> iterable of paths`` instead.
 
 from __future__ import annotations
 
+import contextvars
 import json
 import math
 import os
+import sys
 import warnings
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -60,6 +62,16 @@ from gepjax.experiments.results import ResultsFolderError, SweepResult, check_re
 from gepjax.experiments.safeio import atomic_path, atomic_write_text
 
 ExtraHook = Callable[[SweepResult, Path], Iterable[os.PathLike | str]]
+_STATUS: contextvars.ContextVar = contextvars.ContextVar("gepjax_report_status", default=None)
+
+
+def status(message: str) -> None:
+    """One status line of the report being written, on stderr (nothing when
+    :func:`report` runs with ``progress=False``, or outside a report): the
+    problem's ``figures`` hook says with it what it draws."""
+    out = _STATUS.get()
+    if out is not None:
+        print(message, file=out, flush=True)
 
 
 def _colors(n: int):
@@ -358,7 +370,7 @@ def write_stats(result: SweepResult, directory: str | os.PathLike, *, alpha: flo
 
 
 def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None = None, alpha: float = 0.05,
-           band: str = "iqr") -> list[Path]:
+           band: str = "iqr", progress: bool = True) -> list[Path]:
     """Write the report files of a results folder (see the module docstring).
 
     The folder is read and checked first (:func:`check_results_folder`): a damaged or
@@ -371,6 +383,7 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
             standard files (default: the problem's ``figures`` hook).
         alpha: the significance level of the tests.
         band: the band of the fitness curves, ``"iqr"`` or ``"minmax"``.
+        progress: status lines on stderr while it draws (``False``: silent).
 
     Returns:
         The paths written.
@@ -380,8 +393,17 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
     """
     if band not in BANDS:
         raise ValueError(f"band must be one of {tuple(BANDS)}, got {band!r}")
-    d = Path(results_dir)
+    token = _STATUS.set(sys.stderr if progress else None)
+    try:
+        return _report(Path(results_dir), extra, alpha, band)
+    finally:
+        _STATUS.reset(token)
+
+
+def _report(d: Path, extra: Sequence[ExtraHook] | None, alpha: float, band: str) -> list[Path]:
     result = read_results(d)
+    status(f"writing the report of {d}: {2 + 2 * (len(result.variants) > 1)} figures (fitness over generations, "
+           "critical differences) and the statistics ...")
     written: list[Path] = []
     for fmt in ("md", "csv"):
         written.append(atomic_write_text(d / f"success.{fmt}", result.success_table(fmt)))
@@ -392,6 +414,8 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
     extra_files: list[Path] = []
     if extra is None:
         extra = [problem_figures]
+        status(f"writing the report: the problem's figures of {len(result.variants)} variant(s) x "
+               f"{len(result.rooms)} room(s) ...")
     for hook in extra:
         extra_files += [Path(p) for p in hook(result, d) or ()]
     written += extra_files
@@ -451,5 +475,5 @@ def _index(result: SweepResult, comps: dict[str, stats.Comparison], extra: list[
     return "\n".join(lines)
 
 
-__all__ = ["report", "check_results_folder", "ResultsFolderError", "curve_bands", "BANDS", "plot_curves",
+__all__ = ["report", "status", "check_results_folder", "ResultsFolderError", "curve_bands", "BANDS", "plot_curves",
            "curves_figure", "plot_cd", "cd_figure", "write_stats", "ExtraHook"]

@@ -173,6 +173,20 @@ def test_a_line_hidden_under_another_is_named_and_marked():
                                                         if ln.get_linestyle() != "None")
 
 
+def test_the_report_says_what_it_draws_unless_quiet(folder, tmp_path, capsys):
+    d = _copy(folder, tmp_path)
+    capsys.readouterr()
+    rep.report(d, extra=[lambda result, directory: rep.status("drawing the hook's figures ...") or []])
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == f"writing the report of {d}: 4 figures (fitness over generations, critical differences) " \
+                     "and the statistics ..."
+    assert err[1:] == ["drawing the hook's figures ..."]
+    rep.report(d, extra=[lambda result, directory: rep.status("drawing ...") or []], progress=False)
+    assert capsys.readouterr().err == ""
+    rep.status("outside a report")  # no report running: silent
+    assert capsys.readouterr().err == ""
+
+
 # --------------------------------------------------------------------------
 # Critical-difference diagrams and the statistics table
 

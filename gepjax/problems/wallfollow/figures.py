@@ -59,6 +59,7 @@ def trajectory_figures(result, directory) -> list[pathlib.Path]:
     from sims.wallfollow.render import save_room_figure
 
     from gepjax.experiments.config import expand_variants, load_config
+    from gepjax.experiments.report import status
 
     d = pathlib.Path(directory)
     cfg = load_config(d / "config.toml")
@@ -71,6 +72,8 @@ def trajectory_figures(result, directory) -> list[pathlib.Path]:
             continue
         arrs = np.load(f)
         entries = _task.room_entries(variants[label])
+        status(f"drawing the trajectories and networks of {label} (variant {vi + 1} of {len(result.variants)}, "
+               f"{len(result.rooms)} room(s)) ...")
         for ri, room in enumerate(result.rooms):
             k = int(np.argmax(final[vi, ri]))
             for j, r in enumerate(entries[ri].rooms):
