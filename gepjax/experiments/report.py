@@ -154,7 +154,8 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
     data = result.best_fitness if which == "best" else result.mean_fitness  # (V, R, runs, G)
     V, R, N, G = data.shape
     gens = np.arange(G)
-    fig = Figure(figsize=(5.0 * R + 1.0, 4.6), layout="constrained")
+    width = 5.0 * R + 1.0
+    fig = Figure(figsize=(width, 3.9), layout="constrained")
     axes = fig.subplots(1, R, squeeze=False, sharey=False)[0]
     colors = _colors(V)
     step = max(V, G // 8)  # markers every `step` generations, each variant offset by step / V
@@ -187,8 +188,11 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
     handles = [Line2D([], [], color=colors[v], lw=1.5, marker=MARKERS[v % len(MARKERS)], ms=5, mfc="white",
                       label=result.variants[v] + _overlap_note(result.variants, hidden.get(v, {}))) for v in range(V)]
     handles.append(Line2D([], [], color="0.3", ls="--", lw=0.8, label="room maximum"))
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3), fontsize="small",
-               frameon=False)
+    # as many legend columns as fit the width (a "small" character is about 4.6 points), a row 0.22 inch
+    longest = max(len(h.get_label()) for h in handles)
+    ncol = max(1, min(3, len(handles), int(width * 72 // (4.6 * longest + 40))))
+    fig.set_size_inches(width, 3.9 + 0.22 * math.ceil(len(handles) / ncol))
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize="small", frameon=False)
     return fig
 
 
@@ -245,9 +249,13 @@ def _tick_label(value: float, _pos=None) -> str:
 
 
 def _overlap_note(variants: Sequence[str], over: dict[int, list[str]]) -> str:
-    """`` (overlaps b in env1, env2; c in env2)`` or ``""``."""
-    parts = [f"{variants[w]} in {', '.join(rooms)}" for w, rooms in sorted(over.items())]
-    return f" (overlaps {'; '.join(parts)})" if parts else ""
+    """`` (overlaps b in env1, env2)``, `` (overlaps b in env1, and 2 more
+    variants)`` (the one line over it in the most rooms) or ``""``."""
+    if not over:
+        return ""
+    w = max(sorted(over), key=lambda k: len(over[k]))
+    more = f", and {len(over) - 1} more variant{'s' if len(over) > 2 else ''}" if len(over) > 1 else ""
+    return f" (overlaps {variants[w]} in {', '.join(over[w])}{more})"
 
 
 def _hidden_lines(mids: list[np.ndarray], ax) -> list[tuple[int, int]]:
