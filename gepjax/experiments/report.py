@@ -69,9 +69,10 @@ def status(message: str) -> None:
     """One status line of the report being written, on stderr (nothing when
     :func:`report` runs with ``progress=False``, or outside a report): the
     problem's ``figures`` hook says with it what it draws."""
-    out = _STATUS.get()
-    if out is not None:
-        print(message, file=out, flush=True)
+    if _STATUS.get() is not None:
+        from gepjax.experiments import status as _status  # the command's --quiet silences it too
+
+        _status.status(message)
 
 
 def _colors(n: int):

@@ -178,9 +178,9 @@ def test_the_report_says_what_it_draws_unless_quiet(folder, tmp_path, capsys):
     capsys.readouterr()
     rep.report(d, extra=[lambda result, directory: rep.status("drawing the hook's figures ...") or []])
     err = capsys.readouterr().err.splitlines()
-    assert err[0] == f"writing the report of {d}: 4 figures (fitness over generations, critical differences) " \
+    assert err[0] == f"gepjax: writing the report of {d}: 4 figures (fitness over generations, critical differences) " \
                      "and the statistics ..."
-    assert err[1:] == ["drawing the hook's figures ..."]
+    assert err[1:] == ["gepjax: drawing the hook's figures ..."]
     rep.report(d, extra=[lambda result, directory: rep.status("drawing ...") or []], progress=False)
     assert capsys.readouterr().err == ""
     rep.status("outside a report")  # no report running: silent
