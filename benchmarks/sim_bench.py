@@ -98,7 +98,7 @@ def time_reference(room, kind: str, n_robots: int, n_steps: int):
     states = controller_states(kind, n_robots)
     t0 = time.perf_counter()
     for i in range(n_robots):
-        reference.run(room, numpy_controller(kind, jax.tree.map(lambda a: a[i], states)), n_steps)
+        reference.run(room, numpy_controller(kind, jax.tree.map(lambda a: a[i], states)), n_steps)  # noqa: B023
     return n_robots * n_steps / (time.perf_counter() - t0)
 
 

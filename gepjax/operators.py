@@ -561,10 +561,10 @@ def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates,
         if not op.pair:
             if pairs is not None:
                 pop, pairs = _unpair(*pairs, pop), None
-            pop = _fence(lambda a, fn=fn: jax.vmap(lambda u, p: fn(u, p, rate=a[2]))(a[1], a[0]), (pop, u, rate), tag)
+            pop = _fence(lambda a, fn=fn: jax.vmap(lambda u, p: fn(u, p, rate=a[2]))(a[1], a[0]), (pop, u, rate), tag)  # noqa: B023
         elif P >= 2:  # the pair operators act back to back on the same pairs
             pairs = _pairs(pop) if pairs is None else pairs
-            pairs = _fence(lambda a, fn=fn: jax.vmap(lambda u, x, y: fn(u, x, y, rate=a[2]))(a[1], *a[0]),
+            pairs = _fence(lambda a, fn=fn: jax.vmap(lambda u, x, y: fn(u, x, y, rate=a[2]))(a[1], *a[0]),  # noqa: B023
                            (pairs, u, rate), tag)
     return pop if pairs is None else _unpair(*pairs, pop)
 

@@ -284,7 +284,7 @@ def test_batched_evaluator_agrees_with_reference(evaluators, name, seed):
     checked = skipped = 0
     bad = []
     for p in range(N_POP):
-        pp = jax.tree_util.tree_map(lambda a: a[p], params_np)
+        pp = jax.tree_util.tree_map(lambda a: a[p], params_np)  # noqa: B023
         for b in range(N_X):
             for o, (val, err, amb) in enumerate(_reference(spec, genes[p], warr[p], X[b], pp)):
                 if amb:  # a step/ramp/IFLTE/protection switch within rounding of its threshold
@@ -358,8 +358,8 @@ def test_decode_is_vmappable_and_matches_a_python_loop():
     to_np = lambda tree: jax.tree_util.tree_map(np.asarray, tree)  # noqa: E731 (index on the host)
     batched, pop = to_np(ev.decode_population(spec, pop, params)), to_np(pop)
     for i in range(6):
-        single = to_np(decode(spec, jax.tree_util.tree_map(lambda a: a[i], pop), params))
-        chex.assert_trees_all_close(jax.tree_util.tree_map(lambda a: a[i], batched), single)
+        single = to_np(decode(spec, jax.tree_util.tree_map(lambda a: a[i], pop), params))  # noqa: B023
+        chex.assert_trees_all_close(jax.tree_util.tree_map(lambda a: a[i], batched), single)  # noqa: B023
 
 
 def test_kernel_leaves_are_scalars_per_program():

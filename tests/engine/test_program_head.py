@@ -74,7 +74,7 @@ def _check_against_reference(spec, n: int):
     checked = skipped = 0
     bad = []
     for p in range(n):
-        pp = jax.tree_util.tree_map(lambda a: a[p], params_np)
+        pp = jax.tree_util.tree_map(lambda a: a[p], params_np)  # noqa: B023
         for b in range(X.shape[0]):
             for o, (val, err, amb) in enumerate(_reference(spec, genes[p], warr[p], X[b], pp)):
                 if amb:

@@ -98,7 +98,7 @@ def test_fitness_is_the_mean_return_of_gymnax_episodes():
     step = jax.jit(env.step_env)
     want = []
     for i in range(5):
-        prog = jax.tree.map(lambda a: a[i], programs)
+        prog = jax.tree.map(lambda a: a[i], programs)  # noqa: B023
         rets = []
         for e in range(3):
             k = jax.random.fold_in(key, e)

@@ -100,7 +100,7 @@ def test_noise_keys_fold_individual_then_trial():
     key = jax.random.key(7)
     got = _task_fitness(cfg, pop, key)
     trials = [
-        _direct(cfg, pop, jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(key, i), t))(jnp.arange(POP)))
+        _direct(cfg, pop, jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(key, i), t))(jnp.arange(POP)))  # noqa: B023
         for t in range(2)]
     np.testing.assert_allclose(got, (trials[0] + trials[1]) / 2, rtol=1e-6)
     assert np.any(trials[0] != trials[1]), "two trials drew the same noise"

@@ -56,7 +56,7 @@ def networks(spec, individual, params) -> list[dict]:
         sym = prog.symbols[g]
 
         def ref(p):
-            s = int(sym[p])
+            s = int(sym[p])  # noqa: B023
             return {"terminal": spec.terminals[s - F]} if (s >= F or p >= h) else {"node": int(p)}
 
         nodes = []
