@@ -35,7 +35,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Callable, NamedTuple, Optional, Sequence
 
 import jax.numpy as jnp
+import numpy as np
 
+from gepjax import _checks
 from gepjax.errors import SpecError
 
 if TYPE_CHECKING:  # genome imports this module's names: no import cycle at run time
@@ -154,13 +156,16 @@ def eval_params(
             raise SpecError("scaled", "the linear activation has no range to scale (equation 9); "
                 "scaling linear is only allowed in the mixed set, where linear nodes stay unscaled"
             )
-    if not ramp_lambda > 0:
+    # Checked as the float32 values the network computes with.
+    lam, eps = (_checks.float32(k, v, SpecError) for k, v in (("ramp_lambda", ramp_lambda), ("ramp_eps", ramp_eps)))
+    if not lam > 0:
         raise SpecError("ramp_lambda", f"must be > 0, got {ramp_lambda!r}")
-    if not 0 <= ramp_eps <= ramp_lambda:
+    if not 0 <= np.float32(eps) <= np.float32(lam):
         raise SpecError("ramp_eps", f"must be in [0, ramp_lambda={ramp_lambda}], got {ramp_eps!r}")
     lo, hi = scale_range
     if not lo < hi:
         raise SpecError("scale_range", f"must be (low, high) with low < high, got {scale_range!r}")
+    _checks.float32_range("scale_range", lo, hi, SpecError)
     return EvalParams(
         activation=jnp.asarray(ACTIVATION_ID[activation], jnp.int32),
         scaled=jnp.asarray(bool(scaled)),

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from gepjax import _random
+from gepjax import _checks, _random
 
 # Activation ids; traced parameters carry these integers so that a sweep over
 # activations is a vmapped axis (equations 4-7, plus Ferreira's step).
@@ -151,6 +151,7 @@ class GenomeSpec:
         lo, hi = self.weight_range
         if not lo < hi:
             raise SpecError("weight_range", f"must be (low, high) with low < high, got {self.weight_range}")
+        _checks.float32_range("weight_range", lo, hi, SpecError)  # the weights are drawn in float32
         has_neuron = any(f.op == "neuron" for f in self.functions)
         if has_neuron and not self.neural:
             raise SpecError("functions", "contain neurons: set neural=True (GEP-NN needs Dw)")

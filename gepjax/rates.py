@@ -58,6 +58,30 @@ class TransposonLengths:
             if not v or any((not isinstance(x, int)) or x < 1 for x in v):
                 raise SpecError(name, f"must be a non-empty tuple of integers >= 1, got {v!r}")
 
+    def check(self, spec: GenomeSpec) -> "TransposonLengths":
+        """Refuse lengths the genome cannot hold: an IS element lands in the
+        head after the root (at most ``h - 1``), an RIS element at the root
+        (at most ``h``), a Dw/Dt element inside its domain.  Ferreira's
+        default sets are clipped where a genome is shorter (docs/design.md
+        section 2); lengths set apart from them must fit.
+
+        Raises:
+            SpecError: naming ``is_lengths``, ``ris_lengths`` or ``domain_lengths``.
+        """
+        limits = (("is_lengths", spec.head - 1, "the head after its root, h - 1"),
+                  ("ris_lengths", spec.head, "the head, h"),
+                  ("domain_lengths", spec.dw_len, "the Dw domain, h x the largest arity"))
+        for name, most, what in limits:
+            v = getattr(self, name)
+            if v == getattr(DEFAULT_LENGTHS, name) or (name == "domain_lengths" and most == 0):
+                continue
+            if name == "is_lengths" and most < 1:
+                continue  # a head of 1 has no IS site: the operator is a no-op
+            if max(v) > most:
+                raise SpecError(name, f"a transposon of length {max(v)} is longer than {what} = {most} "
+                                f"(head {spec.head}); use lengths <= {most}")
+        return self
+
 
 DEFAULT_LENGTHS = TransposonLengths()
 

@@ -63,8 +63,9 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(command, text) if command else _UsageError(text)
 
 
-def _at_least(low: int, what: str = "an integer"):
-    """An argparse type: an integer >= ``low``."""
+def _at_least(low: int, what: str = "an integer", high: int = 2**31 - 1):
+    """An argparse type: an integer in ``[low, high]`` (default: the int32
+    range the engine counts in)."""
 
     def parse(text: str) -> int:
         try:
@@ -73,6 +74,8 @@ def _at_least(low: int, what: str = "an integer"):
             raise argparse.ArgumentTypeError(f"must be {what} >= {low}, got {text!r}") from None
         if v < low:
             raise argparse.ArgumentTypeError(f"must be {what} >= {low}, got {v}")
+        if v > high:
+            raise argparse.ArgumentTypeError(f"must be {what} <= {high}, got {v}")
         return v
 
     parse.__name__ = f"integer >= {low}"
@@ -321,7 +324,7 @@ def build_parser() -> argparse.ArgumentParser:
     _no_devices(p)
     p.set_defaults(fn=_cmd_study)
     p = sub.add_parser("demo", help="evolve XOR with GEP-NN step units (a few seconds)")
-    p.add_argument("--seed", type=_at_least(0), default=0)
+    p.add_argument("--seed", type=_at_least(0, high=2**32 - 1), default=0)
     p.add_argument("--runs", type=_at_least(1), default=20)
     _no_devices(p)
     p.set_defaults(fn=_cmd_demo)

@@ -457,6 +457,10 @@ def _check_scalar(c: Config) -> None:
         spec = c.spec()
     except SpecError as e:  # GenomeSpec names its own fields: map them to ours
         raise ConfigError(_SPEC_TO_KEY.get(e.field, e.field or "function_set"), e.message) from None
+    try:
+        c.lengths().check(spec)
+    except SpecError as e:
+        raise ConfigError(e.field, e.message) from None
     if isinstance(c.mutation, str) and c.mutation_rate > 1.0:
         raise ConfigError("mutation", f"{c.mutation} = {c.mutation_rate:g} exceeds 1 (L = {spec.chromosome_len})")
     want = c.problem.n_outputs

@@ -21,6 +21,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--runs", type=int, default=20)
     args = ap.parse_args(argv)
+    if not 0 <= args.seed <= 2**32 - 1 or args.runs < 1:  # as `gepjax demo` checks them
+        ap.error(f"--seed must be in [0, {2**32 - 1}] and --runs >= 1, got {args.seed} and {args.runs}")
 
     from gepjax import karva, program
     from gepjax.genome import Population

@@ -38,10 +38,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from gepjax import _checks
 from gepjax.errors import UserError
 from gepjax.experiments._text import csv_text, md_table
 from gepjax.experiments.export import Controller, load_controller
 from gepjax.experiments.results import ResultsFolder
+
+# Seeds are uint32, as a config's seed.
+SEED_MAX = 2**32 - 1
 
 CSV_COLUMNS = ("variant", "train_rooms", "run", "test_room", "start", "fitness", "max_fitness", "normalised_fitness",
                "covered", "wall_adjacent", "collisions", "wandering")
@@ -282,8 +286,10 @@ def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = 
     if isinstance(rooms, (str, os.PathLike)):
         rooms = [rooms]
     rooms = [str(r) if isinstance(r, os.PathLike) else r for r in rooms]
-    if steps is not None and (isinstance(steps, bool) or int(steps) != steps or steps < 1):
-        raise UserError("steps", f"must be an integer >= 1, got {steps!r}")
+    if steps is not None:
+        steps = _checks.integer("steps", steps, 1)
+    starts = _checks.integer("starts", starts, 1)
+    seed = _checks.integer("seed", seed, 0, SEED_MAX)
     ro = backend.rollouts(ctrls, rooms, steps=steps, start=start, starts=starts, seed=seed, trajectory=trajectories)
     return Evaluation(ctrls, ro, backend, start)
 
@@ -319,6 +325,19 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+def _seed(text: str) -> int:
+    """An argparse type: a seed in ``[0, SEED_MAX]``."""
+    import argparse
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {SEED_MAX}], got {text!r}") from None
+    if not 0 <= v <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {SEED_MAX}], got {v}")
+    return v
+
+
 def add_cli(subparsers) -> None:
     """Add ``gepjax evaluate`` to the command line."""
     p = subparsers.add_parser("evaluate", help="run evolved controllers in any rooms, from the map's or random starts")
@@ -329,7 +348,7 @@ def add_cli(subparsers) -> None:
     p.add_argument("--start", choices=("map", "random"), default="map",
                    help="the map's start (default) or random wall-adjacent start poses")
     p.add_argument("--starts", type=int, default=None, help="random starts per room (default 4 with --start random)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random starts (default 0)")
+    p.add_argument("--seed", type=_seed, default=0, help=f"seed of the random starts, 0 .. {SEED_MAX} (default 0)")
     p.add_argument("--out", default=None, help="folder for pictures / generalisation.csv (default beside the input)")
     p.add_argument("--variant", default=None, help="results folder: the variant (default: the best run's)")
     p.add_argument("--train-room", default=None, help="results folder: the training room (default: the best run's)")

@@ -19,6 +19,7 @@ import re
 from collections.abc import Sequence
 from typing import Any, Callable
 
+from gepjax import _checks
 from gepjax.errors import SpecError
 
 
@@ -64,15 +65,11 @@ def _is_num(v) -> bool:
     return (isinstance(v, (int, float))) and not isinstance(v, bool)
 
 
-def _int(low: int | None = None, high: int | None = None):
+def _int(low: int | None = None, high: int | None = _checks.INT32_MAX):
+    # The default bound is the engine's int32: counts, sizes and indices
+    # beyond it would overflow inside the compiled program.
     def check(key, v):
-        if not _is_int(v):
-            raise ConfigError(key, f"must be an integer, got {v!r}")
-        if low is not None and v < low:
-            raise ConfigError(key, f"must be >= {low}, got {v!r}")
-        if high is not None and v > high:
-            raise ConfigError(key, f"must be <= {high}, got {v!r}")
-        return int(v)
+        return _checks.integer(key, v, low, high, ConfigError)
 
     check.kind = "integer" + (f" >= {low}" if low is not None else "")
     return check
@@ -82,9 +79,7 @@ def _float(low: float | None = None, *, strict: bool = False):
     def check(key, v):
         if not _is_num(v):
             raise ConfigError(key, f"must be a number, got {v!r}")
-        v = float(v)
-        if not math.isfinite(v):
-            raise ConfigError(key, f"must be finite, got {v!r}")
+        v = _checks.float32(key, v, ConfigError)  # the simulator and the engine compute in float32
         if low is not None and (v <= low if strict else v < low):
             raise ConfigError(key, f"must be {'>' if strict else '>='} {low}, got {v!r}")
         return v
@@ -96,7 +91,7 @@ def _float(low: float | None = None, *, strict: bool = False):
 def _rate(key, v):
     if not _is_num(v) or not 0.0 <= float(v) <= 1.0:
         raise ConfigError(key, f"must be a probability in [0, 1], got {v!r}")
-    return float(v)
+    return _checks.float32(key, v, ConfigError)
 
 
 _rate.kind = "probability in [0, 1]"
@@ -179,7 +174,7 @@ def _range(key, v):
         raise ConfigError(key, f"must be finite, got {v!r}")
     if not lo < hi:
         raise ConfigError(key, f"must be [low, high] with low < high (range reversed or empty), got {list(v)}")
-    return (lo, hi)
+    return _checks.float32_range(key, lo, hi, ConfigError)
 
 
 _range.kind = "[low, high]"
@@ -189,7 +184,7 @@ def _thresholds(key, v):
     if v == "evolved":
         return v
     if _is_num(v) and math.isfinite(float(v)):
-        return float(v)
+        return _checks.float32(key, v, ConfigError)
     raise ConfigError(key, f"must be 'evolved' (a Dt domain) or a number (a fixed threshold, Ferreira's 1.0), got {v!r}")
 
 

@@ -76,6 +76,9 @@ def _to_host(tree):
 def _mesh_of(devices) -> Mesh:
     if devices is not None:
         devices = list(devices)
+        odd = [d for d in devices if not isinstance(d, jax.Device)]
+        if odd:
+            raise UserError("devices", f"must be jax.Device objects (from jax.devices()), got {odd[0]!r}")
         if not devices:
             raise UserError("devices", "is empty; give at least one device (default: all of them)")
         if len({d.id for d in devices}) != len(devices):

@@ -40,9 +40,9 @@ import numpy as np
 from jax.sharding import Mesh
 
 import gepjax
-from gepjax import evolve, karva
+from gepjax import _checks, evolve, karva
 from gepjax.errors import UserError
-from gepjax.experiments import build, safeio
+from gepjax.experiments import build, limits, safeio
 from gepjax.experiments import checkpoint as ckpt
 from gepjax.experiments.config import Config, ConfigError, load_config, loads_config
 from gepjax.experiments.names import safe_name
@@ -150,6 +150,7 @@ def plan(config, overrides: Sequence[str] = (), *, devices: Sequence[jax.Device]
         ConfigError: a bad value, naming the field and the variant.
         UserError: bad ``devices`` or ``shard``.
     """
+    unroll = _checks.integer("unroll", unroll, 1)
     cfg = resolve(config, overrides, **axes)
     variants = expand_variants(cfg)
     groups = group_variants(variants)
@@ -209,6 +210,7 @@ def _program(variants, parts, indices: list[int], mesh: Mesh, shard: str, unroll
     n_runs = len(gv) * len(gp[0].instances) * c0.runs
     mode = _shard_mode(shard, n_runs, c0.population, n_dev)
     block = _run_block(n_runs, c0.population, n_dev, mode, mesh.devices.flat[0].platform)
+    limits.check_fits([(c0, n_runs, mode, block)], mesh)  # before the batch: runs = 1e8 would fill the host
     task = build.build_task(c0, unroll, [v.config for v in gv])
     batch = _batch(gv, gp, task, n_dev * max(block, 1) if mode == "runs" else 1)
     static = _Static(c0.spec(), task, c0.population, c0.elitism, c0.chunk, c0.lengths(), mode, block)

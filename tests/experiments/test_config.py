@@ -303,9 +303,9 @@ def test_to_toml_round_trip():
 @settings(max_examples=40, deadline=None)
 @given(
     activation=st.sampled_from(["ramp", "logistic", "hyperbolic", "step"]),
-    rate=st.floats(0, 1),
+    rate=st.floats(0, 1, width=32, allow_subnormal=False),  # a config holds float32 values
     seed=st.integers(0, 2**32 - 1),
-    lam=st.floats(-10, 10, allow_nan=False),
+    lam=st.floats(-10, 10, allow_nan=False, width=32, allow_subnormal=False),
     mws=st.one_of(st.none(), st.floats(0.01, 10)),
 )
 def test_to_toml_round_trip_property(activation, rate, seed, lam, mws):

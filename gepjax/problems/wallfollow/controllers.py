@@ -31,6 +31,9 @@ from gepjax.experiments._text import jsonable
 from . import task as _task
 
 START_MODES = ("map", "random")
+# Robot-steps one evaluation call may run (controllers x rooms x starts x
+# steps): a mistyped --starts (1e8) would otherwise look like a hung command.
+MAX_ROBOT_STEPS = 10**10
 
 
 def export_fields(cfg, room: str | None = None) -> dict:
@@ -208,6 +211,7 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
 
     named = _task.named_rooms(list(rooms), "room")
     names, room_objs = [n.name for n in named], [n.room for n in named]
+    _check_size(controllers, room_objs, steps, starts, trajectory)
     poses = np.stack([start_poses(r, start, starts, seed) for r in room_objs])  # (R, K, 3)
     grid = (max(r.shape[0] for r in room_objs), max(r.shape[1] for r in room_objs))
     stacked = stack_rooms(room_objs, None, grid)
@@ -248,6 +252,33 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
             trajectories[i, :, :, : t.shape[-2]] = t
     return Rollouts(room_objs, names, np.array([r.max_fitness for r in room_objs], np.float64), poses, fit, cov, col,
                     wan, trajectories)
+
+
+def _check_size(controllers, rooms, steps, starts: int, trajectory: bool) -> None:
+    """Refuse, before any start is drawn, an evaluation longer than a
+    config may ask (``MAX_STEPS``), over :data:`MAX_ROBOT_STEPS`, or whose
+    trajectories would not fit in memory (float32 on the device, float64 on
+    the host)."""
+    from gepjax.experiments.limits import host_memory
+
+    from . import MAX_STEPS
+
+    n = max(int(steps) if steps is not None else int(c.simulator.get("n_steps") or round(
+        c.simulator["seconds"] / c.simulator["dt"])) for c in controllers)
+    if n > MAX_STEPS:
+        raise UserError("steps", f"must be <= {MAX_STEPS} per rollout (as a config's seconds / dt), got {n}")
+    robots = len(controllers) * len(rooms) * int(starts)
+    if robots * n > MAX_ROBOT_STEPS:
+        raise UserError("starts", f"{len(controllers)} controller(s) x {len(rooms)} room(s) x {starts} start(s) x "
+                        f"{n} steps is {robots * n:.3g} robot-steps, more than {MAX_ROBOT_STEPS:.0e}; "
+                        "lower --starts or --steps")
+    cells = max(r.shape[0] * r.shape[1] for r in rooms)
+    need = robots * ((n + 1) * 3 * (4 + 8) * trajectory + cells // 8 + 64)
+    have = host_memory()
+    if have and need > have:
+        raise UserError("starts", f"the rollouts need at least {need / 1e9:.1f} GB ({robots} robots x {n} steps"
+                        f"{', trajectories kept' if trajectory else ''}), more than the {have / 1e9:.1f} GB of "
+                        "this machine's memory; lower --starts or --steps")
 
 
 # --- pictures --------------------------------------------------------------------

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from gepjax import _checks
 from gepjax.experiments.fields import ConfigError, Field, _enum, _float, _int, _optional
 
 from .task import ROOM_FITNESS, TRAIN_ON
@@ -24,7 +25,7 @@ def _hz(key, v):
         return "every_step"
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
         raise ConfigError(key, f"must be 'every_step' or a number of refreshes per second > 0, got {v!r}")
-    return float(v)
+    return _checks.float32(key, v, ConfigError)
 
 
 _hz.kind = "'every_step' | number > 0"
