@@ -62,14 +62,15 @@ def check_fits(programs: Sequence, mesh) -> None:
     the host) hold: one line naming the field to lower and both numbers.
 
     Args:
-        programs: ``(cfg, n_runs, mode, block)`` per program.
+        programs: ``(cfg, n_runs, mode, block, label)`` per program
+            (``label``: its first variant's, named in the refusal).
         mesh: the devices.
     """
     dev = mesh.devices.flat[0]
     n_dev = mesh.devices.size
     have_dev, have_host = device_memory(dev), host_memory()
     cpu = dev.platform == "cpu"
-    for cfg, n_runs, mode, block in programs:
+    for cfg, n_runs, mode, block, label in programs:
         need = sweep_bytes(cfg, n_runs, n_dev, mode, block)
         # XLA:CPU's host devices and the host share one memory.
         checks = [(need.device * n_dev + need.host, have_host, "this machine's memory")] if cpu else [
@@ -78,7 +79,7 @@ def check_fits(programs: Sequence, mesh) -> None:
             if have and want > have:
                 field = _blame(cfg)
                 raise ConfigError(field, f"the sweep needs at least {_gb(want)} ({_sizes(cfg, n_runs)}), more than "
-                                  f"the {_gb(have)} of {where}; lower {field}")
+                                  f"the {_gb(have)} of {where}; lower {field} (variant {label!r})")
 
 
 def _gb(n: float) -> str:

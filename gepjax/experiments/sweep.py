@@ -210,7 +210,7 @@ def _program(variants, parts, indices: list[int], mesh: Mesh, shard: str, unroll
     n_runs = len(gv) * len(gp[0].instances) * c0.runs
     mode = _shard_mode(shard, n_runs, c0.population, n_dev)
     block = _run_block(n_runs, c0.population, n_dev, mode, mesh.devices.flat[0].platform)
-    limits.check_fits([(c0, n_runs, mode, block)], mesh)  # before the batch: runs = 1e8 would fill the host
+    limits.check_fits([(c0, n_runs, mode, block, gv[0].label)], mesh)  # before the batch: runs = 1e8 fills the host
     task = build.build_task(c0, unroll, [v.config for v in gv])
     batch = _batch(gv, gp, task, n_dev * max(block, 1) if mode == "runs" else 1)
     static = _Static(c0.spec(), task, c0.population, c0.elitism, c0.chunk, c0.lengths(), mode, block)
