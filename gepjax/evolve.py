@@ -32,10 +32,11 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
-from gepjax import _random
+from gepjax import _checks, _random
 from gepjax import selection as sel
 from gepjax.genome import GenomeSpec, Population, random_population
 from gepjax.operators import DEFAULT_LENGTHS, OperatorRates, TransposonLengths, vary
+from gepjax.errors import UserError
 from gepjax.task import Task
 
 
@@ -86,13 +87,28 @@ class Metrics(NamedTuple):
 
 def run_key(seed, run) -> jax.Array:
     """The key of run ``run`` of a config with seed ``seed``:
-    ``fold_in(key(seed), run)``, from ``(seed, run)`` alone."""
+    ``fold_in(key(seed), run)``, from ``(seed, run)`` alone; a Python
+    integer seed must lie in ``[0, 2**32 - 1]``, as a config's (traced
+    values are not checked)."""
+    _check_seed(seed, run)
     return jax.random.fold_in(jax.random.key(seed), run)
+
+
+def _check_seed(seed, run=None) -> None:
+    if isinstance(seed, (bool, float)):
+        raise UserError("seed", f"must be an integer, got {seed!r}")
+    if isinstance(seed, int):
+        _checks.integer("seed", seed, 0, 2**32 - 1)
+    if isinstance(run, (bool, float)) or (isinstance(run, int) and not 0 <= run <= _checks.INT32_MAX):
+        raise UserError("run", f"must be an integer in [0, {_checks.INT32_MAX}], got {run!r}")
 
 
 def run_keys(seed, runs) -> jax.Array:
     """Keys of several runs: ``runs`` an int (runs ``0 .. runs-1``) or an
     array of run indices."""
+    _check_seed(seed)
+    if isinstance(runs, (bool, float)) or isinstance(runs, int):
+        _checks.integer("runs", runs, 1)
     idx = jnp.arange(runs) if isinstance(runs, int) else jnp.asarray(runs)
     return jax.vmap(run_key, in_axes=(None, 0))(seed, idx)
 
@@ -194,6 +210,47 @@ def _run(state: State, spec, task, params, n_generations: int, elitism: int = 1,
     return jax.lax.scan(body, state, None, length=n_generations)
 
 
+# --- argument checks of the public API ------------------------------------
+# In Python, before the jitted call: structure, static values and shapes
+# always; array values only when concrete (never inside a user's jit or
+# vmap, where they are tracers), so a compiled step pays nothing for them.
+
+
+def _check_static(spec, pop_size=None, task=None, lengths=None) -> None:
+    if not isinstance(spec, GenomeSpec):
+        raise UserError("spec", f"must be a GenomeSpec, got {type(spec).__name__}")
+    if pop_size is not None:
+        _checks.integer("pop_size", pop_size, 2)  # roulette over one individual selects nothing
+        _checks.fits_memory("pop_size", pop_size * 3 * 4 * spec.n_genes * (spec.gene_len + spec.array_size),
+                            f"{pop_size} individuals of {spec.chromosome_len} genes and weights")
+    if task is not None and not isinstance(task, Task):
+        raise UserError("task", f"must be a gepjax.Task, got {type(task).__name__}")
+    if lengths is not None:
+        if not isinstance(lengths, TransposonLengths):
+            raise UserError("lengths", f"must be a TransposonLengths, got {type(lengths).__name__}")
+        lengths.check(spec)
+
+
+def _check_key(key) -> None:
+    dtype = getattr(key, "dtype", None)
+    typed = dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
+    raw = dtype == jnp.uint32 and getattr(key, "shape", ())[-1:] == (2,)
+    if not (typed and key.shape == ()) and not (raw and len(key.shape) == 1):
+        raise UserError("key", f"must be one PRNG key (evolve.run_key(seed, run)), got {type(key).__name__} "
+                        f"{getattr(key, 'shape', '')}")
+
+
+def _check_state(state, spec, params, elitism) -> None:
+    if not isinstance(state, State):
+        raise UserError("state", f"must be an evolve.State (from init), got {type(state).__name__}")
+    if not isinstance(params, EvolveParams):
+        raise UserError("params", f"must be an EvolveParams, got {type(params).__name__}")
+    _checks.population("state.population", state.population, spec)
+    P = state.population.genes.shape[0]
+    _checks.integer("elitism", elitism, 0, P - 1)  # P elites would copy the population unchanged forever
+    _checks.finite_tree("params", params, allow_inf=True)
+
+
 # --- the public, jitted API over the pure functions above ---------------
 # Composition (a sweep's sharded chunk, a user's vmap over runs) calls the
 # pure ``_init``/``_step``/``_run`` or vmaps these jitted ones; nothing needs
@@ -220,6 +277,10 @@ def init(key, spec: GenomeSpec, pop_size: int) -> State:
         A :class:`State`; its leaves have no batch axis (``jax.vmap`` this
         function over keys for many runs).
 
+    Raises:
+        UserError: naming the parameter (``pop_size`` not an integer >= 2,
+            or beyond the device's memory; ``spec`` not a GenomeSpec).
+
     Examples:
         >>> import jax
         >>> from gepjax import GenomeSpec, function_set
@@ -231,6 +292,8 @@ def init(key, spec: GenomeSpec, pop_size: int) -> State:
         >>> jax.vmap(lambda k: init(k, spec, 8))(run_keys(0, 3)).population.genes.shape
         (3, 8, 1, 5)
     """
+    _check_static(spec, pop_size)
+    _check_key(key)
     return _init_jit(key, spec, pop_size)
 
 
@@ -252,7 +315,17 @@ def step(
     Returns:
         ``(new_state, metrics)``: the next :class:`State` and this
         generation's :class:`Metrics`.
+
+    Raises:
+        UserError: naming the parameter: a state that does not fit ``spec``
+            (genes not integers or outside their position's symbols, weights
+            not finite floats; values are checked when the arrays are
+            concrete, never inside a trace), ``elitism`` outside
+            ``[0, pop_size)``, ``lengths`` the genome cannot hold, or
+            NaN in ``params`` (a task's data included).
     """
+    _check_static(spec, task=task, lengths=lengths)
+    _check_state(state, spec, params, elitism)
     return _step_jit(state, spec, task, params, elitism, lengths)
 
 
@@ -278,6 +351,9 @@ def run(
         ``(final_state, metrics)`` with Metrics stacked along a leading
         generation axis.
 
+    Raises:
+        UserError: as :func:`step`, and ``n_generations`` not an integer >= 1.
+
     Examples:
         >>> import jax
         >>> import gepjax
@@ -288,4 +364,7 @@ def run(
         >>> m.best.shape                           # (runs, generations)
         (4, 5)
     """
+    _check_static(spec, task=task, lengths=lengths)
+    _checks.integer("n_generations", n_generations, 1)
+    _check_state(state, spec, params, elitism)
     return _run_jit(state, spec, task, params, n_generations, elitism, lengths)

@@ -27,6 +27,7 @@ better; NaN is allowed and counts as the worst.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import Any, Callable, NamedTuple, Optional
 
 import jax
@@ -227,10 +228,18 @@ _REGISTRY: dict[str, _Entry] = {}
 _MADE: dict[tuple, Problem] = {}
 
 
-def _check_path(path: str, what: str) -> None:
+def _check_path(path: str, what: str, find: bool = True) -> None:
     module, sep, attr = path.partition(":")
     if not (sep and module and attr and all(p.isidentifier() for p in module.split(".") + attr.split("."))):
         raise UserError(what, f"a module path must read 'package.module:attribute', got {path!r}")
+    if not find:
+        return
+    try:  # the module must exist; it is imported (with its dependencies) on first use only
+        found = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        found = None
+    if found is None:
+        raise UserError(what, f"{path!r}: no module named {module!r}")
 
 
 def register_problem(name: str, factory, *, fields=(), replace: bool = False, _builtin: bool = False) -> None:
@@ -247,7 +256,8 @@ def register_problem(name: str, factory, *, fields=(), replace: bool = False, _b
         replace: allow replacing a built-in problem of the same name.
 
     Raises:
-        UserError: a bad name or factory, or a built-in name without ``replace``.
+        UserError: a bad name or factory (a module path that names no module),
+            or a built-in name without ``replace``.
 
     Examples:
         >>> register_problem("my-xor", "gepjax.problems.boolean:Xor")
@@ -256,13 +266,13 @@ def register_problem(name: str, factory, *, fields=(), replace: bool = False, _b
     """
     if not isinstance(name, str) or not name:
         raise UserError("task", f"a problem name must be a non-empty string, got {name!r}")
-    if isinstance(factory, str):
-        _check_path(factory, "factory")
+    if isinstance(factory, str):  # a built-in's parent package stays unimported until first use
+        _check_path(factory, "factory", not _builtin)
     elif not callable(factory):
         raise UserError("factory", f"must be a callable returning a Problem or a 'module:attribute' path, "
                         f"got {factory!r}")
     if isinstance(fields, str):
-        _check_path(fields, "fields")
+        _check_path(fields, "fields", not _builtin)
     old = _REGISTRY.get(name)
     if old is not None and old.builtin and not replace:
         raise UserError("task", f"{name!r} is a built-in problem; pass replace=True to replace it")

@@ -29,8 +29,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gepjax import evolve
+from gepjax import _checks, evolve
 from gepjax.activations import eval_params
+from gepjax.errors import UserError
 from gepjax.evolve import EvolveParams
 from gepjax.genome import Function, GenomeSpec, function_set
 from gepjax.operators import OperatorRates, TransposonLengths, default_rates
@@ -72,7 +73,7 @@ def boolean_task(spec: GenomeSpec, combine: str = "first", name: str = "boolean"
     ``(spec, combine)``, so the same Task object (and compiled code) is
     reused."""
     if combine not in ("first", "or"):
-        raise ValueError(f"combine must be 'first' or 'or', got {combine!r}")
+        raise UserError("combine", f"must be 'first' or 'or', got {combine!r}")
 
     def fitness(programs, key, data: BooleanData):
         del key  # deterministic
@@ -203,7 +204,7 @@ def multiplexer6(
         )
         selection = "rank"
     else:
-        raise ValueError(f"setting must be 'modular' or 'ferreira', got {setting!r}")
+        raise UserError("setting", f"must be 'modular' or 'ferreira', got {setting!r}")
     spec = GenomeSpec(
         head=head,
         n_genes=n_genes,
@@ -226,6 +227,13 @@ def evolve_setup(setup: Setup, seed: int = 0, n_runs: int = 1, n_generations: in
     :func:`gepjax.evolve.run`; returns ``(states, metrics)`` with a leading
     run axis."""
     G = setup.n_generations if n_generations is None else n_generations
+    _checks.integer("seed", seed, 0, 2**32 - 1)
+    _checks.integer("n_runs", n_runs, 1)
+    _checks.integer("n_generations", G, 0)
+    _checks.finite_tree("params", setup.params, allow_inf=True)  # inside the jitted runs the values are traced
+    spec = setup.spec
+    _checks.fits_memory("n_runs", 3 * 4 * n_runs * setup.pop_size * spec.n_genes * (spec.gene_len + spec.array_size),
+                        f"{n_runs} runs of {setup.pop_size} individuals")
     return _evolve_runs(evolve.run_keys(seed, n_runs), setup.spec, setup.task, setup.params, setup.pop_size, G,
                         setup.elitism, setup.lengths)
 

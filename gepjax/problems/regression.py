@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gepjax import _checks
 from gepjax.activations import eval_params
 from gepjax.evolve import EvolveParams
 from gepjax.genome import GenomeSpec, function_set
@@ -41,10 +42,18 @@ class RegressionData(NamedTuple):
 
 def polynomial_data(coeffs=QUARTIC, n_samples: int = 20, low: float = -2.0, high: float = 2.0) -> RegressionData:
     """``y = sum_k coeffs[k] x^k`` (default the quartic) on ``n_samples``
-    evenly spaced points of ``[low, high]``, computed in float64."""
+    evenly spaced points of ``[low, high]``, computed in float64; refuses
+    a target that is not finite in float32 (a NaN target would score every
+    program alike)."""
+    _checks.integer("n_samples", n_samples, 1)
+    _checks.float32_range("low, high", low, high)
+    for c in coeffs:
+        _checks.float32("coeffs", c)
     x = np.linspace(low, high, n_samples).astype(np.float64)
     y = sum(c * x**k for k, c in enumerate(coeffs))
-    return RegressionData(jnp.asarray(x[:, None], jnp.float32), jnp.asarray(y, jnp.float32))
+    data = RegressionData(jnp.asarray(x[:, None], jnp.float32), jnp.asarray(y, jnp.float32))
+    _checks.finite_tree("data", data)
+    return data
 
 
 @functools.lru_cache(maxsize=None)
@@ -84,6 +93,7 @@ def symbolic_regression(
     )
     rates = default_rates(spec, inversion=0.1, weight_mutation=0.0, dw_transposition=0.0)
     data = polynomial_data() if data is None else data
+    _checks.finite_tree("data", data)
     params = EvolveParams(eval_params("linear"), rates, transform_id("clamp_zero"), data)
     return Setup("symreg", spec, regression_task(spec), params, TransposonLengths(), pop_size, n_generations)
 

@@ -89,9 +89,15 @@ def test_registration_refuses_a_bad_factory(factory):
 
 
 def test_a_module_path_that_does_not_import_is_one_user_error():
-    gepjax.register_problem("missing-module", "gepjax.problems.no_such_module:Thing")
+    # A module that does not exist is refused at registration (found without importing it) ...
+    with pytest.raises(gepjax.UserError, match="no module named 'gepjax.problems.no_such_module'"):
+        gepjax.register_problem("missing-module", "gepjax.problems.no_such_module:Thing")
+    with pytest.raises(gepjax.UserError, match="fields"):
+        gepjax.register_problem("missing-fields", "gepjax.problems.boolean:Xor", fields="no_such_pkg.x:FIELDS")
+    # ... one without the attribute when the problem is first made.
+    gepjax.register_problem("missing-attribute", "gepjax.problems.boolean:NoSuchThing")
     with pytest.raises(gepjax.UserError, match="cannot be imported"):
-        gepjax.make_problem("missing-module")
+        gepjax.make_problem("missing-attribute")
 
 
 def test_registration_refuses_to_replace_a_builtin_silently():
