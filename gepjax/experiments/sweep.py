@@ -181,8 +181,22 @@ def _build(variants: Sequence[Variant]) -> list[VariantParts]:
     return out
 
 
+# Bytes of a file name the file systems take (NAME_MAX), and those kept for
+# what the writers put around a variant's and a room's names
+# (``controller_<variant>_<room>_run19.json`` and a temporary suffix).
+NAME_MAX, NAME_FRAME = 255, 64
+
+
 def _check_file_names(variants: Sequence[Variant], instances: Sequence[Instance]) -> None:
-    """Refuse labels or rooms that would write to the same file."""
+    """Refuse labels or rooms that would write to the same file, or to a
+    file name longer than the file system takes (found at the final save,
+    after the whole run, otherwise)."""
+    room = max((len(safe_name(i.name).encode()) for i in instances), default=0)
+    for v in variants:
+        if len(safe_name(v.label).encode()) + room + NAME_FRAME > NAME_MAX:
+            raise ConfigError("variants", f"label {v.label[:40]!r}... is {len(v.label)} characters: its files' "
+                              f"names would pass the file system's {NAME_MAX} bytes; use at most "
+                              f"{NAME_MAX - NAME_FRAME - room} characters")
     for field, labels in (("variants", [v.label for v in variants]), ("rooms", [i.name for i in instances])):
         seen: dict[str, str] = {}
         for label in labels:

@@ -99,6 +99,7 @@ CONFIGS = {
     "sensorname.toml": "terminals = ['F', 'XX']\n",
     "run_multi.toml": "[[variants]]\nlabel = 'a'\n[[variants]]\nlabel = 'b'\nactivation = 'linear'\n",
     "rooms_table.toml": "rooms = {a = 1}\n",
+    "longlabel.toml": "[[variants]]\nlabel = '" + "a" * 300 + "'\n",
     "latin1.toml": None,  # bytes, below
     "nul.toml": None,
 }
@@ -530,6 +531,7 @@ CASES: list[tuple[str, list[str], str]] = [
     ("sizes", ["evaluate", "{t}/toy", "--seed", "99999999999999999999"], "--seed"),
     ("sizes", ["evaluate", "{t}/toy", "--seed", "-5"], "--seed"),
     ("sizes", ["evaluate", "{t}/toy", "--start", "random", "--seed", "-5"], "--seed"),
+    ("sizes", ["sweep", "{t}/longlabel.toml"], "300 characters"),
     # --- values that overflow or vanish in float32, lengths the genome cannot hold
     ("float32", W + ["--set", "weight_range=[-1e308, 1e308]"], "weight_range"),
     ("float32", W + ["--set", "weight_range=[-3e38, 3e38]"], "weight_range"),
