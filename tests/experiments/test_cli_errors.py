@@ -131,6 +131,7 @@ def files(tmp_path_factory):
     (t / "hdir" / "c.h").mkdir()  # the C header's name taken by a folder
     _results_folders(t)
     _room_files(t)
+    _controller_files(t)
     # --out folders that must be refused before anything compiles
     (t / "other").mkdir()
     (t / "other" / "config.toml").write_text("name = 'other'\ntask = 'parity3'\n")
@@ -697,6 +698,26 @@ CASES: list[tuple[str, list[str], str]] = [
     ("faults", ["sweep", "{t}/longlabel_axis.toml"], "255-byte"),
     ("file types", ["bench", "--json", "/dev/full"], "character device"),
     ("file types", ["bench", "--json", ""], "empty"),
+    # --- edited controller JSON: the raw genes are the source of truth; a schema names the path ---
+    ("controller", ["evaluate", "{t}/c_raw_gene.json"], "does not match genes[0].raw"),
+    ("controller", ["evaluate", "{t}/c_nodes_and_vectors.json"], "genes[1].nodes[0].inputs[0].weight"),
+    ("controller", ["evaluate", "{t}/c_nan_weight.json"], "genes[0].raw.weights[0]"),
+    ("controller", ["evaluate", "{t}/c_inf_weight.json"], "genes[0].raw.weights[1]"),
+    ("controller", ["evaluate", "{t}/c_huge_weight.json"], "finite float32"),
+    ("controller", ["evaluate", "{t}/c_deep.json"], "nested too deeply"),
+    ("controller", ["evaluate", "{t}/c_gene_dict.json"], "genes[0].raw.gene"),
+    ("controller", ["evaluate", "{t}/c_gene_empty.json"], "genes[0].raw.gene"),
+    ("controller", ["evaluate", "{t}/c_genes_empty.json"], "genes"),
+    ("controller", ["evaluate", "{t}/c_node_no_op.json"], "genes[1].nodes[0]"),
+    ("controller", ["evaluate", "{t}/c_vectors_no_outputs.json"], "test_vectors"),
+    ("controller", ["evaluate", "{t}/c_head_1000.json"], "genome.head"),
+    ("controller", ["evaluate", "{t}/c_float_gene.json"], "genes[0].raw.gene[0]"),
+    ("controller", ["evaluate", "{t}/c_function_in_tail.json"], "genes[0].raw.gene[2]"),
+    ("controller", ["evaluate", "{t}/c_index_out_of_range.json"], "genes[0].raw.gene[3]"),
+    ("controller", ["evaluate", "{t}/c_karva.json"], "genes[0].karva"),
+    ("controller", ["evaluate", "{t}/c_tail.json"], "genome.tail"),
+    ("controller", ["evaluate", "{t}/c_vector_row.json"], "test_vectors.inputs[0]"),
+    ("controller", ["evaluate", "{t}/c_list.json"], "format"),
 ]
 
 
@@ -991,3 +1012,43 @@ def test_default_evaluation_rooms_are_each_room_once():
     ctrls = [SimpleNamespace(train_rooms=["generated:0-2"]), SimpleNamespace(train_rooms=["generated:1", "env1"]),
              SimpleNamespace(train_rooms=["generated:2-3", "generated:x"])]
     assert training_rooms(ctrls) == ["generated:0", "generated:1", "generated:2", "env1", "generated:3", "generated:x"]
+
+
+# Edited controller documents (gepjax.experiments.export.schema, document.check_raw).
+
+
+def _controller_files(t: pathlib.Path) -> None:
+    import copy
+
+    from gepjax.experiments.export import example_document, run_network
+
+    good = example_document()
+
+    def edited(name, edit):
+        doc = copy.deepcopy(good)
+        edit(doc)
+        (t / name).write_text(json.dumps(doc))
+
+    def nodes_and_vectors(d):
+        d["genes"][1]["nodes"][0]["inputs"][0]["weight"] = 0.5
+        d["test_vectors"]["outputs"] = run_network(d, d["test_vectors"]["inputs"]).astype(float).tolist()
+
+    edited("c_raw_gene.json", lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 3))
+    edited("c_nodes_and_vectors.json", nodes_and_vectors)
+    edited("c_nan_weight.json", lambda d: d["genes"][0]["raw"]["weights"].__setitem__(0, float("nan")))
+    edited("c_inf_weight.json", lambda d: d["genes"][0]["raw"]["weights"].__setitem__(1, float("inf")))
+    edited("c_huge_weight.json", lambda d: d["genes"][0]["raw"]["weights"].__setitem__(1, 1e308))
+    edited("c_gene_dict.json", lambda d: d["genes"][0]["raw"].__setitem__("gene", {"0": 0}))
+    edited("c_gene_empty.json", lambda d: d["genes"][0]["raw"].__setitem__("gene", []))
+    edited("c_genes_empty.json", lambda d: d.__setitem__("genes", []))
+    edited("c_node_no_op.json", lambda d: d["genes"][1]["nodes"][0].pop("op"))
+    edited("c_vectors_no_outputs.json", lambda d: d["test_vectors"].pop("outputs"))
+    edited("c_head_1000.json", lambda d: d["genome"].__setitem__("head", 1000))
+    edited("c_float_gene.json", lambda d: d["genes"][0]["raw"]["gene"].__setitem__(0, 0.5))
+    edited("c_function_in_tail.json", lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 0))
+    edited("c_index_out_of_range.json", lambda d: d["genes"][0]["raw"]["gene"].__setitem__(3, 7))
+    edited("c_karva.json", lambda d: d["genes"][0].__setitem__("karva", "D R R 0 1 2"))
+    edited("c_tail.json", lambda d: d["genome"].__setitem__("tail", 5))
+    edited("c_vector_row.json", lambda d: d["test_vectors"]["inputs"][0].pop())
+    (t / "c_deep.json").write_text("[" * 100000 + "]" * 100000)
+    (t / "c_list.json").write_text("[1, 2]")

@@ -399,7 +399,7 @@ def test_other_format_version_is_a_one_line_error(tmp_path):
 
 def test_edited_network_fails_its_test_vectors(tmp_path):
     doc = export.example_document()
-    doc["genes"][0]["nodes"][0]["threshold"] = 0.25
+    doc["test_vectors"]["outputs"][0][0] += 0.25
     (tmp_path / "c.json").write_text(json.dumps(doc))
     with pytest.raises(UserError, match="test vector"):
         gepjax.load_controller(tmp_path / "c.json")
@@ -536,3 +536,48 @@ def test_export_states_how_it_picked_the_run(tiny, tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.build_parser().parse_args(["export", "--help"])
     assert "ties go to the first in the config's order" in " ".join(capsys.readouterr().out.split())
+
+
+def _edited(edit):
+    import copy
+
+    doc = copy.deepcopy(export.example_document())
+    edit(doc)
+    return doc
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 3),
+     "genes[0].nodes[0].inputs[1].terminal: 'R' does not match genes[0].raw, which decodes to 'L'"),
+    (lambda d: d["genes"][1]["nodes"][0].__setitem__("op", "add"),
+     "genes[1].nodes[0].op: 'add' does not match genes[1].raw, which decodes to 'neuron'"),
+    (lambda d: d["genes"][0]["raw"]["weights"].__setitem__(0, float("nan")),
+     "genes[0].raw.weights[0]: must be a finite float32, got nan"),
+    (lambda d: d["genes"][0]["raw"].__setitem__("gene", {}), "genes[0].raw.gene: must be a list, got an object"),
+    (lambda d: d["genes"][0]["raw"].__setitem__("gene", []), "genes[0].raw.gene: must have at least 1 item(s), got 0"),
+    (lambda d: d["genes"][1]["nodes"][0].pop("op"), "genes[1].nodes[0]: 'op' is a required property"),
+    (lambda d: d["test_vectors"].pop("outputs"), "test_vectors: 'outputs' is a required property"),
+    (lambda d: d["genome"].__setitem__("head", 1000), "genome.head: must be <= 64, got 1000"),
+    (lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 0),
+     "genes[0].raw.gene[2]: must be a terminal, in [1, 8], got 0"),
+])
+def test_an_edited_document_is_refused_naming_its_json_path(edit, message):
+    with pytest.raises(UserError) as e:
+        export.Controller(_edited(edit), source="c.json")
+    assert str(e.value) == f"c.json: {message}"
+
+
+def test_the_writers_refuse_nodes_that_are_not_the_raw_genes(tmp_path):
+    doc = _edited(lambda d: d["genes"][0]["nodes"][0]["inputs"][0].__setitem__("weight", 0.25))
+    for fmt in export.FORMATS:
+        with pytest.raises(UserError, match=r"genes\[0\]\.nodes\[0\]\.inputs\[0\]\.weight"):
+            export.write(doc, tmp_path / f"c{export.SUFFIX[fmt]}", fmt)
+    assert not list(tmp_path.iterdir())
+
+
+def test_deep_json_is_one_line(tmp_path):
+    p = tmp_path / "deep.json"
+    p.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(UserError, match="nested too deeply"):
+        export.load_controller(p)
+

@@ -16,7 +16,8 @@ from gepjax.errors import UserError
 
 from .csource import to_c
 from .evaluator import check_test_vectors, run_network
-from .format import (FORMAT, FORMAT_VERSION, FORMATS, MARGIN, N_TEST_VECTORS, PROTECTED_DIV_EPS, RTOL, SATURATION)
+from .format import (FORMAT, FORMAT_VERSION, FORMATS, MARGIN, N_TEST_VECTORS, PROTECTED_DIV_EPS, RTOL, SATURATION,
+                     check_document)
 from .pysource import to_python
 
 
@@ -76,6 +77,118 @@ def networks(spec, individual, params) -> list[dict]:
             nodes.append(node)
         out.append({"root": ref(0), "nodes": nodes})
     return out
+
+
+_MISSING = object()
+
+
+def _first_difference(want, got, path: list):
+    """The path, the decoded value and the document's value where ``got``
+    first differs from ``want`` (floats compared in float32), or ``None``."""
+    if isinstance(want, dict):
+        if not isinstance(got, dict):
+            return path, want, got
+        for k, w in want.items():
+            d = _first_difference(w, got.get(k, _MISSING), path + [k])
+            if d is not None:
+                return d
+        return None
+    if isinstance(want, list):
+        if not isinstance(got, list) or len(got) != len(want):
+            return path, f"{len(want)} item(s)", got if not isinstance(got, list) else f"{len(got)} item(s)"
+        for i, (w, v) in enumerate(zip(want, got)):
+            d = _first_difference(w, v, path + [i])
+            if d is not None:
+                return d
+        return None
+    if isinstance(want, float) and isinstance(got, (int, float)) and not isinstance(got, bool):
+        with np.errstate(over="ignore"):
+            return None if np.float32(want) == np.float32(got) else (path, want, got)
+    return None if (type(want) is type(got) and want == got) else (path, want, got)
+
+
+def _check_raw_gene(spec, raw: dict, at: str, n_weights: int) -> None:
+    """Refuse a raw gene of the wrong length or with a symbol out of its
+    region's range, and weights that are not finite in float32."""
+    F, T, A = spec.n_functions, len(spec.terminals), spec.weight_array_size
+    gene, weights = raw["gene"], raw["weights"]
+    if len(gene) != spec.gene_len:
+        raise UserError(f"{at}.gene", f"must have genome.gene_len = {spec.gene_len} symbols, got {len(gene)}")
+    regions = [(0, spec.head, 0, F + T, "a function or terminal"), (spec.head, spec.expr_len, F, F + T, "a terminal"),
+               (spec.expr_len, spec.gene_len, 0, A, "a weight-array index")]
+    for start, stop, low, high, what in regions:
+        for i in range(start, stop):
+            if not low <= gene[i] < high:
+                raise UserError(f"{at}.gene[{i}]", f"must be {what}, in [{low}, {high - 1}], got {gene[i]}")
+    if len(weights) != n_weights:
+        raise UserError(f"{at}.weights", f"must have {n_weights} values (genome.weight_array_size), got {len(weights)}")
+    with np.errstate(over="ignore"):
+        bad = [i for i, w in enumerate(weights) if not np.isfinite(np.float32(w))]
+    if bad:
+        raise UserError(f"{at}.weights[{bad[0]}]", f"must be a finite float32, got {weights[bad[0]]!r}")
+
+
+def check_raw(doc: dict, source: str = "controller") -> None:
+    """Check that a document's decoded networks are its raw genes'.
+
+    The raw genes and weights are the source of truth (``gepjax evaluate``
+    runs them); the ``nodes`` are what the test vectors, the NumPy
+    evaluator and the Python and C writers run.  Each raw gene is checked
+    for range, decoded with the engine (:func:`networks`), and compared with
+    the document's ``root``, ``nodes`` and ``karva``.
+
+    Raises:
+        UserError: one line, ``source: <json path>: ...``, at the first
+            disagreement (a genome layout that is not the one its fields
+            build, a gene out of range, a weight that is not finite, a node
+            that is not what the raw gene decodes to).
+    """
+    from gepjax import karva
+    from gepjax.activations import eval_params
+    from gepjax.genome import Population
+
+    from .evaluator import spec_of
+    from .schema import json_path
+
+    try:
+        spec = spec_of(doc["genome"])
+        layout = _genome_dict(spec)
+        for key, want in layout.items():
+            if key != "symbols" and key in doc["genome"] and _first_difference(want, doc["genome"][key], []):
+                raise UserError(f"genome.{key}", f"{doc['genome'][key]!r:.60} is not the layout that the genome's "
+                                f"other fields build ({want!r:.60})")
+        if len(doc["genes"]) != spec.n_genes or len(doc["outputs"]) != spec.n_genes:
+            raise UserError("genes", f"{len(doc['genes'])} gene(s) and {len(doc['outputs'])} output(s), "
+                            f"genome.n_genes is {spec.n_genes}")
+        missing = [t for t in spec.terminals if t not in doc["inputs"]]
+        if missing:
+            raise UserError("genome.terminals", f"{missing} are not among the inputs {doc['inputs']}")
+        tv = doc["test_vectors"]
+        for key, n in (("inputs", len(doc["inputs"])), ("outputs", spec.n_genes)):
+            bad = [i for i, row in enumerate(tv[key]) if len(row) != n]
+            if bad or len(tv[key]) != len(tv["inputs"]):
+                raise UserError(f"test_vectors.{key}" + (f"[{bad[0]}]" if bad else ""),
+                                f"must be {len(tv['inputs'])} vector(s) of {n} value(s) ({key} of the controller)")
+        n_weights = spec.weight_array_size if spec.neural else len(doc["genes"][0]["raw"]["weights"])
+        for g, gene in enumerate(doc["genes"]):
+            _check_raw_gene(spec, gene["raw"], f"genes[{g}].raw", n_weights)
+        ev = doc["evaluation"]
+        params = eval_params(ev["activation"], ev["scaled"], ev["ramp_lambda"], ev["ramp_eps"],
+                             tuple(ev["scale_range"]), spec=spec)
+    except UserError as e:
+        raise UserError(source, str(e)) from None
+    genes = np.array([g["raw"]["gene"] for g in doc["genes"]], np.int32)
+    weights = np.array([g["raw"]["weights"] for g in doc["genes"]], np.float32).reshape(len(genes), -1)
+    ind = Population(genes, weights)
+    karvas = karva.to_karva(spec, ind)
+    for g, (net, gene) in enumerate(zip(networks(spec, ind, params), doc["genes"])):
+        want = {**net, "karva": karvas[g]} if "karva" in gene else net
+        d = _first_difference(want, {k: gene[k] for k in want if k in gene}, [])
+        if d is not None:
+            path, w, got = d
+            got = "missing" if got is _MISSING else f"{got!r:.60}"
+            raise UserError(source, f"{json_path(['genes', g, *path])}: {got} does not match genes[{g}].raw, "
+                            f"which decodes to {w!r:.60}")
 
 
 def _candidates(n_inputs: int, low: float, high: float, n: int = 256) -> np.ndarray:
@@ -258,6 +371,8 @@ def write(doc: dict, path, format: str = "json") -> list[pathlib.Path]:
     written."""
     if format not in FORMATS:
         raise UserError("format", f"must be one of {FORMATS}, got {format!r}")
+    check_document(doc, "controller")
+    check_raw(doc, "controller")
     from gepjax.experiments.safeio import atomic_write_text, check_output_file
 
     p = check_output_file(path, "output")
@@ -274,4 +389,5 @@ def write(doc: dict, path, format: str = "json") -> list[pathlib.Path]:
     return [p, header]
 
 
-__all__ = ["controller_document", "example_document", "export_document", "networks", "run_document", "write"]
+__all__ = ["check_raw", "controller_document", "example_document", "export_document", "networks", "run_document",
+           "write"]

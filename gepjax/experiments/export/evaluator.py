@@ -137,8 +137,9 @@ class Controller:
         source: where it came from, for error messages.
 
     Raises:
-        UserError: another format or version, missing keys, or test vectors
-            the network does not reproduce.
+        UserError: another format or version, a document the schema
+            refuses, decoded nodes that are not the raw genes', or test
+            vectors the network does not reproduce.
 
     Examples:
         >>> from gepjax.experiments.export import example_document
@@ -149,7 +150,10 @@ class Controller:
 
     def __init__(self, document: dict, source: str = "controller"):
         self.source = str(source)
+        from .document import check_raw
+
         check_document(document, self.source)
+        check_raw(document, self.source)
         self.document = document
         check_test_vectors(document, self.source)
 
@@ -297,6 +301,8 @@ def load_controller(path) -> Controller:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
         raise UserError(str(p), f"not JSON (line {e.lineno}, column {e.colno}: {e.msg})") from None
+    except RecursionError:
+        raise UserError(str(p), "not a controller file: its JSON is nested too deeply") from None
     return Controller(doc, source=str(p))
 
 

@@ -13,7 +13,9 @@ holds:
   expression, the raw integer gene and weight array, and the decoded network:
   the ORF's function nodes by Karva position, each with its op, activation,
   resolved input weights (Dw), threshold (Dt), and the scaling gain and
-  offset of equation (9) as ``gain * f + offset``;
+  offset of equation (9) as ``gain * f + offset``.  The raw gene and
+  weights are the source of truth: every loader decodes them again and
+  refuses a document whose ``nodes``, ``root`` or ``karva`` disagree;
 - ``inputs``/``outputs``: what the controller reads and returns (the robot:
   readings F, FL, L, BL, B, BR, R, FR in metres, wheel speeds in m/s);
 - ``simulator``: every field the problem declares;
@@ -26,9 +28,9 @@ holds:
 
 from __future__ import annotations
 
-from gepjax.activations import ACTIVATIONS, PROTECTED_DIV_EPS, SATURATION
+from gepjax.activations import ACTIVATIONS, PROTECTED_DIV_EPS, SATURATION  # noqa: F401  (re-exported)
 from gepjax.errors import UserError
-from gepjax.genome import OPS
+from gepjax.genome import OPS  # noqa: F401  (re-exported)
 
 FORMAT = "gepjax-controller"
 FORMAT_VERSION = 1
@@ -41,12 +43,11 @@ N_TEST_VECTORS = 16
 RTOL = 1e-5
 MARGIN = 1e-3
 
-_REQUIRED = ("task", "inputs", "outputs", "genome", "evaluation", "genes", "test_vectors")
-
 
 def check_document(doc, source: str = "controller") -> None:
     """Raise a one-line :class:`UserError` unless ``doc`` is a controller
-    document of this format and version with every required key."""
+    document of this format and version that matches the schema
+    (:data:`.schema.SCHEMA`), naming the JSON path of the first error."""
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
         raise UserError(source, f"not a gepjax controller (format must be {FORMAT!r}, got {got!r})")
@@ -54,15 +55,9 @@ def check_document(doc, source: str = "controller") -> None:
     if version != FORMAT_VERSION:
         raise UserError(source, f"format_version {version!r} is not supported; "
                         f"this gepjax reads version {FORMAT_VERSION}")
-    missing = [k for k in _REQUIRED if k not in doc]
-    if missing:
-        raise UserError(source, f"missing key(s) {missing}")
-    for gene in doc["genes"]:
-        for node in gene["nodes"]:
-            if node["op"] not in OPS:
-                raise UserError(source, f"node op must be one of {OPS}, got {node['op']!r}")
-            if node["op"] == "neuron" and node["activation"] not in ACTIVATIONS:
-                raise UserError(source, f"activation must be one of {ACTIVATIONS}, got {node['activation']!r}")
+    from .schema import validate
+
+    validate(doc, source)
 
 
 def describe(doc: dict) -> list[str]:
