@@ -234,12 +234,13 @@ class Evaluation:
             fig.savefig(tmp, dpi=110)
         return p
 
-    def pictures(self, directory, index: int = 0, gif: bool = True) -> list[pathlib.Path]:
+    def pictures(self, directory, index: int = 0, gif: bool = True, overwrite: bool = False) -> list[pathlib.Path]:
         """The problem's pictures of controller ``index`` (the robot: a
         trajectory PNG and an animated GIF per room); needs
-        ``evaluate(..., trajectories=True)``."""
+        ``evaluate(..., trajectories=True)``.  A file that exists is
+        refused (:class:`UserError`) unless ``overwrite``."""
         return self.backend.pictures(self.rollouts, directory, [c.label for c in self.controllers], index, gif=gif,
-                                     stems=[c.slug for c in self.controllers])
+                                     stems=[c.slug for c in self.controllers], overwrite=overwrite)
 
 
 def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = None, start: str = "map",
@@ -303,6 +304,33 @@ def _default_out(source: pathlib.Path, all: bool) -> pathlib.Path:
     return source.with_name(source.stem + "_evaluation")
 
 
+def _refuse_existing(paths, overwrite: bool) -> None:
+    if not overwrite:
+        for p in paths:
+            if os.path.lexists(p):
+                raise UserError(str(p), "exists (an earlier evaluate's output): pass --overwrite to replace it, "
+                                "or another --out")
+
+
+def _refuse_earlier_outputs(out: pathlib.Path, ctrls, rooms, args) -> None:
+    """Refuse, before the minutes of evaluation, a folder that holds the
+    files this command would write (the pictures are checked again before
+    they are drawn, for rooms a name such as ``generated:0-3`` expands)."""
+    if args.all:
+        _refuse_existing([out / "generalisation.csv", out / "generalisation.png"], args.overwrite)
+        return
+    from gepjax.task import make_problem
+
+    hook = make_problem(ctrls[0].task).hook("evaluate")
+    backend = hook() if hook is not None else None
+    if backend is None or not hasattr(backend, "picture_paths"):
+        return
+    names = rooms if rooms is not None else (backend.training_rooms(ctrls) if hasattr(backend, "training_rooms")
+                                             else ctrls[0].train_rooms)
+    _refuse_existing(backend.picture_paths(out, ctrls[0].slug, [str(r) for r in names], gif=not args.no_gif),
+                     args.overwrite)
+
+
 def _cmd_evaluate(args) -> int:
     src = pathlib.Path(args.controller)
     if args.out is not None and (args.out == "" or os.path.lexists(args.out)):  # a file, a device or '' refused
@@ -315,6 +343,7 @@ def _cmd_evaluate(args) -> int:
     if args.starts is not None and args.start == "map" and args.starts != 1:
         raise UserError("starts", "the map's start is one pose: --starts K needs --start random")
     starts = args.starts if args.starts is not None else (1 if args.start == "map" else 4)
+    _refuse_earlier_outputs(out, ctrls, rooms, args)
     from gepjax.experiments import status
 
     with status.waiting(f"evaluating {len(ctrls)} controller(s): compiling and running the rollouts ...",
@@ -323,13 +352,14 @@ def _cmd_evaluate(args) -> int:
                       trajectories=not args.all)
     if args.all:
         print(ev.table())
+        _refuse_existing([out / "generalisation.csv", out / "generalisation.png"], args.overwrite)
         print(ev.write_csv(out / "generalisation.csv"))
         print(ev.heatmap(out / "generalisation.png"))
         return 0
     for line in ev.lines():
         print(line)
     with status.waiting(f"drawing the trajectories into {out}/ ...", delay=1.0):
-        pictures = ev.pictures(out, 0, gif=not args.no_gif)
+        pictures = ev.pictures(out, 0, gif=not args.no_gif, overwrite=args.overwrite)
     for p in pictures:
         print(p)
     return 0
@@ -353,6 +383,10 @@ def add_cli(subparsers) -> None:
     p.add_argument("--all", action="store_true", help="results folder: every run's best controller; "
                    "writes generalisation.csv and a heat map")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIFs")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the outputs of an earlier evaluate in --out; without it a file that exists is "
+                   "refused before anything is evaluated (outputs are named trajectory_<controller>_<room>, a map "
+                   "file's room by its stem)")
     p.set_defaults(fn=_cmd_evaluate, cpu_devices=None, coordinator=None, num_processes=None, process_id=None,
                    compile_cache=None)
 

@@ -718,6 +718,9 @@ CASES: list[tuple[str, list[str], str]] = [
     ("controller", ["evaluate", "{t}/c_tail.json"], "genome.tail"),
     ("controller", ["evaluate", "{t}/c_vector_row.json"], "test_vectors.inputs[0]"),
     ("controller", ["evaluate", "{t}/c_list.json"], "format"),
+    ("evaluate", ["evaluate", "{t}/c_good.json", "--out", "{t}/c_evaluated"], "--overwrite"),
+    ("evaluate", ["evaluate", "{t}/c_good.json", "--room", "{t}/mapsdir/open.txt", "--out", "{t}/c_evaluated"],
+     "open.txt"),
 ]
 
 
@@ -1052,3 +1055,6 @@ def _controller_files(t: pathlib.Path) -> None:
     edited("c_vector_row.json", lambda d: d["test_vectors"]["inputs"][0].pop())
     (t / "c_deep.json").write_text("[" * 100000 + "]" * 100000)
     (t / "c_list.json").write_text("[1, 2]")
+    (t / "c_good.json").write_text(json.dumps(good))
+    (t / "c_evaluated").mkdir()  # an earlier evaluate's picture, never overwritten without --overwrite
+    (t / "c_evaluated" / "trajectory_example_env1_run0_env1.png").write_bytes(b"\x89PNG\r\n\x1a\n")

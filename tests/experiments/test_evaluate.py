@@ -180,3 +180,33 @@ def test_exported_json_and_results_folder_give_the_same_controller(tiny, small_m
     assert a == b
     doc = json.loads((tmp_path / "m.json").read_text())
     assert doc["provenance"]["variant"] == "mogep" and doc["provenance"]["run"] == 0
+
+
+def test_pictures_are_named_after_the_map_stem_and_never_overwritten(tmp_path, capsys):
+    for d in ("a", "b"):
+        (tmp_path / d).mkdir()
+        (tmp_path / d / "my-room.txt").write_text(SMALL_MAP)
+    f = tmp_path / "c.json"
+    export.write(export.example_document(), f)
+    out = tmp_path / "eval"
+    a, b = str(tmp_path / "a" / "my-room.txt"), str(tmp_path / "b" / "my-room.txt")
+    base = ["evaluate", str(f), "--steps", "5", "--no-gif", "--out", str(out)]
+    assert cli.main(base + ["--room", a]) == 0
+    assert [p.name for p in out.iterdir()] == ["trajectory_example_env1_run0_my-room.png"]
+    first = (out / "trajectory_example_env1_run0_my-room.png").read_bytes()
+    capsys.readouterr()
+    assert cli.main(base + ["--room", a, "env1"]) == 2  # refused before anything is evaluated or drawn
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "my-room.png: exists" in err[0] and "--overwrite" in err[0] and "--out" in err[0]
+    assert [p.name for p in out.iterdir()] == ["trajectory_example_env1_run0_my-room.png"]
+    assert (out / "trajectory_example_env1_run0_my-room.png").read_bytes() == first
+    assert cli.main(base + ["--room", a, b, "--overwrite"]) == 0  # two maps of one stem keep a short hash each
+    names = sorted(p.name for p in out.iterdir() if p.name != "trajectory_example_env1_run0_my-room.png")
+    assert len(names) == 2 and all(len(n) == len("trajectory_example_env1_run0_my-room_123456.png") for n in names)
+
+
+def test_picture_stems_stay_under_the_file_name_limit():
+    stems = robot.picture_stems("x" * 300, ["maps/" + "r" * 300 + ".txt", "env1"])
+    assert all(len(s.encode()) <= robot.MAX_STEM_BYTES for s in stems) and stems[0] != stems[1]
+    assert robot.picture_stems("c", ["generated:3", "env1", "room.txt"]) == [
+        "trajectory_c_generated_3", "trajectory_c_env1", "trajectory_c_room"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import pathlib
 import zlib
 from typing import NamedTuple, Sequence
@@ -286,14 +287,63 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
 # --- pictures --------------------------------------------------------------------
 
 
+# A picture's file stem stays well under the usual 255-byte limit on a file
+# name, leaving room for the suffix and the temporary name of an atomic write.
+MAX_STEM_BYTES = 200
+
+
+def _hash6(text: str) -> str:
+    import hashlib
+
+    return hashlib.sha1(text.encode()).hexdigest()[:6]
+
+
+def picture_stems(controller_stem: str, room_names: Sequence[str]) -> list[str]:
+    """The file stems ``trajectory_<controller>_<room>`` of :func:`pictures`,
+    one per room.
+
+    A map file is named by its stem (``my-room`` for ``maps/my-room.txt``),
+    with a short hash of its path only when two rooms share a stem; a stem
+    over :data:`MAX_STEM_BYTES` bytes is cut and ends in a hash of the whole.
+    """
+    from gepjax.experiments.names import safe_name
+
+    def room_stem(name: str) -> str:
+        path = pathlib.PurePath(str(name).replace("\\", "/"))
+        is_map = "/" in str(name) or "\\" in str(name) or bool(path.suffix)
+        return safe_name(path.stem if is_map else str(name))
+
+    rooms = [room_stem(n) for n in room_names]
+    shared = {r for r in rooms if rooms.count(r) > 1}
+    out = []
+    for name, r in zip(room_names, rooms):
+        stem = f"trajectory_{controller_stem}_{r}" + (f"_{_hash6(str(name))}" if r in shared else "")
+        if len(stem.encode()) > MAX_STEM_BYTES:
+            stem = stem.encode()[:MAX_STEM_BYTES - 7].decode(errors="ignore") + "_" + _hash6(stem)
+        out.append(stem)
+    return out
+
+
+def picture_paths(directory, controller_stem: str, room_names: Sequence[str], gif: bool = True) -> list[pathlib.Path]:
+    """The files :func:`pictures` writes, in order."""
+    d = pathlib.Path(directory)
+    return [d / f"{s}{ext}" for s in picture_stems(controller_stem, room_names) for ext in ((".png", ".gif") if gif
+                                                                                            else (".png",))]
+
+
 def pictures(result: Rollouts, directory, labels: Sequence[str], controller_index: int = 0, gif: bool = True,
-             stride: int = 10, stems: Sequence[str] | None = None) -> list[pathlib.Path]:
+             stride: int = 10, stems: Sequence[str] | None = None, overwrite: bool = False) -> list[pathlib.Path]:
     """A trajectory PNG (every start's path) and an animated GIF (the first
     start) per room, of controller ``controller_index``: files
     ``trajectory_<stem>_<room>.png`` / ``.gif`` (``stem`` from ``stems``,
-    default the label made file-safe).
+    default the label made file-safe; ``<room>`` from :func:`picture_stems`).
 
-    Returns the paths written."""
+    Returns the paths written.
+
+    Raises:
+        UserError: one of the files exists and ``overwrite`` is false
+            (checked before anything is written).
+    """
     from gepjax.experiments import status
     from gepjax.experiments.names import safe_name
     from sims.wallfollow.render import animate_rollout, save_room_figure
@@ -301,17 +351,21 @@ def pictures(result: Rollouts, directory, labels: Sequence[str], controller_inde
     if result.trajectory is None:
         raise ValueError("pictures need rollouts with trajectory=True")
     d = pathlib.Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
     c = controller_index
     label = labels[c]
+    controller_stem = stems[c] if stems else safe_name(label.replace('/', '_'))
+    existing = [p for p in picture_paths(d, controller_stem, result.room_names, gif) if os.path.lexists(p)]
+    if existing and not overwrite:
+        raise UserError(str(existing[0]), "exists (an earlier evaluate's output): pass --overwrite to replace it, "
+                        "or another --out")
+    d.mkdir(parents=True, exist_ok=True)
     out = []
-    for r, (room, name) in enumerate(zip(result.rooms, result.room_names)):
+    for r, (room, stem) in enumerate(zip(result.rooms, picture_stems(controller_stem, result.room_names))):
         paths = [t[~np.isnan(t[:, 0])] for t in result.trajectory[c, r]]
         f = result.fitness[c, r]
         title = (f"{label} in {room.name}\nfitness {np.mean(f):.0f}, covered {np.mean(result.covered[c, r]):.0f}"
                  f"/{room.wall_adjacent_count}, collisions {np.mean(result.collisions[c, r]):.0f}"
                  + (f" (mean of {len(f)} starts)" if len(f) > 1 else ""))
-        stem = f"trajectory_{stems[c] if stems else safe_name(label.replace('/', '_'))}_{safe_name(name)}"
         png = d / f"{stem}.png"
         save_room_figure(room, png, trajectory=paths[0] if len(paths) == 1 else paths, title=title)
         out.append(png)
