@@ -718,6 +718,10 @@ CASES: list[tuple[str, list[str], str]] = [
     ("controller", ["evaluate", "{t}/c_tail.json"], "genome.tail"),
     ("controller", ["evaluate", "{t}/c_vector_row.json"], "test_vectors.inputs[0]"),
     ("controller", ["evaluate", "{t}/c_list.json"], "format"),
+    ("controller", ["evaluate", "{t}/c_ramp_huge.json"], "evaluation.ramp_lambda"),
+    ("controller", ["evaluate", "{t}/c_weight_range_inf.json"], "genome.weight_range[0]"),
+    ("controller", ["evaluate", "{t}/c_vector_nan.json"], "test_vectors.inputs[0][0]"),
+    ("controller", ["evaluate", "{t}/c_train_rooms.json"], "provenance.train_rooms[0]"),
     ("evaluate", ["evaluate", "{t}/c_good.json", "--out", "{t}/c_evaluated"], "--overwrite"),
     ("evaluate", ["evaluate", "{t}/c_good.json", "--room", "{t}/mapsdir/open.txt", "--out", "{t}/c_evaluated"],
      "open.txt"),
@@ -1053,6 +1057,10 @@ def _controller_files(t: pathlib.Path) -> None:
     edited("c_karva.json", lambda d: d["genes"][0].__setitem__("karva", "D R R 0 1 2"))
     edited("c_tail.json", lambda d: d["genome"].__setitem__("tail", 5))
     edited("c_vector_row.json", lambda d: d["test_vectors"]["inputs"][0].pop())
+    edited("c_ramp_huge.json", lambda d: d["evaluation"].__setitem__("ramp_lambda", 1e308))
+    edited("c_weight_range_inf.json", lambda d: d["genome"].__setitem__("weight_range", [float("-inf"), 2.0]))
+    edited("c_vector_nan.json", lambda d: d["test_vectors"]["inputs"][0].__setitem__(0, float("nan")))
+    edited("c_train_rooms.json", lambda d: d["provenance"].__setitem__("train_rooms", [5]))
     (t / "c_deep.json").write_text("[" * 100000 + "]" * 100000)
     (t / "c_list.json").write_text("[1, 2]")
     (t / "c_good.json").write_text(json.dumps(good))

@@ -76,7 +76,10 @@ SCHEMA = {
     "properties": {
         "task": _STR, "inputs": _NAMES, "outputs": _NAMES, "input_range": _PAIR, "genome": _GENOME,
         "evaluation": _EVALUATION, "genes": {"type": "array", "items": _GENE, "minItems": 1, "maxItems": MAX_GENES},
-        "simulator": {"type": "object"}, "provenance": {"type": "object"},
+        "simulator": {"type": "object"},
+        "provenance": {"type": "object", "properties": {
+            "variant": _STR, "room": _STR, "run": {"type": "integer", "minimum": 0},
+            "train_rooms": {"type": "array", "items": _STR, "maxItems": 4096}}},
         "test_vectors": {"type": "object", "required": ["inputs", "outputs"],
                          "properties": {"inputs": _VECTORS, "outputs": _VECTORS}},
     },
@@ -120,9 +123,33 @@ def _message(e) -> str:
     return msg if len(msg) <= 160 else msg[:157] + "..."
 
 
+# The sections the engine computes with, in float32.
+_FLOAT32_SECTIONS = ("input_range", "genome", "evaluation", "genes", "test_vectors")
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
+def _first_bad_number(value, path: list):
+    """The path and value of the first number that is not finite (or, in
+    :data:`_FLOAT32_SECTIONS`, beyond float32), or ``None``."""
+    stack = [(value, path)]
+    while stack:
+        v, at = stack.pop()
+        if isinstance(v, float):
+            inside = at[0] in _FLOAT32_SECTIONS
+            if v != v or abs(v) == float("inf") or (inside and abs(v) > _FLOAT32_MAX):
+                return at, v
+        elif isinstance(v, dict):
+            stack.extend((x, at + [k]) for k, x in reversed(list(v.items())))
+        elif isinstance(v, list):
+            stack.extend((x, at + [i]) for i, x in reversed(list(enumerate(v))))
+    return None
+
+
 def validate(doc, source: str = "controller") -> None:
     """Raise a one-line :class:`UserError` ``source: <json path>: <what is
-    wrong>`` unless ``doc`` matches :data:`SCHEMA`."""
+    wrong>`` unless ``doc`` matches :data:`SCHEMA` and every number is
+    finite (a document ``gepjax export`` writes holds no NaN or infinity),
+    within float32 where the engine computes with it."""
     import jsonschema
 
     validator = jsonschema.Draft202012Validator(SCHEMA)
@@ -132,6 +159,11 @@ def validate(doc, source: str = "controller") -> None:
         raise UserError(source, "the document is nested too deeply") from None
     if error is not None:
         raise UserError(source, f"{json_path(error.absolute_path)}: {_message(error)}")
+    for key, value in doc.items():
+        bad = _first_bad_number(value, [key])
+        if bad is not None:
+            kind = "a finite float32 number" if key in _FLOAT32_SECTIONS else "a finite number"
+            raise UserError(source, f"{json_path(bad[0])}: must be {kind}, got {bad[1]!r}")
 
 
 __all__ = ["SCHEMA", "json_path", "validate"]
