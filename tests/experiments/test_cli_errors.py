@@ -722,6 +722,8 @@ CASES: list[tuple[str, list[str], str]] = [
     ("controller", ["evaluate", "{t}/c_weight_range_inf.json"], "genome.weight_range[0]"),
     ("controller", ["evaluate", "{t}/c_vector_nan.json"], "test_vectors.inputs[0][0]"),
     ("controller", ["evaluate", "{t}/c_train_rooms.json"], "provenance.train_rooms[0]"),
+    ("controller", ["evaluate", "{t}/c_n_steps_huge.json"], "simulator.n_steps"),
+    ("controller", ["evaluate", "{t}/c_n_steps_text.json"], "simulator.n_steps"),
     ("evaluate", ["evaluate", "{t}/c_good.json", "--out", "{t}/c_evaluated"], "--overwrite"),
     ("evaluate", ["evaluate", "{t}/c_good.json", "--room", "{t}/mapsdir/open.txt", "--out", "{t}/c_evaluated"],
      "open.txt"),
@@ -1061,6 +1063,8 @@ def _controller_files(t: pathlib.Path) -> None:
     edited("c_weight_range_inf.json", lambda d: d["genome"].__setitem__("weight_range", [float("-inf"), 2.0]))
     edited("c_vector_nan.json", lambda d: d["test_vectors"]["inputs"][0].__setitem__(0, float("nan")))
     edited("c_train_rooms.json", lambda d: d["provenance"].__setitem__("train_rooms", [5]))
+    edited("c_n_steps_huge.json", lambda d: d["simulator"].__setitem__("n_steps", 10**12))
+    edited("c_n_steps_text.json", lambda d: d["simulator"].__setitem__("n_steps", "x"))
     (t / "c_deep.json").write_text("[" * 100000 + "]" * 100000)
     (t / "c_list.json").write_text("[1, 2]")
     (t / "c_good.json").write_text(json.dumps(good))

@@ -557,6 +557,8 @@ def _edited(edit):
      "evaluation.ramp_lambda: must be a finite float32 number, got 1e+308"),
     (lambda d: d["provenance"].__setitem__("train_rooms", [5]),
      "provenance.train_rooms[0]: must be a string, got an integer"),
+    (lambda d: d["simulator"].__setitem__("n_steps", 10**12), "simulator.n_steps: must be <= 100000, got 1000000000000"),
+    (lambda d: d["simulator"].__setitem__("dt", 0), "simulator.dt: must be > 0, got 0"),
     (lambda d: d["genes"][0]["raw"].__setitem__("gene", {}), "genes[0].raw.gene: must be a list, got an object"),
     (lambda d: d["genes"][0]["raw"].__setitem__("gene", []), "genes[0].raw.gene: must have at least 1 item(s), got 0"),
     (lambda d: d["genes"][1]["nodes"][0].pop("op"), "genes[1].nodes[0]: 'op' is a required property"),

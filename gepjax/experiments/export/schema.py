@@ -17,6 +17,7 @@ MAX_GENES = 64
 MAX_NAMES = 64
 MAX_WEIGHTS = 65536
 MAX_TEST_VECTORS = 4096
+MAX_STEPS = 100_000  # as the robot problem's n_steps
 
 _INT = {"type": "integer"}
 _NUM = {"type": "number"}
@@ -76,7 +77,11 @@ SCHEMA = {
     "properties": {
         "task": _STR, "inputs": _NAMES, "outputs": _NAMES, "input_range": _PAIR, "genome": _GENOME,
         "evaluation": _EVALUATION, "genes": {"type": "array", "items": _GENE, "minItems": 1, "maxItems": MAX_GENES},
-        "simulator": {"type": "object"},
+        "simulator": {"type": "object", "properties": {
+            "n_steps": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_STEPS},
+            "seconds": {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_STEPS},
+            "dt": {"type": "number", "exclusiveMinimum": 0}, "max_wheel_speed": {"type": ["number", "null"]},
+            "sensor_noise": {"type": "number", "minimum": 0}, "motor_noise": {"type": "number", "minimum": 0}}},
         "provenance": {"type": "object", "properties": {
             "variant": _STR, "room": _STR, "run": {"type": "integer", "minimum": 0},
             "train_rooms": {"type": "array", "items": _STR, "maxItems": 4096}}},
@@ -112,8 +117,8 @@ def _message(e) -> str:
         n = len(e.instance)
         bound = "at least" if e.validator == "minItems" else "at most"
         return f"must have {bound} {e.validator_value} item(s), got {n}"
-    if e.validator in ("minimum", "maximum"):
-        bound = ">=" if e.validator == "minimum" else "<="
+    if e.validator in ("minimum", "maximum", "exclusiveMinimum"):
+        bound = {"minimum": ">=", "maximum": "<=", "exclusiveMinimum": ">"}[e.validator]
         return f"must be {bound} {e.validator_value}, got {e.instance!r}"
     if e.validator == "enum":
         return f"must be one of {tuple(e.validator_value)}, got {e.instance!r:.60}"
