@@ -23,8 +23,7 @@ import time
 import jax
 import jax.numpy as jnp
 
-from gepjax import activations
-from gepjax import program
+from gepjax import activations, program
 from gepjax.genome import GenomeSpec, function_set, random_population
 
 SENSORS = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
@@ -32,8 +31,15 @@ SENSORS = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
 
 def specs(head: int) -> dict[str, GenomeSpec]:
     return {
-        "GEP-NN": GenomeSpec(head=head, n_genes=2, functions=function_set("neural"), terminals=SENSORS, neural=True,
-                             has_dt=True, weight_array_size=100),
+        "GEP-NN": GenomeSpec(
+            head=head,
+            n_genes=2,
+            functions=function_set("neural"),
+            terminals=SENSORS,
+            neural=True,
+            has_dt=True,
+            weight_array_size=100,
+        ),
         "moGEP": GenomeSpec(head=head, n_genes=2, functions=function_set("iflte"), terminals=SENSORS),
     }
 
@@ -77,7 +83,7 @@ def measure(heads, n_programs: int, steps: int, both: bool = False, rounds: int 
         for name, spec in specs(h).items():
             if sets and name not in sets:
                 continue
-            for loop in ((False, True) if both else (program.uses_loop(spec),)):
+            for loop in (False, True) if both else (program.uses_loop(spec),):
                 cases[(name, h, loop)] = prepare(spec, n_programs, steps, loop)
             cases[(name, h, "overhead")] = prepare(spec, n_programs, steps, False, with_apply=False)
     best = {k: float("inf") for k in cases}
@@ -91,9 +97,16 @@ def measure(heads, n_programs: int, steps: int, both: bool = False, rounds: int 
         if loop == "overhead":
             continue
         net = max(best[(name, h, loop)] - best[(name, h, "overhead")], 1e-12)
-        rows.append({"set": name, "head": h, "evaluator": "loop" if loop else "unrolled",
-                     "compile_s": round(compile_s, 2), "ns_per_eval": round(net / n * 1e9, 1),
-                     "ns_per_head_position": round(net / n / h * 1e9, 2)})
+        rows.append(
+            {
+                "set": name,
+                "head": h,
+                "evaluator": "loop" if loop else "unrolled",
+                "compile_s": round(compile_s, 2),
+                "ns_per_eval": round(net / n * 1e9, 1),
+                "ns_per_head_position": round(net / n / h * 1e9, 2),
+            }
+        )
     return rows
 
 
@@ -105,12 +118,17 @@ def main(argv=None):
     ap.add_argument("--both", action="store_true", help="time the unrolled and the loop evaluator at every head")
     ap.add_argument("--sets", nargs="+", choices=("GEP-NN", "moGEP"), default=None, help="default: both")
     args = ap.parse_args(argv)
-    print(f"backend {jax.default_backend()}, {jax.device_count()} device(s); "
-          f"{args.programs} programs x {args.steps} steps; loop evaluator from head {program.LOOP_HEAD}")
+    print(
+        f"backend {jax.default_backend()}, {jax.device_count()} device(s); "
+        f"{args.programs} programs x {args.steps} steps; loop evaluator from head {program.LOOP_HEAD}"
+    )
     print(f"{'set':7s} {'head':>4s} {'evaluator':9s} {'compile s':>9s} {'ns/eval':>8s} {'ns/head pos':>11s}")
     for r in measure(args.heads, args.programs, args.steps, args.both, sets=args.sets):
-        print(f"{r['set']:7s} {r['head']:4d} {r['evaluator']:9s} {r['compile_s']:9.2f} {r['ns_per_eval']:8.1f} "
-              f"{r['ns_per_head_position']:11.2f}", flush=True)
+        print(
+            f"{r['set']:7s} {r['head']:4d} {r['evaluator']:9s} {r['compile_s']:9.2f} {r['ns_per_eval']:8.1f} "
+            f"{r['ns_per_head_position']:11.2f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -71,7 +71,11 @@ def main(argv=None) -> dict:
         for mode in ("none", "sync", "async"):
             folder = tempfile.mkdtemp()
             ckpt.GroupCheckpoints.__init__ = lambda self, f, keep=2, async_save=False: init(
-                self, f, keep, async_save=mode == "async")
+                self,
+                f,
+                keep,
+                async_save=mode == "async",  # noqa: B023
+            )
             blocked[0], saves[0] = 0.0, 0
             c = cfg.replace(checkpoint_every=0) if mode == "none" else cfg
             wall = sweeps.sweep(c, checkpoint_dir=folder, progress=False).meta["wall_s"]
@@ -83,8 +87,15 @@ def main(argv=None) -> dict:
         b = best[mode]
         b["added_s_per_save"] = round((b["wall_s"] - base) / b["saves"], 3)
         b["blocked_s_per_save"] = round(b["blocked_s"] / b["saves"], 3)
-    out = {"config": args.config, "overrides": args.overrides, "device": jax.devices()[0].device_kind,
-           "devices": len(jax.devices()), "jax": jax.__version__, "date": time.strftime("%Y-%m-%d %H:%M"), **best}
+    out = {
+        "config": args.config,
+        "overrides": args.overrides,
+        "device": jax.devices()[0].device_kind,
+        "devices": len(jax.devices()),
+        "jax": jax.__version__,
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        **best,
+    }
     print(json.dumps(out, indent=1))
     return out
 

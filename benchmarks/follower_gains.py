@@ -8,7 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from sims.wallfollow.follower import DEFAULT_GAINS, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, _controller, default_gains, steps_to_max  # noqa: F401
+from sims.wallfollow.follower import (
+    DEFAULT_GAINS,
+    GAIN_HIGH,
+    GAIN_LOW,
+    GAIN_NAMES,
+    _controller,
+    default_gains,
+    steps_to_max,
+)  # noqa: F401
+
 
 def search_gains(rooms, top_speed: float, n_candidates: int = 1024, rounds: int = 4, seed: int = 0, params=None):
     """Random search over the follower's gains at a fixed top speed.
@@ -19,9 +28,9 @@ def search_gains(rooms, top_speed: float, n_candidates: int = 1024, rounds: int 
     fitness, covered, gains)}`` with each room's own best, and the gains
     best on the sum of fitness over the rooms (``"both"``).
     """
-    from sims.wallfollow.robot import sim_params
     import jax.numpy as jnp
 
+    from sims.wallfollow.robot import sim_params
     from sims.wallfollow.simulate import rollout_batch
 
     params = sim_params() if params is None else params
@@ -32,7 +41,7 @@ def search_gains(rooms, top_speed: float, n_candidates: int = 1024, rounds: int 
     best = {}
     best_both = (-np.inf, None)
     center = None
-    for r in range(rounds):
+    for _round in range(rounds):
         if center is None:
             cand = rng.uniform(low, high, size=(n_candidates, len(GAIN_NAMES)))
             cand[0] = DEFAULT_GAINS
@@ -63,8 +72,8 @@ def main():
     (``python -m benchmarks.follower_gains``)."""
     import time
 
-    from sims.wallfollow.robot import sim_params
     from sims.wallfollow import load_room
+    from sims.wallfollow.robot import sim_params
 
     params = sim_params()
     rooms = [load_room("env1"), load_room("env2")]
@@ -87,8 +96,12 @@ def main():
         )
         for room in rooms:
             f, cov, g = best[room.name]
-            print(f"  searched, {room.name}: best fitness {f:.0f} ({cov} of {room.max_fitness} cells), gains {np.round(g, 3).tolist()}")
-        print(f"  searched, best on both rooms: gains {np.round(best['both'][2], 3).tolist()} ({time.time() - t0:.0f} s)")
+            print(
+                f"  searched, {room.name}: best fitness {f:.0f} ({cov} of {room.max_fitness} cells), gains {np.round(g, 3).tolist()}"  # noqa: E501
+            )
+        print(
+            f"  searched, best on both rooms: gains {np.round(best['both'][2], 3).tolist()} ({time.time() - t0:.0f} s)"
+        )
 
 
 if __name__ == "__main__":

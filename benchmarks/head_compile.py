@@ -20,8 +20,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--heads", type=int, nargs="+", default=[4, 8, 16, 32])
     ap.add_argument("--population", type=int, default=100)
-    ap.add_argument("--loop-head", type=int, default=None,
-                    help="override gepjax.program.LOOP_HEAD (heads from which the loop evaluator is used)")
+    ap.add_argument(
+        "--loop-head",
+        type=int,
+        default=None,
+        help="override gepjax.program.LOOP_HEAD (heads from which the loop evaluator is used)",
+    )
     ap.add_argument("--cpu-devices", type=int, default=min(2, os.cpu_count() or 1), help="host devices (as the CLI)")
     args = ap.parse_args(argv)
     import jax
@@ -35,10 +39,14 @@ def main(argv=None):
     print(f"loop evaluator from head {program.LOOP_HEAD}")
     print(f"{'head':>4s} {'first s':>8s} {'second s':>9s} {'compile s':>9s} {'Msteps/s':>9s}")
     for h in args.heads:
-        r = time_to_first_generation("gepnn-ramp", ["rooms=['env2']", "runs=20", f"population={args.population}",
-                                                    f"head={h}"])
-        print(f"{h:4d} {r['first_s']:8.1f} {r['second_s']:9.2f} {r['before_first_generation_s']:9.1f} "
-              f"{r['robot_steps_per_s'] / 1e6:9.2f}", flush=True)
+        r = time_to_first_generation(
+            "gepnn-ramp", ["rooms=['env2']", "runs=20", f"population={args.population}", f"head={h}"]
+        )
+        print(
+            f"{h:4d} {r['first_s']:8.1f} {r['second_s']:9.2f} {r['before_first_generation_s']:9.1f} "
+            f"{r['robot_steps_per_s'] / 1e6:9.2f}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

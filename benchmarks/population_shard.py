@@ -38,12 +38,16 @@ def main(argv=None):
     from gepjax.experiments.bench import _config_path
 
     G = args.generations
-    cfg = sweeps.resolve(_config_path("gepnn-ramp"), ["rooms=['env2']", "runs=1", f"population={args.population}",
-                                                      f"generations={G}", f"chunk={G}"])
+    cfg = sweeps.resolve(
+        _config_path("gepnn-ramp"),
+        ["rooms=['env2']", "runs=1", f"population={args.population}", f"generations={G}", f"chunk={G}"],
+    )
     steps = args.population * G * cfg.problem.work(cfg)
     out = {}
-    for name, devices, shard in (("1 device", jax.devices()[:1], "runs"),
-                                 (f"{len(jax.devices())} devices", jax.devices(), "population")):
+    for name, devices, shard in (
+        ("1 device", jax.devices()[:1], "runs"),
+        (f"{len(jax.devices())} devices", jax.devices(), "population"),
+    ):
         times = []
         for _ in range(2):
             t, c = time.perf_counter(), time.process_time()
@@ -51,12 +55,17 @@ def main(argv=None):
             times.append(time.perf_counter() - t)
             cpu = time.process_time() - c
         out[name] = (times, res)
-        print(f"{name:10s} ({res.meta['shard'][0]:10s}): first call {times[0]:6.1f} s, second {times[1]:6.2f} s = "
-              f"{steps / times[1] / 1e6:6.2f} M robot-steps/s, {cpu:6.2f} s CPU = {cpu / times[1]:.2f} cores busy",
-              flush=True)
+        print(
+            f"{name:10s} ({res.meta['shard'][0]:10s}): first call {times[0]:6.1f} s, second {times[1]:6.2f} s = "
+            f"{steps / times[1] / 1e6:6.2f} M robot-steps/s, {cpu:6.2f} s CPU = {cpu / times[1]:.2f} cores busy",
+            flush=True,
+        )
     (t1, r1), (t2, r2) = out.values()
-    same = (np.array_equal(r1.best_fitness, r2.best_fitness) and np.array_equal(r1.mean_fitness, r2.mean_fitness)
-            and r1.best_karva == r2.best_karva)
+    same = (
+        np.array_equal(r1.best_fitness, r2.best_fitness)
+        and np.array_equal(r1.mean_fitness, r2.mean_fitness)
+        and r1.best_karva == r2.best_karva
+    )
     trim = "kept" if os.environ.get("MALLOC_TRIM_THRESHOLD_") == "-1" else "trimmed (glibc default)"
     print(f"speed-up {t1[1] / t2[1]:.2f}x; results identical: {same}; {os.cpu_count()} cores; heap {trim}")
     return 0 if same else 1

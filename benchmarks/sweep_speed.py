@@ -29,6 +29,7 @@ import os
 import sys
 import time
 
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     label = argv[0] if argv else "this"
@@ -44,8 +45,9 @@ def main(argv=None):
     out = {}
     for name in ("gepnn-ramp", "mogep"):
         for room in ("env1", "env2"):
-            cfg = sweeps.resolve(os.path.join("configs", f"{name}.toml"),
-                                 [f"rooms=['{room}']", "generations=20", "chunk=20"])
+            cfg = sweeps.resolve(
+                os.path.join("configs", f"{name}.toml"), [f"rooms=['{room}']", "generations=20", "chunk=20"]
+            )
             best_w = best_c = float("inf")
             for i in range(3):
                 t, c = time.perf_counter(), time.process_time()

@@ -34,7 +34,8 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, "configs", "xor.toml")
@@ -77,20 +78,25 @@ def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: b
     n = runs - runs % (len(devs) * max(block, 1))
     mesh = Mesh(np.array(devs), ("b",))
     shard = NamedSharding(mesh, P("b"))
-    params = jax.device_put(jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), params1),
-                            shard)
+    params = jax.device_put(
+        jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,) + np.shape(x)).copy(), params1), shard
+    )
     keys = jax.device_put(np.asarray(jax.random.key_data(evolve.run_keys(cfg.seed, n))), shard)
 
     def smap(f, n_in):  # a device's runs in the sweep's blocks, one after the other
-        return jax.jit(jax.shard_map(sweeps.in_blocks(f, block), mesh=mesh, in_specs=(P("b"),) * n_in, out_specs=P("b"),
-                                     check_vma=False))
+        return jax.jit(
+            jax.shard_map(
+                sweeps.in_blocks(f, block), mesh=mesh, in_specs=(P("b"),) * n_in, out_specs=P("b"), check_vma=False
+            )
+        )
 
     init = smap(lambda k: evolve._init(jax.random.wrap_key_data(k), spec, pop_size), 1)
     step = smap(lambda s, p: evolve._step(s, spec, task, p, cfg.elitism, lengths)[0], 2)
 
     def scan_one(s, p):
-        return jax.lax.scan(lambda c, _: evolve._step(c, spec, task, p, cfg.elitism, lengths), s, None,
-                            length=cfg.generations)[0]
+        return jax.lax.scan(
+            lambda c, _: evolve._step(c, spec, task, p, cfg.elitism, lengths), s, None, length=cfg.generations
+        )[0]
 
     scan = smap(scan_one, 2)
     state = init(keys)
@@ -99,8 +105,13 @@ def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: b
     jax.block_until_ready(state)
     if scan_only:
         t = _best_time(scan, state, params, repeat=repeat) / cfg.generations
-        return {"runs": n, "block": block, "population": pop_size, "generations": cfg.generations,
-                "seconds": {"scan": t}}
+        return {
+            "runs": n,
+            "block": block,
+            "population": pop_size,
+            "generations": cfg.generations,
+            "seconds": {"scan": t},
+        }
 
     def select(s, p):
         k = _random.split(s.key, 4)  # as evolve._step splits
@@ -125,8 +136,13 @@ def breakdown(runs: int, repeat: int = 3, block: int | None = None, scan_only: b
     jax.block_until_ready(progs)
     fit_only = smap(lambda pr, p: jnp.asarray(task.fitness(pr, None, p.task), jnp.float32), 2)
     out = {}
-    for name, f in (("select", select), ("vary", vary_), ("decode", decode_), ("evaluate", evaluate),
-                    ("bookkeeping", book)):
+    for name, f in (
+        ("select", select),
+        ("vary", vary_),
+        ("decode", decode_),
+        ("evaluate", evaluate),
+        ("bookkeeping", book),
+    ):
         out[name] = _best_time(smap(f, 2), state, params, repeat=repeat)
     out["fitness_alone"] = _best_time(fit_only, progs, params, repeat=repeat)
     out["generation"] = _best_time(step, state, params, repeat=repeat)
@@ -165,12 +181,23 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-sweep", action="store_true", help="skip the end-to-end sweep")
-    ap.add_argument("--blocks", type=int, nargs="+", default=None, metavar="RUNS",
-                    help="only time the 50-generation scan with a device's runs in blocks of RUNS (0: all at once)")
-    ap.add_argument("--operators", action="store_true",
-                    help="only time vary per operator, on one device (no breakdown, no sweep)")
-    ap.add_argument("--cpu-devices", type=int, default=min(2, os.cpu_count() or 1),
-                    help="host devices to split the runs over (as the CLI)")
+    ap.add_argument(
+        "--blocks",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="RUNS",
+        help="only time the 50-generation scan with a device's runs in blocks of RUNS (0: all at once)",
+    )
+    ap.add_argument(
+        "--operators", action="store_true", help="only time vary per operator, on one device (no breakdown, no sweep)"
+    )
+    ap.add_argument(
+        "--cpu-devices",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="host devices to split the runs over (as the CLI)",
+    )
     args = ap.parse_args(argv)
     jax.config.update("jax_num_cpu_devices", 1 if args.operators else args.cpu_devices)
     if args.operators:
@@ -184,8 +211,10 @@ def main(argv=None):
     if args.blocks:
         for blk in args.blocks:
             b = breakdown(args.runs, args.repeat, block=blk, scan_only=True)
-            print(f"blocks of {blk:5d} runs a device ({b['runs']} runs): scan "
-                  f"{b['seconds']['scan'] / b['runs'] * 1e6:.2f} us/run-gen")
+            print(
+                f"blocks of {blk:5d} runs a device ({b['runs']} runs): scan "
+                f"{b['seconds']['scan'] / b['runs'] * 1e6:.2f} us/run-gen"
+            )
         return
     b = breakdown(args.runs, args.repeat)
     s, G, rg = b["seconds"], b["generations"], b["runs"]
@@ -197,9 +226,11 @@ def main(argv=None):
     if not args.no_sweep:
         e = end_to_end(args.runs)
         host = e["second_s"] - s["scan"] * G * args.runs / rg
-        print(f"sweep: first call {e['first_s']:.1f} s, second {e['second_s']:.2f} s = "
-              f"{e['runs_per_s']:.0f} runs/s after compile; in-program {s['scan'] * G * args.runs / rg:.2f} s, "
-              f"host {host:.2f} s")
+        print(
+            f"sweep: first call {e['first_s']:.1f} s, second {e['second_s']:.2f} s = "
+            f"{e['runs_per_s']:.0f} runs/s after compile; in-program {s['scan'] * G * args.runs / rg:.2f} s, "
+            f"host {host:.2f} s"
+        )
 
 
 if __name__ == "__main__":

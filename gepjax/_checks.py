@@ -50,8 +50,7 @@ def float32(name: str, v, error=UserError) -> float:
     if abs(v) > F32_MAX:
         raise error(name, f"{v!r} overflows float32 (|x| <= {F32_MAX:.4g})")
     if v != 0.0 and abs(v) < F32_TINY:
-        raise error(name, f"{v!r} vanishes in float32 (it would be 0; a non-zero value needs |x| >= "
-                    f"{F32_TINY:.4g})")
+        raise error(name, f"{v!r} vanishes in float32 (it would be 0; a non-zero value needs |x| >= {F32_TINY:.4g})")
     return v
 
 
@@ -96,10 +95,16 @@ def population(name: str, pop, spec, batch_ndim: int | None = 1) -> None:
     if not np.issubdtype(weights.dtype, np.floating):
         raise UserError(name, f"weights must be floats (float32), got dtype {weights.dtype}")
     want_g, want_w = (spec.n_genes, spec.gene_len), (spec.n_genes, spec.array_size)
-    if tuple(genes.shape[-2:]) != want_g or tuple(weights.shape[-2:]) != want_w or (
-            batch_ndim is not None and (genes.ndim != 2 + batch_ndim or weights.ndim != 2 + batch_ndim)):
-        raise UserError(name, f"genes {tuple(genes.shape)} / weights {tuple(weights.shape)} do not fit the spec: "
-                        f"want (..., {want_g[0]}, {want_g[1]}) / (..., {want_w[0]}, {want_w[1]})")
+    if (
+        tuple(genes.shape[-2:]) != want_g
+        or tuple(weights.shape[-2:]) != want_w
+        or (batch_ndim is not None and (genes.ndim != 2 + batch_ndim or weights.ndim != 2 + batch_ndim))
+    ):
+        raise UserError(
+            name,
+            f"genes {tuple(genes.shape)} / weights {tuple(weights.shape)} do not fit the spec: "
+            f"want (..., {want_g[0]}, {want_g[1]}) / (..., {want_w[0]}, {want_w[1]})",
+        )
     if not (is_concrete(genes) and is_concrete(weights)):
         return
     g = np.asarray(genes).reshape(-1, spec.gene_len)
@@ -108,8 +113,9 @@ def population(name: str, pop, spec, batch_ndim: int | None = 1) -> None:
     if bad.any():
         pos = int(np.argwhere(bad)[0][1])
         part = "head" if pos < spec.head else "tail" if pos < spec.expr_len else "Dw/Dt"
-        raise UserError(name, f"a gene holds {int(g[bad][0])} at position {pos} ({part}), outside "
-                        f"[{int(lo[pos])}, {int(hi[pos])})")
+        raise UserError(
+            name, f"a gene holds {int(g[bad][0])} at position {pos} ({part}), outside [{int(lo[pos])}, {int(hi[pos])})"
+        )
     if weights.size and not np.isfinite(np.asarray(weights)).all():
         raise UserError(name, "weights must be finite (NaN or inf found)")
 
@@ -126,8 +132,10 @@ def finite_tree(name: str, tree, allow_inf: bool = False) -> None:
             continue
         x = np.asarray(leaf)
         if np.isnan(x).any() or (not allow_inf and not np.isfinite(x).all()):
-            raise UserError(name + jax.tree_util.keystr(path), "must not be NaN" if allow_inf else
-                            "must be finite (NaN or inf found)")
+            raise UserError(
+                name + jax.tree_util.keystr(path),
+                "must not be NaN" if allow_inf else "must be finite (NaN or inf found)",
+            )
 
 
 def host_memory() -> int:
@@ -156,5 +164,6 @@ def fits_memory(name: str, need: int, what: str, device=None) -> None:
     """Refuse ``need`` bytes beyond what the device holds, naming both."""
     have = device_memory(device)
     if have and need > have:
-        raise UserError(name, f"{what} need at least {need / 1e9:.1f} GB, more than the {have / 1e9:.1f} GB "
-                        "of the device")
+        raise UserError(
+            name, f"{what} need at least {need / 1e9:.1f} GB, more than the {have / 1e9:.1f} GB of the device"
+        )

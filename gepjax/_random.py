@@ -144,7 +144,7 @@ def randint(key, shape, minval: int, maxval: int, fenced: bool = True) -> jax.Ar
     bounds), bit for bit: two words of bits from the key's two halves,
     reduced modulo the span as ``jax.random`` does (its bias included)."""
     shape = tuple(int(d) for d in shape)
-    if not _fast_ok(key, shape) or not (-2**31 <= minval and maxval <= 2**31 - 1):
+    if not _fast_ok(key, shape) or not (-(2**31) <= minval and maxval <= 2**31 - 1):
         return jax.random.randint(key, shape, minval, maxval, jnp.int32)
     keys = split(key)  # jax.random.randint's two halves
     k1, k2 = keys[0], keys[1]
@@ -189,8 +189,12 @@ def _fence_jaxpr(closed, out_shape, x, tag):
 
     @jax.custom_batching.custom_vmap
     def fenced(x, tag):
-        return jax.lax.cond((tag | jnp.uint32(1)) != jnp.uint32(0), run,
-                            lambda _: jax.tree.map(lambda o: jnp.zeros(o.shape, o.dtype), out_shape), x)
+        return jax.lax.cond(
+            (tag | jnp.uint32(1)) != jnp.uint32(0),
+            run,
+            lambda _: jax.tree.map(lambda o: jnp.zeros(o.shape, o.dtype), out_shape),
+            x,
+        )
 
     @fenced.def_vmap
     def _batched(axis_size, in_batched, x, tag):

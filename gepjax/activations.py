@@ -90,6 +90,7 @@ def activation_table() -> dict[str, Activation]:
     """
     return {a.name: a for a in ACTIVATION_TABLE}
 
+
 # 2**100 (about 1.3e30) is exact in float32 and float64.  Unbounded programs
 # (linear networks, products of products) saturate instead of reaching
 # ``inf``; this keeps ``0 * inf = NaN`` out of the dense contractions of
@@ -149,12 +150,12 @@ def eval_params(
     if activation not in ACTIVATION_ID:
         raise SpecError("activation", f"must be one of {ACTIVATIONS}, got {activation!r}")
     if scaled and activation == "linear":
-        mixed = spec is not None and any(
-            f.op == "neuron" and f.activation is not None for f in spec.functions
-        )
+        mixed = spec is not None and any(f.op == "neuron" and f.activation is not None for f in spec.functions)
         if not mixed:
-            raise SpecError("scaled", "the linear activation has no range to scale (equation 9); "
-                "scaling linear is only allowed in the mixed set, where linear nodes stay unscaled"
+            raise SpecError(
+                "scaled",
+                "the linear activation has no range to scale (equation 9); "
+                "scaling linear is only allowed in the mixed set, where linear nodes stay unscaled",
             )
     # Checked as the float32 values the network computes with.
     lam, eps = (_checks.float32(k, v, SpecError) for k, v in (("ramp_lambda", ramp_lambda), ("ramp_eps", ramp_eps)))

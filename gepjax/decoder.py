@@ -32,8 +32,9 @@ def is_neural_set(spec: GenomeSpec) -> bool:
     GEP functions; a set mixing the two is refused."""
     kinds = {f.op == "neuron" for f in spec.functions}
     if len(kinds) > 1:
-        raise SpecError("functions", "a set mixing neurons with plain GEP functions is not supported "
-            f"(got {[f.name for f in spec.functions]})"
+        raise SpecError(
+            "functions",
+            f"a set mixing neurons with plain GEP functions is not supported (got {[f.name for f in spec.functions]})",
         )
     return kinds == {True}
 
@@ -253,14 +254,20 @@ def plain_parameters(spec: GenomeSpec) -> NeuronParameters:
     """The neuron fields of a plain GEP gene: no weights, linear, unscaled."""
     h, n = spec.head, spec.max_arity
     return NeuronParameters(
-        child_widx=jnp.full((h, n), -1, jnp.int32), child_w=jnp.zeros((h, n), jnp.float32),
-        theta_idx=jnp.full((h,), -1, jnp.int32), theta=jnp.zeros((h,), jnp.float32),
-        activation=jnp.full((h,), activations.LINEAR, jnp.int32), scaled=jnp.zeros((h,), bool),
-        gain=jnp.ones((h,), jnp.float32), offset=jnp.zeros((h,), jnp.float32))
+        child_widx=jnp.full((h, n), -1, jnp.int32),
+        child_w=jnp.zeros((h, n), jnp.float32),
+        theta_idx=jnp.full((h,), -1, jnp.int32),
+        theta=jnp.zeros((h,), jnp.float32),
+        activation=jnp.full((h,), activations.LINEAR, jnp.int32),
+        scaled=jnp.zeros((h,), bool),
+        gain=jnp.ones((h,), jnp.float32),
+        offset=jnp.zeros((h,), jnp.float32),
+    )
 
 
-def neuron_parameters(spec: GenomeSpec, gene, warr, params: activations.EvalParams, st: Structure,
-                      ch: Children) -> NeuronParameters:
+def neuron_parameters(
+    spec: GenomeSpec, gene, warr, params: activations.EvalParams, st: Structure, ch: Children
+) -> NeuronParameters:
     """Weights and thresholds (docs/design.md): the ORF's neurons take their
     Dw entries (and Dt entry) in ``spec.weight_order``; activations and
     equation (9)'s scaling from the function set and ``params``."""
@@ -290,14 +297,23 @@ def neuron_parameters(spec: GenomeSpec, gene, warr, params: activations.EvalPara
         theta_idx = jnp.full((h,), -1, jnp.int32)
         theta = jnp.where(node_fun, jnp.float32(spec.fixed_threshold), 0.0)
 
-    fixed = lookup(tuple(-1 if f.activation is None else ACTIVATION_ID[f.activation] for f in spec.functions),
-                   st.fsym[:h])
+    fixed = lookup(
+        tuple(-1 if f.activation is None else ACTIVATION_ID[f.activation] for f in spec.functions), st.fsym[:h]
+    )
     act = jnp.where(fixed < 0, params.activation, fixed)
     act = jnp.where(node_fun, act, activations.LINEAR).astype(jnp.int32)
     scaled = jnp.logical_and(params.scaled, act != activations.LINEAR) & node_fun
     gain, offset = activations.scale_coefficients(act, scaled, params)
-    return NeuronParameters(child_widx.astype(jnp.int32), child_w.astype(jnp.float32), theta_idx.astype(jnp.int32),
-                            theta.astype(jnp.float32), act, scaled, gain, offset)
+    return NeuronParameters(
+        child_widx.astype(jnp.int32),
+        child_w.astype(jnp.float32),
+        theta_idx.astype(jnp.int32),
+        theta.astype(jnp.float32),
+        act,
+        scaled,
+        gain,
+        offset,
+    )
 
 
 class DenseTables(NamedTuple):
@@ -337,16 +353,27 @@ def decode_gene(spec: GenomeSpec, gene, warr, params: activations.EvalParams) ->
     (A,) f32 (vmapped over the genes by :func:`gepjax.program.decode`)."""
     st = karva_structure(spec, gene)
     ch = child_slots(spec, st)
-    common = dict(symbols=st.sym.astype(jnp.int32), in_orf=st.in_orf, orf_len=st.orf_len,
-                  depth=st.depth.astype(jnp.int32),
-                  first_child=jnp.where(st.in_orf & st.is_fun, st.first_child, -1).astype(jnp.int32),
-                  child_pos=ch.child_pos.astype(jnp.int32), child_idx=ch.child_idx.astype(jnp.int32),
-                  node_op=ch.node_op)
+    common = dict(
+        symbols=st.sym.astype(jnp.int32),
+        in_orf=st.in_orf,
+        orf_len=st.orf_len,
+        depth=st.depth.astype(jnp.int32),
+        first_child=jnp.where(st.in_orf & st.is_fun, st.first_child, -1).astype(jnp.int32),
+        child_pos=ch.child_pos.astype(jnp.int32),
+        child_idx=ch.child_idx.astype(jnp.int32),
+        node_op=ch.node_op,
+    )
     links = push_links(spec, st, ch)
     common.update(loop_parent=links.parent, loop_slot=links.slot, loop_term_slot=links.term_slot)
     if not is_neural_set(spec):
         return GeneTables(**common, **plain_parameters(spec)._asdict())
     nparams = neuron_parameters(spec, gene, warr, params, st, ch)
     dense = dense_tables(spec, st, ch, nparams, links.link)
-    return GeneTables(**common, **nparams._asdict(), loop_edge_w=dense.edge_w, term_w=dense.term_w,
-                      head_w=dense.head_w, folded_theta=dense.folded_theta)
+    return GeneTables(
+        **common,
+        **nparams._asdict(),
+        loop_edge_w=dense.edge_w,
+        term_w=dense.term_w,
+        head_w=dense.head_w,
+        folded_theta=dense.folded_theta,
+    )

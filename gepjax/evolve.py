@@ -26,7 +26,6 @@ One generation (``step``):
 
 from __future__ import annotations
 
-import functools
 from typing import Any, NamedTuple
 
 import jax
@@ -34,9 +33,9 @@ import jax.numpy as jnp
 
 from gepjax import _checks, _random
 from gepjax import selection as sel
+from gepjax.errors import UserError
 from gepjax.genome import GenomeSpec, Population, random_population
 from gepjax.operators import DEFAULT_LENGTHS, OperatorRates, TransposonLengths, vary
-from gepjax.errors import UserError
 from gepjax.task import Task
 
 
@@ -221,8 +220,11 @@ def _check_static(spec, pop_size=None, task=None, lengths=None) -> None:
         raise UserError("spec", f"must be a GenomeSpec, got {type(spec).__name__}")
     if pop_size is not None:
         _checks.integer("pop_size", pop_size, 2)  # roulette over one individual selects nothing
-        _checks.fits_memory("pop_size", pop_size * 3 * 4 * spec.n_genes * (spec.gene_len + spec.array_size),
-                            f"{pop_size} individuals of {spec.chromosome_len} genes and weights")
+        _checks.fits_memory(
+            "pop_size",
+            pop_size * 3 * 4 * spec.n_genes * (spec.gene_len + spec.array_size),
+            f"{pop_size} individuals of {spec.chromosome_len} genes and weights",
+        )
     if task is not None and not isinstance(task, Task):
         raise UserError("task", f"must be a gepjax.Task, got {type(task).__name__}")
     if lengths is not None:
@@ -236,8 +238,10 @@ def _check_key(key) -> None:
     typed = dtype is not None and jax.dtypes.issubdtype(dtype, jax.dtypes.prng_key)
     raw = dtype == jnp.uint32 and getattr(key, "shape", ())[-1:] == (2,)
     if not (typed and key.shape == ()) and not (raw and len(key.shape) == 1):
-        raise UserError("key", f"must be one PRNG key (evolve.run_key(seed, run)), got {type(key).__name__} "
-                        f"{getattr(key, 'shape', '')}")
+        raise UserError(
+            "key",
+            f"must be one PRNG key (evolve.run_key(seed, run)), got {type(key).__name__} {getattr(key, 'shape', '')}",
+        )
 
 
 def _check_state(state, spec, params, elitism) -> None:

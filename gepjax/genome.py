@@ -263,8 +263,7 @@ def random_individual(key: jax.Array, spec: GenomeSpec) -> Population:
     G, h = spec.n_genes, spec.head
     is_fun = _random.bernoulli(k_kind, 0.5, (G, h), fenced=False)
     fun = _random.randint(k_fun, (G, h), 0, spec.n_functions, fenced=False)
-    term = _random.randint(k_term, (G, spec.expr_len), spec.n_functions, spec.n_symbols,
-                           fenced=False)
+    term = _random.randint(k_term, (G, spec.expr_len), spec.n_functions, spec.n_symbols, fenced=False)
     head = jnp.where(is_fun, fun, term[:, :h])
     parts = [head, term[:, h:]]
     n_dom = spec.dw_len + spec.dt_len

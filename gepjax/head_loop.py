@@ -100,11 +100,25 @@ def loop_kernel(spec: GenomeSpec, g: GeneTables, params: activations.EvalParams)
     head_major = lambda a: jnp.swapaxes(a, 0, 1)  # noqa: E731  (G, h, ...) -> (h, G, ...)
     parent = head_major(g.loop_parent)
     if not is_neural_set(spec):
-        return LoopKernel(parent=parent, slot=head_major(g.loop_slot), term_slot=g.loop_term_slot,
-                          node_op=head_major(g.node_op), ramp_lambda=lam, ramp_eps=eps)
-    return LoopKernel(parent=parent, edge_w=head_major(g.loop_edge_w), term_w=jnp.moveaxis(g.term_w, 2, 0),
-                      theta=g.folded_theta, activation=head_major(g.activation), out_gain=g.gain[:, 0],
-                      out_offset=g.offset[:, 0], ramp_lambda=lam, ramp_eps=eps)
+        return LoopKernel(
+            parent=parent,
+            slot=head_major(g.loop_slot),
+            term_slot=g.loop_term_slot,
+            node_op=head_major(g.node_op),
+            ramp_lambda=lam,
+            ramp_eps=eps,
+        )
+    return LoopKernel(
+        parent=parent,
+        edge_w=head_major(g.loop_edge_w),
+        term_w=jnp.moveaxis(g.term_w, 2, 0),
+        theta=g.folded_theta,
+        activation=head_major(g.activation),
+        out_gain=g.gain[:, 0],
+        out_offset=g.offset[:, 0],
+        ramp_lambda=lam,
+        ramp_eps=eps,
+    )
 
 
 def _head_blocks(h: int, size: int) -> list[tuple[int, int]]:
@@ -136,6 +150,8 @@ def apply_loop(spec: GenomeSpec, kr: LoopKernel, x) -> list:
     if spec.head >= MINOR_HEAD[0 if is_neural_set(spec) else 1]:
         return list(_minor_loop(spec)(kr, x))
     return _loop(spec, kr, _loop_init(spec, kr, x), ())
+
+
 @functools.lru_cache(maxsize=None)
 def _minor_loop(spec: GenomeSpec):
     """The loop evaluator of ONE program (``_loop`` without batch axes) as a
@@ -161,8 +177,11 @@ def _minor_loop(spec: GenomeSpec):
         # The carries' start in the batch-major layout (contiguous reads of
         # the terminal tables), then turned; the tables the loop reads are
         # turned themselves.
-        init = jax.vmap(lambda k, xi: _loop_init(spec, k, xi), axis_size=axis_size,
-                        in_axes=(jax.tree.map(lambda b: 0 if b else None, kr_batched), 0 if x_batched else None))(kr, x)
+        init = jax.vmap(
+            lambda k, xi: _loop_init(spec, k, xi),
+            axis_size=axis_size,
+            in_axes=(jax.tree.map(lambda b: 0 if b else None, kr_batched), 0 if x_batched else None),
+        )(kr, x)
         init = [jnp.moveaxis(c, 0, -1) for c in init]
         kr = jax.tree.map(lambda a, b: jnp.moveaxis(a, 0, -1) if b else a, kr, kr_batched)
         out = tuple(_loop(spec, kr, init, (axis_size,)))
@@ -259,4 +278,3 @@ def _push_loop(h: int, block: int, width: int, carries: list, push, node, batch:
 
         carries, v = jax.lax.fori_loop(0, stop - start, body, (carries, v))
     return list(v)
-

@@ -89,9 +89,7 @@ def parse_gene(spec: GenomeSpec, text_or_tokens) -> np.ndarray:
     tail, a Dw/Dt entry that is not an index into the weight array."""
     toks = _tokens(text_or_tokens)
     if len(toks) != spec.gene_len:
-        raise GeneError(
-            f"gene length {len(toks)} does not match the spec: expected {spec.gene_len} ({_layout(spec)})"
-        )
+        raise GeneError(f"gene length {len(toks)} does not match the spec: expected {spec.gene_len} ({_layout(spec)})")
     index = {s: i for i, s in enumerate(spec.symbols)}
     F, h, E = spec.n_functions, spec.head, spec.expr_len
     out = []
@@ -151,8 +149,10 @@ def to_karvas(spec: GenomeSpec, genes) -> list[list[str]]:
     back instead of one per call)."""
     sep, E, syms = _separator(spec), spec.expr_len, spec.symbols
     with _gc_paused():
-        return [[sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
-                for chrom in np.asarray(genes).tolist()]
+        return [
+            [sep.join([syms[s] for s in g[:E]] + [str(i) for i in g[E:]]) for g in chrom]
+            for chrom in np.asarray(genes).tolist()
+        ]
 
 
 def _signed_sum(terms, digits: int) -> str:
@@ -187,12 +187,14 @@ def to_expression(
     if not isinstance(individual, Population):
         genes = _gene_rows(individual)
         individual = Population(genes, np.zeros(genes.shape[:-1] + (spec.array_size,), np.float32))
-    return to_expressions(spec, np.asarray(individual.genes)[None], np.asarray(individual.weights)[None], params,
-                          digits)[0]
+    return to_expressions(
+        spec, np.asarray(individual.genes)[None], np.asarray(individual.weights)[None], params, digits
+    )[0]
 
 
-def to_expressions(spec: GenomeSpec, genes, weights, params: activations.EvalParams | None = None,
-                   digits: int = 2) -> list:
+def to_expressions(
+    spec: GenomeSpec, genes, weights, params: activations.EvalParams | None = None, digits: int = 2
+) -> list:
     """:func:`to_expression` of many individuals at once: ``genes`` ``(N,
     G, L)`` and ``weights`` ``(N, G, A)``, decoded in one vmapped call and
     read back as Python lists once, with the cycle collector paused (a
@@ -277,8 +279,9 @@ def _split_genes(gene, linker):
         if not genes:
             raise GeneError("gene: an empty list has no genes")
         if len(genes) > 1 and linker is None:
-            raise SpecError("linker", f"a list of {len(genes)} genes is a multigenic chromosome and needs linker, "
-                            f"one of {LINKERS}")
+            raise SpecError(
+                "linker", f"a list of {len(genes)} genes is a multigenic chromosome and needs linker, one of {LINKERS}"
+            )
     else:
         genes = [gene]
     if linker is not None and linker not in LINKERS:
@@ -292,10 +295,12 @@ def _split_weights(weights, n_genes: int, multigenic: bool):
     if multigenic:
         if isinstance(weights, np.ndarray) and weights.ndim == 2:
             weights = list(weights)
-        if not (isinstance(weights, (list, tuple)) and len(weights) == n_genes
-                and all(np.ndim(w) == 1 for w in weights)):
-            raise SpecError("weights",
-                            f"a list of {n_genes} genes needs a list of {n_genes} weight arrays, one per gene")
+        if not (
+            isinstance(weights, (list, tuple)) and len(weights) == n_genes and all(np.ndim(w) == 1 for w in weights)
+        ):
+            raise SpecError(
+                "weights", f"a list of {n_genes} genes needs a list of {n_genes} weight arrays, one per gene"
+            )
         return [np.asarray(w, np.float64) for w in weights]
     if np.ndim(weights) != 1:
         raise SpecError("weights", "one gene takes one weight array (a sequence of floats)")
@@ -310,14 +315,13 @@ def _has_dt(toks_list, head: int, n: int, neural: bool) -> bool:
         expect = f"{E} (head {head} + tail {E - head})"
     else:
         lengths = {E + head * n: False, E + head * n + head: True}
-        expect = (f"{E + head * n} (head {head} + tail {E - head} + Dw {head * n}) or "
-                  f"{E + head * n + head} (+ Dt {head})")
+        expect = (
+            f"{E + head * n} (head {head} + tail {E - head} + Dw {head * n}) or {E + head * n + head} (+ Dt {head})"
+        )
     flags = set()
     for gi, toks in enumerate(toks_list):
         if len(toks) not in lengths:
-            raise GeneError(
-                f"gene {gi} has length {len(toks)}; expected {expect} for head={head} and max arity n={n}"
-            )
+            raise GeneError(f"gene {gi} has length {len(toks)}; expected {expect} for head={head} and max arity n={n}")
         flags.add(lengths[len(toks)])
     if len(flags) > 1:
         raise GeneError("genes of one chromosome must all have Dt or all lack it")
@@ -333,8 +337,9 @@ def _functions(arity: Mapping[str, int], neural: bool) -> tuple[Function, ...]:
             out.append(Function(sym, int(a), "neuron"))
             continue
         if sym not in ARITHMETIC_SYMBOLS:
-            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, "
-                            f"got {sym!r}")
+            raise SpecError(
+                "arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {sym!r}"
+            )
         op = ARITHMETIC_SYMBOLS[sym]
         if int(a) != activations.OP_ARITY[op]:
             raise SpecError("arity", f"{sym!r} ({op}) has arity {activations.OP_ARITY[op]}, got {a}")

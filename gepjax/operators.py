@@ -56,12 +56,39 @@ from gepjax.rates import (
 )
 
 __all__ = [
-    "DEFAULT_LENGTHS", "MUTATION_DEFAULT", "OPERATORS", "TABLE_III_RATES", "Operator", "OperatorRates",
-    "TransposonLengths", "apply_operator", "default_rates", "dw_transposition", "gene_recombination",
-    "gene_recombine_at", "gene_transpose_at", "gene_transposition", "inversion", "invert_at", "is_transpose_at",
-    "is_transposition", "make_rates", "move_segment", "one_point", "one_point_at", "paper_rates", "point_mutation",
-    "ris_transpose_at", "ris_transposition", "two_point", "two_point_at", "uniform", "validate_rates", "vary",
-    "weight_mutation", "zero_rates",
+    "DEFAULT_LENGTHS",
+    "MUTATION_DEFAULT",
+    "OPERATORS",
+    "TABLE_III_RATES",
+    "Operator",
+    "OperatorRates",
+    "TransposonLengths",
+    "apply_operator",
+    "default_rates",
+    "dw_transposition",
+    "gene_recombination",
+    "gene_recombine_at",
+    "gene_transpose_at",
+    "gene_transposition",
+    "inversion",
+    "invert_at",
+    "is_transpose_at",
+    "is_transposition",
+    "make_rates",
+    "move_segment",
+    "one_point",
+    "one_point_at",
+    "paper_rates",
+    "point_mutation",
+    "ris_transpose_at",
+    "ris_transposition",
+    "two_point",
+    "two_point_at",
+    "uniform",
+    "validate_rates",
+    "vary",
+    "weight_mutation",
+    "zero_rates",
 ]
 
 
@@ -523,8 +550,9 @@ def apply_operator(name: str, key, pop: Population, spec: GenomeSpec, rate, leng
     return _apply_drawn(name, u, pop, spec, rate, lengths)
 
 
-def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates,
-         lengths: TransposonLengths = DEFAULT_LENGTHS) -> Population:
+def vary(
+    key, pop: Population, spec: GenomeSpec, rates: OperatorRates, lengths: TransposonLengths = DEFAULT_LENGTHS
+) -> Population:
     """All operators on a (selected, replicated) population ``(P, G, L)``,
     in Ferreira's order: point mutation, weight-value mutation, inversion,
     IS, RIS, gene transposition, Dw/Dt transposition, one-point, two-point,
@@ -564,8 +592,11 @@ def vary(key, pop: Population, spec: GenomeSpec, rates: OperatorRates,
             pop = _fence(lambda a, fn=fn: jax.vmap(lambda u, p: fn(u, p, rate=a[2]))(a[1], a[0]), (pop, u, rate), tag)  # noqa: B023
         elif P >= 2:  # the pair operators act back to back on the same pairs
             pairs = _pairs(pop) if pairs is None else pairs
-            pairs = _fence(lambda a, fn=fn: jax.vmap(lambda u, x, y: fn(u, x, y, rate=a[2]))(a[1], *a[0]),  # noqa: B023
-                           (pairs, u, rate), tag)
+            pairs = _fence(
+                lambda a, fn=fn: jax.vmap(lambda u, x, y: fn(u, x, y, rate=a[2]))(a[1], *a[0]),  # noqa: B023
+                (pairs, u, rate),
+                tag,
+            )
     return pop if pairs is None else _unpair(*pairs, pop)
 
 

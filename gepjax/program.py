@@ -45,8 +45,19 @@ from gepjax.head_loop import LoopKernel, apply_loop, loop_kernel
 from gepjax.unrolled import Kernel, apply_neural, apply_ops, kernel
 
 __all__ = [
-    "LOOP_HEAD", "WARN_HEAD", "Kernel", "LoopKernel", "Program", "activation_candidates", "apply", "apply_cases",
-    "decode", "decode_population", "evaluate_population", "node_ops", "uses_loop",
+    "LOOP_HEAD",
+    "WARN_HEAD",
+    "Kernel",
+    "LoopKernel",
+    "Program",
+    "activation_candidates",
+    "apply",
+    "apply_cases",
+    "decode",
+    "decode_population",
+    "evaluate_population",
+    "node_ops",
+    "uses_loop",
 ]
 
 # Heads of this length or more are evaluated by a ``lax.fori_loop`` over head
@@ -67,8 +78,11 @@ _WARNED: set = set()
 def _warn_long_compile(spec: GenomeSpec) -> None:
     if spec.head > WARN_HEAD and spec not in _WARNED:
         _WARNED.add(spec)
-        warnings.warn(f"head {spec.head} > {WARN_HEAD}: the decoder's tables grow with head**2; compiling "
-                      "this genome may take minutes", stacklevel=3)
+        warnings.warn(
+            f"head {spec.head} > {WARN_HEAD}: the decoder's tables grow with head**2; compiling "
+            "this genome may take minutes",
+            stacklevel=3,
+        )
 
 
 def uses_loop(spec: GenomeSpec) -> bool:
@@ -211,4 +225,3 @@ def apply_cases(spec: GenomeSpec, programs: Program, X) -> jax.Array:
     fitness case ``X`` (B, T); returns (P, B, n_outputs) f32.  Pure (not
     jitted): a task's fitness calls it inside the generation's program."""
     return jax.vmap(lambda prog: jax.vmap(lambda x: apply(spec, prog, x))(X))(programs)
-

@@ -68,9 +68,11 @@ class TransposonLengths:
         Raises:
             SpecError: naming ``is_lengths``, ``ris_lengths`` or ``domain_lengths``.
         """
-        limits = (("is_lengths", spec.head - 1, "the head after its root, h - 1"),
-                  ("ris_lengths", spec.head, "the head, h"),
-                  ("domain_lengths", spec.dw_len, "the Dw domain, h x the largest arity"))
+        limits = (
+            ("is_lengths", spec.head - 1, "the head after its root, h - 1"),
+            ("ris_lengths", spec.head, "the head, h"),
+            ("domain_lengths", spec.dw_len, "the Dw domain, h x the largest arity"),
+        )
         for name, most, what in limits:
             v = getattr(self, name)
             if v == getattr(DEFAULT_LENGTHS, name) or (name == "domain_lengths" and most == 0):
@@ -78,8 +80,11 @@ class TransposonLengths:
             if name == "is_lengths" and most < 1:
                 continue  # a head of 1 has no IS site: the operator is a no-op
             if max(v) > most:
-                raise SpecError(name, f"a transposon of length {max(v)} is longer than {what} = {most} "
-                                f"(head {spec.head}); use lengths <= {most}")
+                raise SpecError(
+                    name,
+                    f"a transposon of length {max(v)} is longer than {what} = {most} "
+                    f"(head {spec.head}); use lengths <= {most}",
+                )
         return self
 
 
@@ -119,8 +124,9 @@ def make_rates(**values: float) -> OperatorRates:
     validated and cast to f32."""
     unknown = set(values) - set(OperatorRates._fields)
     if unknown:
-        raise SpecError("rates",
-                        f"unknown operator rate field(s) {sorted(unknown)}; fields are {OperatorRates._fields}")
+        raise SpecError(
+            "rates", f"unknown operator rate field(s) {sorted(unknown)}; fields are {OperatorRates._fields}"
+        )
     missing = set(OperatorRates._fields) - set(values)
     if missing:
         raise SpecError("rates", f"missing operator rate field(s) {sorted(missing)}")

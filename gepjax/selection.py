@@ -23,8 +23,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from gepjax.genome import SpecError
 from gepjax._random import uniform
+from gepjax.genome import SpecError
 
 TRANSFORMS = ("clamp_zero", "shift_min", "rank")
 TRANSFORM_ID = {name: i for i, name in enumerate(TRANSFORMS)}

@@ -164,8 +164,11 @@ class Problem:
         :class:`~gepjax.errors.UserError` naming the field.  The default
         requires exactly ``len(self.terminals)`` terminals."""
         if len(cfg.terminals) != len(self.terminals):
-            raise UserError("terminals", f"task {self.name!r} has {len(self.terminals)} inputs "
-                            f"({', '.join(self.terminals)}), got {list(cfg.terminals)}")
+            raise UserError(
+                "terminals",
+                f"task {self.name!r} has {len(self.terminals)} inputs "
+                f"({', '.join(self.terminals)}), got {list(cfg.terminals)}",
+            )
 
     def task(self, cfg, **options) -> Task:
         """The static :class:`Task` of a config (cache it per shape)."""
@@ -278,8 +281,9 @@ def register_problem(name: str, factory, *, fields=(), replace: bool = False, _b
     if isinstance(factory, str):  # a built-in's parent package stays unimported until first use
         _check_path(factory, "factory", not _builtin)
     elif not callable(factory):
-        raise UserError("factory", f"must be a callable returning a Problem or a 'module:attribute' path, "
-                        f"got {factory!r}")
+        raise UserError(
+            "factory", f"must be a callable returning a Problem or a 'module:attribute' path, got {factory!r}"
+        )
     if isinstance(fields, str):
         _check_path(fields, "fields", not _builtin)
     old = _REGISTRY.get(name)
@@ -350,5 +354,16 @@ def problem_fields() -> dict[str, tuple]:
     return out
 
 
-__all__ = ["HOOKS", "Instance", "Problem", "SUCCESS_TOL", "Task", "make_problem", "problem_fields", "problem_names",
-           "register_problem", "succeeded", "success_level"]
+__all__ = [
+    "HOOKS",
+    "Instance",
+    "Problem",
+    "SUCCESS_TOL",
+    "Task",
+    "make_problem",
+    "problem_fields",
+    "problem_names",
+    "register_problem",
+    "succeeded",
+    "success_level",
+]

@@ -70,7 +70,9 @@ def kernel(spec: GenomeSpec, g: GeneTables, params: activations.EvalParams) -> K
         return Kernel(
             child_idx=tuple(g.child_idx[a, i, k] for a in range(G) for i in range(h) for k in range(n)),
             node_op=tuple(g.node_op[a, i] for a in range(G) for i in range(h)),
-            ramp_lambda=lam, ramp_eps=eps)
+            ramp_lambda=lam,
+            ramp_eps=eps,
+        )
     return Kernel(
         term_w=tuple(g.term_w[a, i, t] for a in range(G) for i in range(h) for t in range(T)),
         head_w=tuple(g.head_w[a, i, j] for a in range(G) for i in range(h) for j in range(i + 1, h)),
@@ -78,7 +80,9 @@ def kernel(spec: GenomeSpec, g: GeneTables, params: activations.EvalParams) -> K
         activation=tuple(g.activation[a, i] for a in range(G) for i in range(h)),
         out_gain=tuple(g.gain[a, 0] for a in range(G)),
         out_offset=tuple(g.offset[a, 0] for a in range(G)),
-        ramp_lambda=lam, ramp_eps=eps)
+        ramp_lambda=lam,
+        ramp_eps=eps,
+    )
 
 
 def apply_neural(spec: GenomeSpec, kr: Kernel, x) -> list:

@@ -93,14 +93,16 @@ def rollout_program(cfg, n_robots: int, mesh=None, seed: int = 0):
     Returns:
         ``(compiled, args, compile_s)``: call ``compiled(*args)``.
     """
-    from jax.sharding import NamedSharding, PartitionSpec as P
+    from jax.sharding import NamedSharding
+    from jax.sharding import PartitionSpec as P
 
     mesh = sweeps.make_mesh() if mesh is None else mesh
     axis = mesh.axis_names[0]
     spec, task = cfg.spec(), build.build_task(cfg)
     params = build.evolve_params(cfg, build.instances(cfg)[0].params)
     pop = jax.jit(lambda k: random_population(k, spec, n_robots), out_shardings=NamedSharding(mesh, P(axis)))(
-        jax.random.key(seed))
+        jax.random.key(seed)
+    )
 
     def fitness(pop, params):
         return evolve.evaluate_fitness(spec, task, pop, params, jax.random.key(0))
@@ -119,8 +121,15 @@ def rollout_speed(cfg, n_robots: int, mesh=None, repeat: int = 2) -> dict:
     compiled, args, compile_s = rollout_program(cfg, n, mesh)
     run_s = _best(compiled, *args, repeat=repeat)
     steps = cfg.problem.work(cfg)
-    return {"robots": n, "steps": steps, "head": cfg.head, "compile_s": round(compile_s, 3), "run_s": round(run_s, 4),
-            "robot_steps_per_s": round(n * steps / run_s), "memory": memory(compiled)}
+    return {
+        "robots": n,
+        "steps": steps,
+        "head": cfg.head,
+        "compile_s": round(compile_s, 3),
+        "run_s": round(run_s, 4),
+        "robot_steps_per_s": round(n * steps / run_s),
+        "memory": memory(compiled),
+    }
 
 
 def time_to_first_generation(name: str, overrides=(), generations: int = 4, chunk: int = 2, calls: int = 2) -> dict:
@@ -139,8 +148,12 @@ def time_to_first_generation(name: str, overrides=(), generations: int = 4, chun
     V = len(cfg.expand())
     steps = V * len(cfg.rooms) * cfg.runs * cfg.population * generations * cfg.problem.work(cfg)
     later = min(times[1:])
-    return {"first_s": round(times[0], 2), "second_s": round(later, 3),
-            "before_first_generation_s": round(times[0] - later, 2), "robot_steps_per_s": round(steps / later)}
+    return {
+        "first_s": round(times[0], 2),
+        "second_s": round(later, 3),
+        "before_first_generation_s": round(times[0] - later, 2),
+        "robot_steps_per_s": round(steps / later),
+    }
 
 
 def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
@@ -149,8 +162,9 @@ def sweep_throughput(name: str, room: str, generations: int = 20) -> float:
     calls after the first, as the bench takes the best of three chunks (a
     shared machine's noise only slows a call down, so the best is the
     steadiest statistic)."""
-    r = time_to_first_generation(name, [f"rooms=['{room}']", "runs=20", "population=100"], generations,
-                                 chunk=min(10, generations), calls=4)
+    r = time_to_first_generation(
+        name, [f"rooms=['{room}']", "runs=20", "population=100"], generations, chunk=min(10, generations), calls=4
+    )
     return r["robot_steps_per_s"]
 
 
@@ -203,7 +217,9 @@ def bench_one(name: str, room: str, generations: int, reference_robots: int, do_
     robot = c0.problem.bench() if c0.problem.supports("bench") else None
     if do_ablation and robot is not None:
         tp = build.instances(c0)[0].params
-        progs = jax.vmap(decode, in_axes=(None, 0, None))(c0.spec(), Population(jnp.asarray(genes), jnp.asarray(weights)), ep)
+        progs = jax.vmap(decode, in_axes=(None, 0, None))(
+            c0.spec(), Population(jnp.asarray(genes), jnp.asarray(weights)), ep
+        )
         ab = robot.ablation(c0, progs, tp, sweeps.make_mesh())
         out["rollout_only_s"] = round(ab["rollout_s"], 4)
         out["share"] = ab["share"]
@@ -239,41 +255,63 @@ def main(args) -> int:
         return scaling_main(args)
     results = []
     info = machine()
-    print(f"gepjax bench on {info['node']}: {info['devices']} x {info['device_kind']} ({info['platform']}), jax {info['jax']}")
-    header = (f"{'config':12s} {'room':5s} {'init c s':>8s} {'chunk c s':>9s} {'gen s':>7s} {'Msteps/s':>9s} {'ref steps/s':>11s} "
-              f"{'speedup':>8s} {'prog MB':>8s} {'RSS MB':>7s}  shares")
+    print(
+        f"gepjax bench on {info['node']}: {info['devices']} x {info['device_kind']} ({info['platform']}), jax {info['jax']}"  # noqa: E501
+    )
+    header = (
+        f"{'config':12s} {'room':5s} {'init c s':>8s} {'chunk c s':>9s} {'gen s':>7s} {'Msteps/s':>9s} {'ref steps/s':>11s} "  # noqa: E501
+        f"{'speedup':>8s} {'prog MB':>8s} {'RSS MB':>7s}  shares"
+    )
     print(header)
     pairs = [(n, r) for n in CONFIGS for r in ROOMS]
     for i, (name, room) in enumerate(pairs):
-        with status.waiting(f"timing {name} in {room} ({i + 1} of {len(pairs)}): compiling, then the chunks and "
-                            "the NumPy reference ...", repeat=f"timing {name} in {room} ..."):
+        with status.waiting(
+            f"timing {name} in {room} ({i + 1} of {len(pairs)}): compiling, then the chunks and "
+            "the NumPy reference ...",
+            repeat=f"timing {name} in {room} ...",
+        ):
             r = bench_one(name, room, args.generations, args.reference_robots, not args.no_ablation)
         results.append(r)
         share = " ".join(f"{k} {v:.0%}" for k, v in r.get("share", {}).items())
         prog_mb = r["memory_bytes"].get("total", 0) / 1e6
-        print(f"{name:12s} {room:5s} {r['compile_init_s']:8.1f} {r['compile_chunk_s']:9.1f} {r['generation_s']:7.3f} {r['robot_steps_per_s'] / 1e6:9.2f} "
-              f"{r['reference_robot_steps_per_s']:11.0f} {r['speedup_vs_reference']:8.0f} {prog_mb:8.1f} "
-              f"{r['peak_rss_mb']:7.0f}  {share}", flush=True)
+        print(
+            f"{name:12s} {room:5s} {r['compile_init_s']:8.1f} {r['compile_chunk_s']:9.1f} {r['generation_s']:7.3f} {r['robot_steps_per_s'] / 1e6:9.2f} "  # noqa: E501
+            f"{r['reference_robot_steps_per_s']:11.0f} {r['speedup_vs_reference']:8.0f} {prog_mb:8.1f} "
+            f"{r['peak_rss_mb']:7.0f}  {share}",
+            flush=True,
+        )
     extra = {}
     if not getattr(args, "no_sweep_ratio", False):
         ratios = {}
         for name in CONFIGS:
             r = next(x for x in results if x["config"] == name and x["room"] == ROOMS[0])
-            with status.waiting(f"timing gepjax.sweep on {name} in {ROOMS[0]} ...",
-                                repeat=f"timing gepjax.sweep on {name} ..."):
+            with status.waiting(
+                f"timing gepjax.sweep on {name} in {ROOMS[0]} ...", repeat=f"timing gepjax.sweep on {name} ..."
+            ):
                 sweep_rate = sweep_throughput(name, ROOMS[0])
-            ratios[name] = {"room": ROOMS[0], "sweep_robot_steps_per_s": sweep_rate,
-                            "ratio": round(sweep_rate / r["robot_steps_per_s"], 3)}
-            print(f"gepjax.sweep after compile, {name} {ROOMS[0]} (100 x 20 runs, 20 generations): "
-                  f"{sweep_rate / 1e6:.2f} M robot-steps/s = {ratios[name]['ratio']:.2f} x the bench's", flush=True)
+            ratios[name] = {
+                "room": ROOMS[0],
+                "sweep_robot_steps_per_s": sweep_rate,
+                "ratio": round(sweep_rate / r["robot_steps_per_s"], 3),
+            }
+            print(
+                f"gepjax.sweep after compile, {name} {ROOMS[0]} (100 x 20 runs, 20 generations): "
+                f"{sweep_rate / 1e6:.2f} M robot-steps/s = {ratios[name]['ratio']:.2f} x the bench's",
+                flush=True,
+            )
         extra["sweep_ratio"] = ratios
-    with status.waiting("compiling one rollout program of 200 000 robots for its memory ...",
-                        repeat="compiling the 200 000-robot rollout ..."):
+    with status.waiting(
+        "compiling one rollout program of 200 000 robots for its memory ...",
+        repeat="compiling the 200 000-robot rollout ...",
+    ):
         big = big_batch_memory()
     extra["memory_200k_robots_1000_steps"] = big
-    print(f"one rollout program of {big['robots']} robots x {big['steps']} steps on one device: "
-          f"{big['memory']['total'] / GB:.2f} GB (argument + output + temp; "
-          f"{'fits' if big['memory']['total'] <= 8 * GB else 'does NOT fit'} in 8 GB)", flush=True)
+    print(
+        f"one rollout program of {big['robots']} robots x {big['steps']} steps on one device: "
+        f"{big['memory']['total'] / GB:.2f} GB (argument + output + temp; "
+        f"{'fits' if big['memory']['total'] <= 8 * GB else 'does NOT fit'} in 8 GB)",
+        flush=True,
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"machine": info, "results": results, **extra}, f, indent=2)
@@ -286,7 +324,12 @@ def big_batch_memory(robots: int = 200_000, steps: int = 1000) -> dict:
     GEP-NN ramp in env2 on ONE device, trajectories off; its memory."""
     cfg = sweeps.resolve(_config_path("gepnn-ramp"), ["rooms=['env2']", f"seconds={steps * 0.05}", "dt=0.05"])
     compiled, _, compile_s = rollout_program(cfg, robots, sweeps.make_mesh(jax.devices()[:1]))
-    return {"robots": robots, "steps": cfg.problem.work(cfg), "compile_s": round(compile_s, 2), "memory": memory(compiled)}
+    return {
+        "robots": robots,
+        "steps": cfg.problem.work(cfg),
+        "compile_s": round(compile_s, 2),
+        "memory": memory(compiled),
+    }
 
 
 # --------------------------------------------------------------------------
@@ -298,9 +341,16 @@ HEADS = (4, 8, 16, 32)
 ROOM_COUNTS = (1, 2, 4, 8)
 
 
-def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2_000,
-            first_generation: bool = True, room_counts=ROOM_COUNTS, room_robots: int = 4_000,
-            complexity_rooms=None) -> dict:
+def scaling(
+    batches=BATCHES,
+    heads=HEADS,
+    steps: int = 200,
+    head_robots: int = 2_000,
+    first_generation: bool = True,
+    room_counts=ROOM_COUNTS,
+    room_robots: int = 4_000,
+    complexity_rooms=None,
+) -> dict:
     """Robot-steps per second of the rollout program (GEP-NN ramp, env2,
     ``steps`` steps) against the robot batch, against the head and against
     the number of rooms each individual drives in (``train_on = "all"``
@@ -315,8 +365,11 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
     for b in batches:
         r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), base), b, repeat=3)
         out["batch"].append(r)
-        print(f"batch {r['robots']:7d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s (compile {r['compile_s']:.1f} s, "
-              f"program {r['memory'].get('total', 0) / 1e6:.0f} MB per device)", flush=True)
+        print(
+            f"batch {r['robots']:7d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s (compile {r['compile_s']:.1f} s, "  # noqa: E501
+            f"program {r['memory'].get('total', 0) / 1e6:.0f} MB per device)",
+            flush=True,
+        )
     for h in heads:
         # best of 5: a call on a small batch is short, so single timings are
         # noisy
@@ -328,21 +381,27 @@ def scaling(batches=BATCHES, heads=HEADS, steps: int = 200, head_robots: int = 2
             r["before_first_generation_s"] = g["before_first_generation_s"]
             r["sweep_robot_steps_per_s"] = g["robot_steps_per_s"]
         out["head"].append(r)
-        print(f"head {h:3d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s ({r['ns_per_robot_step']:.0f} ns/step), "
-              f"rollout compile {r['compile_s']:.1f} s"
-              + (f", before the first generation {r['before_first_generation_s']:.1f} s" if first_generation else ""),
-              flush=True)
+        print(
+            f"head {h:3d}: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s ({r['ns_per_robot_step']:.0f} ns/step), "
+            f"rollout compile {r['compile_s']:.1f} s"
+            + (f", before the first generation {r['before_first_generation_s']:.1f} s" if first_generation else ""),
+            flush=True,
+        )
     for n in room_counts:
         rooms = [f"rooms=['generated:0-{n - 1}']", "train_on='all'", f"seconds={steps * 0.05}", "dt=0.05"]
         r = rollout_speed(sweeps.resolve(_config_path("gepnn-ramp"), rooms), room_robots, repeat=3)
         r["rooms"] = n
         out["rooms"].append(r)
-        print(f"rooms {n:2d} per individual: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s "
-              f"(compile {r['compile_s']:.1f} s)", flush=True)
+        print(
+            f"rooms {n:2d} per individual: {r['robot_steps_per_s'] / 1e6:7.2f} M robot-steps/s "
+            f"(compile {r['compile_s']:.1f} s)",
+            flush=True,
+        )
     from gepjax.experiments import bench_rooms
 
-    out["room_complexity"] = bench_rooms.rooms_scaling(complexity_rooms or bench_rooms.ROOMS, robots=head_robots,
-                                                       steps=steps)
+    out["room_complexity"] = bench_rooms.rooms_scaling(
+        complexity_rooms or bench_rooms.ROOMS, robots=head_robots, steps=steps
+    )
     return out
 
 
@@ -376,7 +435,9 @@ def plot_scaling(data: dict, path: str) -> None:
     ax[1].set_title(f"head ({h[0]['robots'] if h else 0} robots)")
     ax[2].plot(heads, [r["compile_s"] for r in h], "o-", label="rollout program compile")
     if all("before_first_generation_s" in r for r in h):
-        ax[2].plot(heads, [r["before_first_generation_s"] for r in h], "s--", label="sweep: before the first generation")
+        ax[2].plot(
+            heads, [r["before_first_generation_s"] for r in h], "s--", label="sweep: before the first generation"
+        )
     ax[2].set_xlabel("head length h")
     ax[2].set_ylabel("time (s)")
     ax[2].set_title("compile time")
@@ -389,14 +450,23 @@ def plot_scaling(data: dict, path: str) -> None:
         ax[4].plot(heads, [1e9 / r["sweep_robot_steps_per_s"] for r in h], "s--", label="gepjax.sweep")
     if len(set(heads)) >= 2:
         slope, icpt = np.polyfit(heads, ns, 1)
-        ax[4].plot(heads, [icpt + slope * x for x in heads], ":", color="gray",
-                   label=f"rollout, least-squares line: {icpt:.0f} + {slope:.1f} h ns")
+        ax[4].plot(
+            heads,
+            [icpt + slope * x for x in heads],
+            ":",
+            color="gray",
+            label=f"rollout, least-squares line: {icpt:.0f} + {slope:.1f} h ns",
+        )
     ax[4].set_xlabel("head length h")
     ax[4].set_ylabel("ns per robot-step")
     ax[4].set_title(f"cost against the head ({h[0]['robots'] if h else 0} robots)")
     rm = data.get("rooms", [])
-    ax[3].plot([r["rooms"] for r in rm], [r["robot_steps_per_s"] / 1e6 for r in rm], "o-",
-               label="rollout program (train_on = all)")
+    ax[3].plot(
+        [r["rooms"] for r in rm],
+        [r["robot_steps_per_s"] / 1e6 for r in rm],
+        "o-",
+        label="rollout program (train_on = all)",
+    )
     ax[3].set_xscale("log", base=2)
     ax[3].set_xlabel("rooms per individual (generated rooms)")
     ax[3].set_ylabel("throughput (million robot-steps / s)")
@@ -418,12 +488,20 @@ def scaling_main(args) -> int:
     from gepjax.experiments import bench_rooms
 
     smoke = getattr(args, "smoke", False)
-    with status.waiting("timing the scaling curves (robot batches, heads, rooms): a compile and a run each ...",
-                        repeat="timing the scaling curves ..."):
-        data = scaling(batches=(1_000, 4_000) if smoke else BATCHES, heads=(4, 8) if smoke else HEADS,
-                       steps=50 if smoke else 200, head_robots=1_000 if smoke else 2_000, first_generation=not smoke,
-                       room_counts=(1, 2) if smoke else ROOM_COUNTS, room_robots=1_000 if smoke else 4_000,
-                       complexity_rooms=bench_rooms.SMOKE_ROOMS if smoke else None)
+    with status.waiting(
+        "timing the scaling curves (robot batches, heads, rooms): a compile and a run each ...",
+        repeat="timing the scaling curves ...",
+    ):
+        data = scaling(
+            batches=(1_000, 4_000) if smoke else BATCHES,
+            heads=(4, 8) if smoke else HEADS,
+            steps=50 if smoke else 200,
+            head_robots=1_000 if smoke else 2_000,
+            first_generation=not smoke,
+            room_counts=(1, 2) if smoke else ROOM_COUNTS,
+            room_robots=1_000 if smoke else 4_000,
+            complexity_rooms=bench_rooms.SMOKE_ROOMS if smoke else None,
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump(data, f, indent=2)
@@ -456,8 +534,11 @@ def gpu_preset(args) -> int:
         except RuntimeError:
             from gepjax.errors import UserError
 
-            raise UserError("--gpu", f"JAX has no GPU backend here (backend {jax.default_backend()!r}); install a "
-                            "CUDA build of jax (nothing is installed for you), or pass --cpu") from None
+            raise UserError(
+                "--gpu",
+                f"JAX has no GPU backend here (backend {jax.default_backend()!r}); install a "
+                "CUDA build of jax (nothing is installed for you), or pass --cpu",
+            ) from None
     t_all = time.perf_counter()
     out = {"machine": machine(), "smoke": smoke}
     small = ["population=8", "runs=2", "seconds=2.5"] if smoke else ["population=100", "runs=20"]
@@ -465,17 +546,23 @@ def gpu_preset(args) -> int:
     with status.waiting("timing Table IV's throughput (GEP-NN ramp, both rooms) ...", repeat="timing Table IV ..."):
         r = time_to_first_generation("gepnn-ramp", ["rooms=['env1', 'env2']"] + small, G, chunk=G)
     out["table4_throughput"] = {"config": "gepnn-ramp", "rooms": ["env1", "env2"], "generations": G, **r}
-    print(f"Table IV throughput (GEP-NN ramp, both rooms): {r['robot_steps_per_s'] / 1e6:.2f} M robot-steps/s, "
-          f"{r['before_first_generation_s']:.1f} s before the first generation", flush=True)
+    print(
+        f"Table IV throughput (GEP-NN ramp, both rooms): {r['robot_steps_per_s'] / 1e6:.2f} M robot-steps/s, "
+        f"{r['before_first_generation_s']:.1f} s before the first generation",
+        flush=True,
+    )
     steps = ["seconds=2.5"] if smoke else []
     cfg = sweeps.resolve(_config_path("gepnn-ramp"), ["rooms=['env2']"] + steps)
     out["batch"] = []
-    for b in ((1_024, 4_096) if smoke else GPU_BATCHES):
+    for b in (1_024, 4_096) if smoke else GPU_BATCHES:
         with status.waiting(f"timing a rollout of {b} robots: compile, then run ..."):
             rb = rollout_speed(cfg, b, repeat=1)
         out["batch"].append(rb)
-        print(f"batch {rb['robots']:8d}: compile {rb['compile_s']:.1f} s, run {rb['run_s']:.3f} s = "
-              f"{rb['robot_steps_per_s'] / 1e6:.1f} M robot-steps/s", flush=True)
+        print(
+            f"batch {rb['robots']:8d}: compile {rb['compile_s']:.1f} s, run {rb['run_s']:.3f} s = "
+            f"{rb['robot_steps_per_s'] / 1e6:.1f} M robot-steps/s",
+            flush=True,
+        )
     import gepjax
 
     t4 = sweeps.resolve(_config_path("table4"), (small + [f"generations={G}", f"chunk={G}"]) if smoke else [])
@@ -485,9 +572,15 @@ def gpu_preset(args) -> int:
     with status.waiting(f"running configs/table4.toml{' (smoke)' if smoke else ''} ...", repeat="running table4 ..."):
         res = gepjax.sweep(t4, progress=False)
     wall = time.perf_counter() - t
-    out["table4_full"] = {"variants": res.variants, "rooms": res.rooms, "runs": t4.runs,
-                          "generations": t4.generations, "wall_s": round(wall, 2),
-                          "compile_s": res.meta.get("compile_s"), "robot_steps": res.meta.get("robot_steps")}
+    out["table4_full"] = {
+        "variants": res.variants,
+        "rooms": res.rooms,
+        "runs": t4.runs,
+        "generations": t4.generations,
+        "wall_s": round(wall, 2),
+        "compile_s": res.meta.get("compile_s"),
+        "robot_steps": res.meta.get("robot_steps"),
+    }
     print(f"configs/table4.toml{' (smoke)' if smoke else ''}: {wall:.1f} s", flush=True)
     out["total_s"] = round(time.perf_counter() - t_all, 1)
     path = args.json or "bench-gpu.json"

@@ -28,8 +28,20 @@ import numpy as np
 
 # Square generated rooms of sides 12-21 among seeds 0-199 (the largest, 21 x
 # 21, with its fewest and most segments), then denser rooms of 30-52 segments.
-ROOMS = ("env1", "env2", "generated:116", "generated:68", "generated:16", "generated:170", "generated:93",
-         "generated:197", "dense:23", "dense:11", "dense:13", "dense:17")
+ROOMS = (
+    "env1",
+    "env2",
+    "generated:116",
+    "generated:68",
+    "generated:16",
+    "generated:170",
+    "generated:93",
+    "generated:197",
+    "dense:23",
+    "dense:11",
+    "dense:13",
+    "dense:17",
+)
 SMOKE_ROOMS = ("env2", "dense:17")
 DENSE = dict(rows=21, cols=21, protrusions=(6, 16), notches=(3, 8))
 PATHS = {"brute": None, "culled": "always"}
@@ -57,8 +69,9 @@ def _program(selector: str, path: str, robots: int, steps: int):
     old = task.CELL_WALLS
     task.CELL_WALLS = PATHS[path]
     try:
-        cfg = sweeps.resolve(bench._config_path("gepnn-ramp"),
-                             [f"rooms=['{selector}']", f"seconds={steps * 0.05}", "dt=0.05"])
+        cfg = sweeps.resolve(
+            bench._config_path("gepnn-ramp"), [f"rooms=['{selector}']", f"seconds={steps * 0.05}", "dt=0.05"]
+        )
         compiled, args, compile_s = bench.rollout_program(cfg, robots)
         room = task.instances(cfg)[0].params.room
     finally:
@@ -86,13 +99,24 @@ def room_point(name: str, folder: str, robots: int, steps: int, repeat: int) -> 
             jax.block_until_ready(c(*a))
             best[p] = min(best[p], time.perf_counter() - t)
     plain = progs["brute"][3]
-    out = {"room": name, "grid": list(room.shape), "segments": int(len(room.segments)),
-           "wall_slots": int(plain.walls.shape[-2]), "cell_slots": int(progs["culled"][3].cells.shape[-2]),
-           "auto": "brute" if auto_cells(plain, 1.8).cells is None else "culled", "robots": robots, "steps": steps}
+    out = {
+        "room": name,
+        "grid": list(room.shape),
+        "segments": int(len(room.segments)),
+        "wall_slots": int(plain.walls.shape[-2]),
+        "cell_slots": int(progs["culled"][3].cells.shape[-2]),
+        "auto": "brute" if auto_cells(plain, 1.8).cells is None else "culled",
+        "robots": robots,
+        "steps": steps,
+    }
     for p in PATHS:
         rate = robots * steps / best[p]
-        out[p] = {"compile_s": round(progs[p][2], 2), "run_s": round(best[p], 4), "robot_steps_per_s": round(rate),
-                  "ns_per_robot_step": round(1e9 / rate, 1)}
+        out[p] = {
+            "compile_s": round(progs[p][2], 2),
+            "run_s": round(best[p], 4),
+            "robot_steps_per_s": round(rate),
+            "ns_per_robot_step": round(1e9 / rate, 1),
+        }
     return out
 
 
@@ -106,10 +130,13 @@ def rooms_scaling(rooms=ROOMS, robots: int = 2_000, steps: int = 200, repeat: in
         for name in rooms:
             r = room_point(name, folder, robots, steps, repeat)
             out["rooms"].append(r)
-            print(f"room {name:14s} {r['grid'][0]:2d}x{r['grid'][1]:<2d} {r['segments']:3d} segments "
-                  f"({r['wall_slots']:2d} slots, lists {r['cell_slots']}): brute force "
-                  f"{r['brute']['ns_per_robot_step']:6.1f} ns, lists {r['culled']['ns_per_robot_step']:6.1f} ns "
-                  f"per robot-step (task: {r['auto']})", flush=True)
+            print(
+                f"room {name:14s} {r['grid'][0]:2d}x{r['grid'][1]:<2d} {r['segments']:3d} segments "
+                f"({r['wall_slots']:2d} slots, lists {r['cell_slots']}): brute force "
+                f"{r['brute']['ns_per_robot_step']:6.1f} ns, lists {r['culled']['ns_per_robot_step']:6.1f} ns "
+                f"per robot-step (task: {r['auto']})",
+                flush=True,
+            )
     return out
 
 
@@ -123,8 +150,13 @@ def plot_rooms(ax, data: dict) -> None:
     ax.plot(seg, auto, "x", color="k", label="the task's choice")
     for r in rooms:
         if not r["room"].startswith("generated:"):
-            ax.annotate(r["room"], (r["segments"], r["brute"]["ns_per_robot_step"]), fontsize=7,
-                        textcoords="offset points", xytext=(3, 3))
+            ax.annotate(
+                r["room"],
+                (r["segments"], r["brute"]["ns_per_robot_step"]),
+                fontsize=7,
+                textcoords="offset points",
+                xytext=(3, 3),
+            )
     ax.set_xlabel("wall segments (rooms 12 x 12 to 21 x 21 cells)")
     ax.set_ylabel("ns per robot-step")
     ax.set_title(f"cost against the room ({data['robots']} robots)")
@@ -132,8 +164,7 @@ def plot_rooms(ax, data: dict) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m gepjax.experiments.bench_rooms", description=__doc__.split("\n")[0])
-    p.add_argument("--json", required=True, metavar="PATH",
-                   help="scaling JSON to update (created when missing)")
+    p.add_argument("--json", required=True, metavar="PATH", help="scaling JSON to update (created when missing)")
     p.add_argument("--plot", default=None, metavar="PNG", help="redraw the scaling figure from the updated JSON")
     p.add_argument("--smoke", action="store_true", help="two rooms, 500 robots, 50 steps")
     args = p.parse_args(argv)

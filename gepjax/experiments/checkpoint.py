@@ -117,8 +117,9 @@ def fingerprint(configs, labels, runs: int, params) -> dict[str, Any]:
         for k in RESUMABLE_FIELDS:
             d.pop(k, None)
         cfgs.append(d)
-    return _json({**_versions(), "labels": list(labels), "configs": cfgs, "instances": int(runs),
-                  "params": digest(params)})
+    return _json(
+        {**_versions(), "labels": list(labels), "configs": cfgs, "instances": int(runs), "params": digest(params)}
+    )
 
 
 def check_fingerprint(stored: dict, current: dict, where: pathlib.Path) -> None:
@@ -133,27 +134,46 @@ def check_fingerprint(stored: dict, current: dict, where: pathlib.Path) -> None:
         ConfigError: one line naming the field that differs and how to go
             on (another folder or ``overwrite=True``).
     """
-    fresh = "; resume with the code that wrote it, or start afresh in another folder or with overwrite=True (--overwrite)"
-    for k, what in (("format", "checkpoint format"), ("gepjax", "gepjax version"), ("stream", "random-stream version"),
-                    ("jax", "JAX version")):
+    fresh = (
+        "; resume with the code that wrote it, or start afresh in another folder or with overwrite=True (--overwrite)"
+    )
+    for k, what in (
+        ("format", "checkpoint format"),
+        ("gepjax", "gepjax version"),
+        ("stream", "random-stream version"),
+        ("jax", "JAX version"),
+    ):
         if stored.get(k) != current[k]:
-            raise ConfigError("checkpoint_every", f"the checkpoint in {where} was written with {what} "
-                              f"{stored.get(k)}, this is {current[k]}{fresh}")
+            raise ConfigError(
+                "checkpoint_every",
+                f"the checkpoint in {where} was written with {what} {stored.get(k)}, this is {current[k]}{fresh}",
+            )
     other = "; use another checkpoint folder, or overwrite=True (--overwrite) to start afresh"
     if stored.get("labels") != current["labels"]:
-        raise ConfigError("variants", f"the checkpoint in {where} holds another config (variants "
-                          f"{stored.get('labels')}, the config has {current['labels']}){other}")
+        raise ConfigError(
+            "variants",
+            f"the checkpoint in {where} holds another config (variants "
+            f"{stored.get('labels')}, the config has {current['labels']}){other}",
+        )
     for s, c, label in zip(stored.get("configs", []), current["configs"], current["labels"]):
         for key in list(c) + [k for k in s if k not in c and k not in RESUMABLE_FIELDS]:
             if s.get(key) != c.get(key):
-                raise ConfigError(key, f"the checkpoint in {where} holds another config ({label}: {key} = "
-                                  f"{fmt_value(s.get(key))} there, {fmt_value(c.get(key))} here){other}")
+                raise ConfigError(
+                    key,
+                    f"the checkpoint in {where} holds another config ({label}: {key} = "
+                    f"{fmt_value(s.get(key))} there, {fmt_value(c.get(key))} here){other}",
+                )
     if stored.get("instances") != current["instances"]:
-        raise ConfigError("runs", f"the checkpoint in {where} holds {stored.get('instances')} runs, "
-                          f"the config {current['instances']}{other}")
+        raise ConfigError(
+            "runs",
+            f"the checkpoint in {where} holds {stored.get('instances')} runs, the config {current['instances']}{other}",
+        )
     if stored.get("params") != current["params"]:
-        raise ConfigError("rooms", f"the checkpoint in {where} was written with other task parameters "
-                          f"(a map file or room changed since){other}")
+        raise ConfigError(
+            "rooms",
+            f"the checkpoint in {where} was written with other task parameters "
+            f"(a map file or room changed since){other}",
+        )
 
 
 def state_arrays(state, n: int | None = None) -> dict[str, Any]:
@@ -319,8 +339,12 @@ class GroupCheckpoints:
     def _open(self):
         if self._manager is None:
             ocp = _ocp()
-            options = ocp.CheckpointManagerOptions(max_to_keep=self.keep, enable_async_checkpointing=self.async_save,
-                                                   cleanup_tmp_directories=True, create=True)
+            options = ocp.CheckpointManagerOptions(
+                max_to_keep=self.keep,
+                enable_async_checkpointing=self.async_save,
+                cleanup_tmp_directories=True,
+                create=True,
+            )
             self._manager = ocp.CheckpointManager(self.folder.absolute(), options=options, item_names=(_STATE, _META))
         return self._manager
 
@@ -362,8 +386,11 @@ class GroupCheckpoints:
         m = self._open()
         if int(step) in m.all_steps():  # a damaged step that the resume skipped
             m.delete(int(step))
-        m.save(int(step), args=ocp.args.Composite(**{_STATE: ocp.args.StandardSave(_nest(kept)),
-                                                     _META: ocp.args.JsonSave(meta)}), force=True)
+        m.save(
+            int(step),
+            args=ocp.args.Composite(**{_STATE: ocp.args.StandardSave(_nest(kept)), _META: ocp.args.JsonSave(meta)}),
+            force=True,
+        )
         return self.folder / str(int(step))
 
     def read_meta(self, step: int) -> dict:
@@ -397,9 +424,11 @@ class GroupCheckpoints:
         meta = self.read_meta(step)
         specs = {n: (tuple(s["shape"]), np.dtype(s["dtype"])) for n, s in meta["arrays"].items()}
         shardings = {n: sharding(n, shape) if sharding else None for n, (shape, _) in specs.items()}
-        want = {n: np.empty(shape, dt) if shardings[n] is None
-                else jax.ShapeDtypeStruct(shape, dt, sharding=shardings[n])
-                for n, (shape, dt) in specs.items() if math.prod(shape) > 0}
+        want = {
+            n: np.empty(shape, dt) if shardings[n] is None else jax.ShapeDtypeStruct(shape, dt, sharding=shardings[n])
+            for n, (shape, dt) in specs.items()
+            if math.prod(shape) > 0
+        }
         try:
             got = {}
             if want:
@@ -428,9 +457,12 @@ class GroupCheckpoints:
         if not any((self.folder / str(s) / NPZ_FILE).is_file() for s in self.steps()):
             return False
         if not overwrite:
-            raise ConfigError("checkpoint_every", f"the checkpoint in {self.folder} is in the older .npz format, which "
-                              "this version does not read; restart the sweep from generation 0 with overwrite=True "
-                              "(--overwrite), or use another checkpoint folder")
+            raise ConfigError(
+                "checkpoint_every",
+                f"the checkpoint in {self.folder} is in the older .npz format, which "
+                "this version does not read; restart the sweep from generation 0 with overwrite=True "
+                "(--overwrite), or use another checkpoint folder",
+            )
         self._clear()
         return True
 
@@ -476,16 +508,20 @@ class GroupCheckpoints:
                     continue
                 return self.load(step, sharding)
             except CorruptCheckpoint as e:
-                warnings.warn(f"{self.folder / str(step)} is damaged ({e}); resuming from an older checkpoint",
-                              stacklevel=3)
+                warnings.warn(
+                    f"{self.folder / str(step)} is damaged ({e}); resuming from an older checkpoint", stacklevel=3
+                )
         if beyond:
             if overwrite:
                 self._clear()
                 return None
-            raise ConfigError("generations", f"the checkpoint in {self.folder} is at generation {min(beyond)}, past "
-                              f"generations = {generations}; set generations >= {min(beyond)} to finish it "
-                              "(the first rows of history.csv are the shorter run), or start afresh in another "
-                              "folder or with overwrite=True (--overwrite)")
+            raise ConfigError(
+                "generations",
+                f"the checkpoint in {self.folder} is at generation {min(beyond)}, past "
+                f"generations = {generations}; set generations >= {min(beyond)} to finish it "
+                "(the first rows of history.csv are the shorter run), or start afresh in another "
+                "folder or with overwrite=True (--overwrite)",
+            )
         return None
 
     def remove_temporaries(self) -> None:
@@ -514,8 +550,11 @@ def check_shared_folder(folder) -> None:
     mine = np.frombuffer(hashlib.sha256(name.encode()).digest()[:8], np.uint32)
     every = np.asarray(multihost_utils.process_allgather(mine))
     if not (every == every[0]).all():
-        raise UserError("checkpoint_dir", "the processes of this sweep name different checkpoint folders; give every "
-                        "process the same --checkpoint-dir (or --out), on a file system they share")
+        raise UserError(
+            "checkpoint_dir",
+            "the processes of this sweep name different checkpoint folders; give every "
+            "process the same --checkpoint-dir (or --out), on a file system they share",
+        )
 
 
 def _barrier(name: str) -> None:
@@ -525,6 +564,19 @@ def _barrier(name: str) -> None:
         multihost_utils.sync_global_devices(name)
 
 
-__all__ = ["STREAM_VERSION", "KEEP", "state_arrays", "state_from_arrays", "pad", "fit_rows", "check_shared_folder",
-           "GroupCheckpoints", "Restored", "CorruptCheckpoint", "fingerprint", "check_fingerprint", "digest",
-           "RESUMABLE_FIELDS"]
+__all__ = [
+    "STREAM_VERSION",
+    "KEEP",
+    "state_arrays",
+    "state_from_arrays",
+    "pad",
+    "fit_rows",
+    "check_shared_folder",
+    "GroupCheckpoints",
+    "Restored",
+    "CorruptCheckpoint",
+    "fingerprint",
+    "check_fingerprint",
+    "digest",
+    "RESUMABLE_FIELDS",
+]

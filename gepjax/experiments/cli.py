@@ -53,14 +53,17 @@ EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143  # 128 + SIGTERM, what a shell reports for a process the signal ended
 # Errors of the user's own disk and files, not bugs: a full disk or quota, a
 # read-only or forbidden place, a file too large, a name too long, a closed pipe.
-USER_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG,
-                         errno.ENAMETOOLONG, errno.EPIPE})
+USER_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG, errno.ENAMETOOLONG, errno.EPIPE}
+)
 # Heads above this get a warning: the evaluation's cost per robot-step grows
 # faster than the head (docs/scaling-cpu.json); the config refuses heads above
 # ``config.MAX_HEAD``.
 SLOW_HEAD = 16
-_BUG_LINE = ("gepjax: internal error (a bug, not a mistake in your input); please report it with the command "
-             "line and the traceback")
+_BUG_LINE = (
+    "gepjax: internal error (a bug, not a mistake in your input); please report it with the command "
+    "line and the traceback"
+)
 
 
 class _UsageError(UserError):
@@ -156,8 +159,11 @@ def _setup_devices(args) -> None:
         # different count was asked for explicitly.
         have = jax.local_device_count() if jax.default_backend() == "cpu" else None
         if args.cpu_devices is not None and have is not None and have != args.cpu_devices:
-            raise UserError("--cpu-devices", f"JAX already started in this process with {have} CPU device(s); "
-                            f"cannot switch to {args.cpu_devices} (run the command in a new process)") from None
+            raise UserError(
+                "--cpu-devices",
+                f"JAX already started in this process with {have} CPU device(s); "
+                f"cannot switch to {args.cpu_devices} (run the command in a new process)",
+            ) from None
     n_proc, proc_id = getattr(args, "num_processes", None), getattr(args, "process_id", None)
     if args.coordinator:
         if n_proc is None or proc_id is None:
@@ -178,9 +184,15 @@ def _setup_devices(args) -> None:
 
 def _device_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("devices")
-    g.add_argument("--cpu-devices", type=_at_least(1), default=None,
-                   help="host devices to split a CPU into (>= 1; default: min(2, cores))")
-    g.add_argument("--coordinator", default=None, help="HOST:PORT of process 0, for a multi-process run (jax.distributed)")
+    g.add_argument(
+        "--cpu-devices",
+        type=_at_least(1),
+        default=None,
+        help="host devices to split a CPU into (>= 1; default: min(2, cores))",
+    )
+    g.add_argument(
+        "--coordinator", default=None, help="HOST:PORT of process 0, for a multi-process run (jax.distributed)"
+    )
     g.add_argument("--num-processes", type=_at_least(1), default=None)
     g.add_argument("--process-id", type=_at_least(0), default=None)
     g.add_argument("--compile-cache", default=None, help="persistent XLA compilation cache folder")
@@ -194,10 +206,14 @@ def _interrupt_line(cfg, checkpoint_dir) -> str:
     """What Ctrl-C during a sweep says: whether and how it can be resumed."""
     if cfg.checkpoint_every > 0:
         where = f" (checkpoints in {checkpoint_dir})" if checkpoint_dir else ""
-        return (f"gepjax: interrupted; checkpoint_every = {cfg.checkpoint_every}: rerun the same command to resume "
-                f"from the last checkpoint{where}")
-    return ("gepjax: interrupted; this sweep cannot be resumed (checkpoint_every = 0); rerun it from the start, "
-            f"with --set checkpoint_every={cfg.chunk} to make it resumable")
+        return (
+            f"gepjax: interrupted; checkpoint_every = {cfg.checkpoint_every}: rerun the same command to resume "
+            f"from the last checkpoint{where}"
+        )
+    return (
+        "gepjax: interrupted; this sweep cannot be resumed (checkpoint_every = 0); rerun it from the start, "
+        f"with --set checkpoint_every={cfg.chunk} to make it resumable"
+    )
 
 
 def _cmd_sweep(args) -> int:
@@ -210,14 +226,21 @@ def _cmd_sweep(args) -> int:
         raise UserError(args.config, f"has {len(variants)} variants; `gepjax run` takes one: use `gepjax sweep`")
     heads = sorted({v.config.head for v in variants if v.config.head > SLOW_HEAD})
     if heads:
-        warnings.warn(f"head = {heads[-1]}: the evaluation's cost per robot-step grows faster than the head "
-                      f"(docs/performance.md, 'Scaling curves'; heads go up to {MAX_HEAD}); "
-                      "the compile does not",
-                      UserWarning, stacklevel=1)
+        warnings.warn(
+            f"head = {heads[-1]}: the evaluation's cost per robot-step grows faster than the head "
+            f"(docs/performance.md, 'Scaling curves'; heads go up to {MAX_HEAD}); "
+            "the compile does not",
+            UserWarning,
+            stacklevel=1,
+        )
     unused = sorted({n for v in variants for n in unused_fields(v.config)})
     if unused:
-        warnings.warn(f"{', '.join(unused)}: set, but task {variants[0].config.task!r} does not use "
-                      f"{'them' if len(unused) > 1 else 'it'} (fields of another task)", UserWarning, stacklevel=1)
+        warnings.warn(
+            f"{', '.join(unused)}: set, but task {variants[0].config.task!r} does not use "
+            f"{'them' if len(unused) > 1 else 'it'} (fields of another task)",
+            UserWarning,
+            stacklevel=1,
+        )
     for flag, value in (("--out", args.out), ("--checkpoint-dir", args.checkpoint_dir)):
         if value is not None and not value.strip():
             raise UserError(flag, f"is empty; give a folder name, or leave {flag} out for its default")
@@ -225,16 +248,25 @@ def _cmd_sweep(args) -> int:
     ckpt = args.checkpoint_dir or (out / "checkpoints" if cfg.checkpoint_every else None)
     args.interrupt_line = _interrupt_line(cfg, ckpt)
     t0 = time.perf_counter()
-    result = sweeps.sweep(cfg, out=out, progress=not args.quiet, checkpoint_dir=args.checkpoint_dir,
-                          report=not args.no_report, overwrite=args.overwrite, shard=args.shard)
+    result = sweeps.sweep(
+        cfg,
+        out=out,
+        progress=not args.quiet,
+        checkpoint_dir=args.checkpoint_dir,
+        report=not args.no_report,
+        overwrite=args.overwrite,
+        shard=args.shard,
+    )
     import jax
 
     if jax.process_index() == 0:
         meta = result.meta
         print(result.success_table())
-        print(f"\nwall time {time.perf_counter() - t0:.1f} s on {meta.get('device_kind', '?')} "
-              f"x{len(meta.get('devices', ())) or '?'} ({meta.get('programs', '?')} compiled program(s)); "
-              f"results in {out}/")
+        print(
+            f"\nwall time {time.perf_counter() - t0:.1f} s on {meta.get('device_kind', '?')} "
+            f"x{len(meta.get('devices', ())) or '?'} ({meta.get('programs', '?')} compiled program(s)); "
+            f"results in {out}/"
+        )
     return 0
 
 
@@ -333,7 +365,7 @@ def _check_set_words(argv: list[str]) -> None:
         if word == "--set" and i + 2 < len(argv):
             key, value, given = argv[i + 1], argv[i + 2], f"--set {argv[i + 1]} {argv[i + 2]}"
         elif word.startswith("--set=") and i + 1 < len(argv):  # --set=KEY VALUE
-            key, value, given = word[len("--set="):], argv[i + 1], f"{word} {argv[i + 1]}"
+            key, value, given = word[len("--set=") :], argv[i + 1], f"{word} {argv[i + 1]}"
         else:
             continue
         if key and "=" not in key and not key.startswith("-") and not value.startswith("-"):
@@ -350,40 +382,73 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gepjax", description="Batched GEP / GEP-NN / moGEP in JAX")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of user errors too (or GEPJAX_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, helptext in (("sweep", "run every variant x room x run of a config"), ("run", "run a single-variant config")):
+    for name, helptext in (
+        ("sweep", "run every variant x room x run of a config"),
+        ("run", "run a single-variant config"),
+    ):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("config", help="a TOML config, e.g. configs/table4.toml")
         p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config field (repeatable)")
         p.add_argument("--out", default=None, help="results folder (default results/<config name>)")
-        p.add_argument("--checkpoint-dir", default=None, help="checkpoint folder (default <out>/checkpoints when checkpoint_every > 0)")
-        p.add_argument("--overwrite", action="store_true",
-                       help="replace results and checkpoints of another config in --out / --checkpoint-dir")
+        p.add_argument(
+            "--checkpoint-dir",
+            default=None,
+            help="checkpoint folder (default <out>/checkpoints when checkpoint_every > 0)",
+        )
+        p.add_argument(
+            "--overwrite",
+            action="store_true",
+            help="replace results and checkpoints of another config in --out / --checkpoint-dir",
+        )
         p.add_argument("--no-report", action="store_true", help="skip tables, figures and statistics")
         p.add_argument("--quiet", action="store_true", help="no progress bar or status lines")
-        p.add_argument("--shard", choices=("auto", "runs", "population"), default="auto",
-                       help="split the runs over the devices, or each run's population (one big run); "
-                            "auto: population when a program has fewer runs than GPUs (same results)")
+        p.add_argument(
+            "--shard",
+            choices=("auto", "runs", "population"),
+            default="auto",
+            help="split the runs over the devices, or each run's population (one big run); "
+            "auto: population when a program has fewer runs than GPUs (same results)",
+        )
         _device_args(p)
         p.set_defaults(fn=_cmd_sweep)
     p = sub.add_parser("report", help="tables, figures and statistics of a results folder")
-    p.add_argument("results_dir", metavar="RESULTS_DIR",
-                   help="the folder a sweep wrote (its --out); the report is written into it unless --out")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="write a copy of RESULTS_DIR's files and the report into this new or empty folder instead")
+    p.add_argument(
+        "results_dir",
+        metavar="RESULTS_DIR",
+        help="the folder a sweep wrote (its --out); the report is written into it unless --out",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="write a copy of RESULTS_DIR's files and the report into this new or empty folder instead",
+    )
     _no_devices(p)
     p.set_defaults(fn=_cmd_report)
     p = sub.add_parser("bench", help="speed of the paper's configs on this machine")
     p.add_argument("--json", default=None, metavar="PATH", help="write the numbers as JSON")
-    p.add_argument("--generations", type=_at_least(1), default=2, help="generations per timed chunk (the best of 3 chunks per config and room)")
+    p.add_argument(
+        "--generations",
+        type=_at_least(1),
+        default=2,
+        help="generations per timed chunk (the best of 3 chunks per config and room)",
+    )
     p.add_argument("--reference-robots", type=_at_least(1), default=2, help="robots timed in the NumPy reference")
     p.add_argument("--no-ablation", action="store_true", help="skip the sensing/control/motion breakdown")
-    p.add_argument("--no-sweep-ratio", action="store_true",
-                   help="skip timing gepjax.sweep itself against the bench's throughput")
-    p.add_argument("--scaling", action="store_true",
-                   help="robot-steps/s against the robot batch and the head, compile time against the head")
+    p.add_argument(
+        "--no-sweep-ratio", action="store_true", help="skip timing gepjax.sweep itself against the bench's throughput"
+    )
+    p.add_argument(
+        "--scaling",
+        action="store_true",
+        help="robot-steps/s against the robot batch and the head, compile time against the head",
+    )
     p.add_argument("--plot", default=None, metavar="PNG", help="with --scaling: the figure")
-    p.add_argument("--gpu", action="store_true",
-                   help="the GPU preset: Table IV throughput, batch curve to 1M robots, full table4 (one JSON)")
+    p.add_argument(
+        "--gpu",
+        action="store_true",
+        help="the GPU preset: Table IV throughput, batch curve to 1M robots, full table4 (one JSON)",
+    )
     p.add_argument("--cpu", action="store_true", help="with --gpu: run the preset on the CPU")
     p.add_argument("--smoke", action="store_true", help="with --gpu or --scaling: a seconds-long version")
     _device_args(p)

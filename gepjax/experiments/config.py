@@ -43,11 +43,25 @@ except ModuleNotFoundError:  # Python 3.10 (pyproject: tomli there)
 from gepjax import genome, operators, selection
 from gepjax.activations import ACTIVATIONS
 from gepjax.errors import SpecError, UserError
-from gepjax.experiments.fields import (  # noqa: F401  (validators re-exported for problems' fields)
-    ConfigError, Field, _bool, _enum, _float, _int, _lengths, _mutation, _MUTATION_RE, _name, _names, _optional,
-    _range, _rate, _str, _thresholds,
-)
 from gepjax.experiments import variants as _variants
+from gepjax.experiments.fields import (  # noqa: F401  (validators re-exported for problems' fields)
+    _MUTATION_RE,
+    ConfigError,
+    Field,
+    _bool,
+    _enum,
+    _float,
+    _int,
+    _lengths,
+    _mutation,
+    _name,
+    _names,
+    _optional,
+    _range,
+    _rate,
+    _str,
+    _thresholds,
+)
 from gepjax.genome import COMBINES, FUNCTION_SETS, LINKERS, WEIGHT_ORDERS, GenomeSpec
 from gepjax.task import make_problem, problem_fields, problem_names
 
@@ -65,8 +79,7 @@ MAX_HEAD = 64
 def _head(key, v):
     v = _int(1)(key, v)
     if v > MAX_HEAD:
-        raise ConfigError(key, f"must be <= {MAX_HEAD}, got {v} (an evaluation's cost grows about as the "
-                          "head squared)")
+        raise ConfigError(key, f"must be <= {MAX_HEAD}, got {v} (an evaluation's cost grows about as the head squared)")
     return v
 
 
@@ -159,41 +172,70 @@ class Config:
 
     name: str = _f("gepnn-ramp", _name, "name of the experiment (results go to results/<name>)")
     description: str = _f("", _str, "free text")
-    task: str = _f("wallfollow", _ProblemName(),
-                   "the problem, a registered task (wallfollow = section IV; the others are toy checks)")
+    task: str = _f(
+        "wallfollow",
+        _ProblemName(),
+        "the problem, a registered task (wallfollow = section IV; the others are toy checks)",
+    )
     # --- genome (Table III; section IV-B-1/2) ---------------------------
-    function_set: str = _f("neural", _enum(FUNCTION_SETS), "neural = D/T/Q neurons, mixed = 12 functions (V-A), iflte = moGEP")
+    function_set: str = _f(
+        "neural", _enum(FUNCTION_SETS), "neural = D/T/Q neurons, mixed = 12 functions (V-A), iflte = moGEP"
+    )
     head: int = _f(4, _head, "head length h")
     genes: int = _f(2, _int(1), "genes per chromosome (wallfollow: one per wheel, gene 1 left)")
-    terminals: tuple[str, ...] = _f((), _or_default(_names()), "terminal names, in order ([] = the task's inputs; wallfollow: its sensors)")
+    terminals: tuple[str, ...] = _f(
+        (), _or_default(_names()), "terminal names, in order ([] = the task's inputs; wallfollow: its sensors)"
+    )
     weight_array_size: int = _f(100, _int(1), "values in each gene's weight array (GEP-NN)")
     weight_range: tuple[float, float] = _f((-2.0, 2.0), _range, "range of weight and threshold values (Table III)")
-    thresholds: str | float = _f("evolved", _thresholds, "'evolved' = a Dt domain (the paper), or a fixed threshold (Ferreira: 1.0)")
-    combine: str = _f("multi", _enum(COMBINES), "how genes combine: multi = one output per gene (the paper), link, single")
+    thresholds: str | float = _f(
+        "evolved", _thresholds, "'evolved' = a Dt domain (the paper), or a fixed threshold (Ferreira: 1.0)"
+    )
+    combine: str = _f(
+        "multi", _enum(COMBINES), "how genes combine: multi = one output per gene (the paper), link, single"
+    )
     linker: str | None = _f(None, _optional(_enum(LINKERS)), "linking function when combine = 'link'")
     weight_order: str = _f("deepest_first", _enum(WEIGHT_ORDERS), "order Dw is read in (docs/design.md)")
     # --- neuron outputs (equations 4-7 and 9) ---------------------------
-    activation: str | tuple[str, ...] = _f("ramp", _enum(ACTIVATIONS), "activation of the D/T/Q neurons (equations 4-7)", True)
-    scaled: bool | tuple[bool, ...] = _f(False, _bool, "min-max scale neuron outputs onto scale_range (equation 9, section V-A)", True)
+    activation: str | tuple[str, ...] = _f(
+        "ramp", _enum(ACTIVATIONS), "activation of the D/T/Q neurons (equations 4-7)", True
+    )
+    scaled: bool | tuple[bool, ...] = _f(
+        False, _bool, "min-max scale neuron outputs onto scale_range (equation 9, section V-A)", True
+    )
     ramp_lambda: Num | tuple = _f(2.0, _float(), "ramp output level lambda (equation 5)", True)
     ramp_eps: Num | tuple = _f(1.5, _float(0.0, strict=True), "ramp threshold epsilon (equation 5)", True)
     scale_range: tuple = _f((-2.0, 2.0), _range, "target range of min-max scaling (equation 9)", True)
     # --- operators (Table III; section IV-B-7) --------------------------
-    mutation: str | Num | tuple = _f(operators.MUTATION_DEFAULT, _mutation, "point-mutation rate per position; '2/L' = 2 / chromosome length", True)
-    weight_mutation: Num | tuple = _f(_RATES["weight_mutation"], _rate, "direct mutation rate per weight-array value", True)
+    mutation: str | Num | tuple = _f(
+        operators.MUTATION_DEFAULT, _mutation, "point-mutation rate per position; '2/L' = 2 / chromosome length", True
+    )
+    weight_mutation: Num | tuple = _f(
+        _RATES["weight_mutation"], _rate, "direct mutation rate per weight-array value", True
+    )
     inversion: Num | tuple = _f(_RATES["inversion"], _rate, "inversion rate", True)
     is_transposition: Num | tuple = _f(_RATES["is_transposition"], _rate, "IS transposition rate", True)
     ris_transposition: Num | tuple = _f(_RATES["ris_transposition"], _rate, "RIS transposition rate", True)
     gene_transposition: Num | tuple = _f(_RATES["gene_transposition"], _rate, "gene transposition rate", True)
-    dw_transposition: Num | tuple = _f(_RATES["dw_transposition"], _rate, "Dw/Dt IS transposition rate (Table III: weights/threshold IS)", True)
+    dw_transposition: Num | tuple = _f(
+        _RATES["dw_transposition"], _rate, "Dw/Dt IS transposition rate (Table III: weights/threshold IS)", True
+    )
     one_point: Num | tuple = _f(_RATES["one_point"], _rate, "one-point recombination rate", True)
     two_point: Num | tuple = _f(_RATES["two_point"], _rate, "two-point recombination rate", True)
     gene_recombination: Num | tuple = _f(_RATES["gene_recombination"], _rate, "gene recombination rate", True)
-    is_lengths: tuple[int, ...] = _f(_LENGTHS.is_lengths, _lengths, "IS transposon lengths, drawn uniformly (Ferreira: 1, 2, 3)")
-    ris_lengths: tuple[int, ...] = _f(_LENGTHS.ris_lengths, _lengths, "RIS transposon lengths, drawn uniformly (Ferreira: 1, 2, 3)")
-    domain_lengths: tuple[int, ...] = _f(_LENGTHS.domain_lengths, _lengths, "Dw/Dt transposon lengths, clipped to the domain (Ferreira: 2, 3, 5)")
+    is_lengths: tuple[int, ...] = _f(
+        _LENGTHS.is_lengths, _lengths, "IS transposon lengths, drawn uniformly (Ferreira: 1, 2, 3)"
+    )
+    ris_lengths: tuple[int, ...] = _f(
+        _LENGTHS.ris_lengths, _lengths, "RIS transposon lengths, drawn uniformly (Ferreira: 1, 2, 3)"
+    )
+    domain_lengths: tuple[int, ...] = _f(
+        _LENGTHS.domain_lengths, _lengths, "Dw/Dt transposon lengths, clipped to the domain (Ferreira: 2, 3, 5)"
+    )
     # --- evolution ------------------------------------------------------
-    selection: str | tuple[str, ...] = _f(SELECTIONS[0], _enum(SELECTIONS), "roulette weights from fitness (clamp_zero = Ferreira's)", True)
+    selection: str | tuple[str, ...] = _f(
+        SELECTIONS[0], _enum(SELECTIONS), "roulette weights from fitness (clamp_zero = Ferreira's)", True
+    )
     elitism: int = _f(1, _int(0), "best individuals copied unchanged (the paper: 1)")
     population: int = _f(100, _int(2), "population size")
     generations: int = _f(500, _int(1), "generations per run")
@@ -201,7 +243,9 @@ class Config:
     seed: int | tuple[int, ...] = _f(0, _int(0, 2**32 - 1), "base seed", True)
     chunk: int = _f(25, _int(1), "generations per host wake-up (progress bar, checkpoints)")
     # --- instances (rooms of the robot task); the task's own fields follow
-    rooms: tuple[str, ...] = _f((), _or_default(_names()), "instances: rooms (Table I) or a toy task's cases ([] = the task's default)")
+    rooms: tuple[str, ...] = _f(
+        (), _or_default(_names()), "instances: rooms (Table I) or a toy task's cases ([] = the task's default)"
+    )
     # (each registered problem's fields are inserted here, see _with_problem_fields)
     # --- host side ------------------------------------------------------
     checkpoint_every: int = _f(0, _int(0), "generations between checkpoints (0 = off)")
@@ -215,8 +259,11 @@ class Config:
         problem = make_problem(self.task)
         unknown = [f.name for f in problem.fields if f.name not in _BY_NAME]
         if unknown:
-            raise ConfigError("task", f"{self.task!r} declares config fields {unknown} that the config lacks: "
-                              "register it with fields=... before importing gepjax.experiments.config")
+            raise ConfigError(
+                "task",
+                f"{self.task!r} declares config fields {unknown} that the config lacks: "
+                "register it with fields=... before importing gepjax.experiments.config",
+            )
         if not self.terminals:
             object.__setattr__(self, "terminals", tuple(problem.inputs(self)))
         if not self.rooms:
@@ -346,8 +393,16 @@ _BY_NAME = {f.name: f for f in _CONFIG_FIELDS}
 _DEFAULTS = {f.name: f.default for f in _CONFIG_FIELDS}
 _NEURAL_SETS = tuple(s for s in FUNCTION_SETS if any(f.op == "neuron" for f in genome.function_set(s)))
 RATE_FIELDS = (
-    "mutation", "weight_mutation", "inversion", "is_transposition", "ris_transposition",
-    "gene_transposition", "dw_transposition", "one_point", "two_point", "gene_recombination",
+    "mutation",
+    "weight_mutation",
+    "inversion",
+    "is_transposition",
+    "ris_transposition",
+    "gene_transposition",
+    "dw_transposition",
+    "one_point",
+    "two_point",
+    "gene_recombination",
 )
 
 # Fields that never have to agree inside one compiled program: labels only.
@@ -365,14 +420,22 @@ _STATIC = tuple(n for n in _FIELD_NAMES if n not in _SWEEPABLE and n not in _LAB
 # (variant, room, run, generation).
 _SHARED = ("task", "rooms", "runs", "generations")
 _PAIR_FIELDS = ("weight_range", "scale_range", *sorted(_EXTRA_PAIR))
-_LIST_FIELDS = ("terminals", "rooms", "weight_range", "scale_range", "is_lengths", "ris_lengths", "domain_lengths",
-                *sorted(_EXTRA_LIST))
+_LIST_FIELDS = (
+    "terminals",
+    "rooms",
+    "weight_range",
+    "scale_range",
+    "is_lengths",
+    "ris_lengths",
+    "domain_lengths",
+    *sorted(_EXTRA_LIST),
+)
 
 
 def sweepable_fields() -> tuple[str, ...]:
     """Fields that may hold a list (a sweep axis): those that change no array
     shape and become traced parameters of one compiled program: activation, scaling, ramp and scaling parameters, every operator
-    rate, selection, penalties, max_wheel_speed, seed."""
+    rate, selection, penalties, max_wheel_speed, seed."""  # noqa: E501
     return _SWEEPABLE
 
 
@@ -439,7 +502,9 @@ def _unknown(key: str, where: str = "") -> ConfigError:
 def _check_scalar(c: Config) -> None:
     """Cross-field checks of one all-scalar config."""
     if c.scaled and not c.neural:
-        raise ConfigError("scaled", f"scaling applies to neuron outputs; function_set {c.function_set!r} has no neurons")
+        raise ConfigError(
+            "scaled", f"scaling applies to neuron outputs; function_set {c.function_set!r} has no neurons"
+        )
     if c.scaled and c.activation == "linear" and c.function_set != "mixed":
         raise ConfigError(
             "scaled",
@@ -476,8 +541,13 @@ def _check_scalar(c: Config) -> None:
 
 
 # GenomeSpec's field names -> config keys (SpecError.field is data, not text).
-_SPEC_TO_KEY = {"n_genes": "genes", "functions": "function_set", "neural": "function_set", "has_dt": "thresholds",
-                "fixed_threshold": "thresholds"}
+_SPEC_TO_KEY = {
+    "n_genes": "genes",
+    "functions": "function_set",
+    "neural": "function_set",
+    "has_dt": "thresholds",
+    "fixed_threshold": "thresholds",
+}
 
 
 def _plain(v):
@@ -544,7 +614,9 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> Config:
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as e:
-            raise ConfigError(path, f"is not a text file (not UTF-8 at byte {e.start}); a config is TOML text") from None
+            raise ConfigError(
+                path, f"is not a text file (not UTF-8 at byte {e.start}); a config is TOML text"
+            ) from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as e:
@@ -569,8 +641,16 @@ def loads_config(text: str) -> Config:
 
 # Variants, their expansion and overrides live in gepjax.experiments.variants;
 # these names are re-exported (on first use, as the two modules read each other).
-_FROM_VARIANTS = ("Variant", "VariantSpec", "apply_overrides", "expand_variants", "group_variants", "parse_value",
-                  "static_key", "unused_fields")
+_FROM_VARIANTS = (
+    "Variant",
+    "VariantSpec",
+    "apply_overrides",
+    "expand_variants",
+    "group_variants",
+    "parse_value",
+    "static_key",
+    "unused_fields",
+)
 
 
 def __getattr__(name: str):
@@ -580,6 +660,14 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "Config", "ConfigError", "SELECTIONS", "load_config", "loads_config", "MAX_HEAD", "static_fields",
-    "sweepable_fields", "field_docs", *_FROM_VARIANTS,
+    "Config",
+    "ConfigError",
+    "SELECTIONS",
+    "load_config",
+    "loads_config",
+    "MAX_HEAD",
+    "static_fields",
+    "sweepable_fields",
+    "field_docs",
+    *_FROM_VARIANTS,
 ]

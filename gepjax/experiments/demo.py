@@ -38,8 +38,9 @@ def main(argv=None) -> int:
         f"{problem.n_generations} generations (seed {args.seed})"
     )
     t = time.perf_counter()
-    with status.waiting(f"compiling and running the {args.runs} runs ...", repeat="compiling and running ...",
-                        delay=1.0):
+    with status.waiting(
+        f"compiling and running the {args.runs} runs ...", repeat="compiling and running ...", delay=1.0
+    ):
         states, metrics = boolean.evolve_setup(problem, seed=args.seed, n_runs=args.runs)
         best = np.asarray(metrics.best_so_far)
     secs = time.perf_counter() - t

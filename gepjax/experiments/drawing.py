@@ -46,10 +46,23 @@ ARITH_COLOR = "#eeeeee"
 EDGE_COLOR = "0.35"
 ARG_NAMES = "abcd"
 WHEELS = {"v_left": "left wheel", "v_right": "right wheel"}
-SENSORS = {"F": "front", "FL": "front-left", "L": "left", "BL": "back-left", "B": "back", "BR": "back-right",
-           "R": "right", "FR": "front-right"}
-ARITHMETIC = {"add": "+ add", "sub": "- subtract", "mul": "* multiply", "div": "/ protected division",
-              "sqrt": "Q square root"}
+SENSORS = {
+    "F": "front",
+    "FL": "front-left",
+    "L": "left",
+    "BL": "back-left",
+    "B": "back",
+    "BR": "back-right",
+    "R": "right",
+    "FR": "front-right",
+}
+ARITHMETIC = {
+    "add": "+ add",
+    "sub": "- subtract",
+    "mul": "* multiply",
+    "div": "/ protected division",
+    "sqrt": "Q square root",
+}
 FONT = 9.0  # points, every text of a drawing
 PAD = 0.05  # inches between a box's text and its edge
 GAP = 0.3  # inches between two boxes of one level
@@ -72,8 +85,12 @@ class Box(NamedTuple):
     square: bool = False
 
     def rect(self, grow: float = 0.0) -> tuple[float, float, float, float]:
-        return (self.x - self.w / 2 - grow, self.y - self.h / 2 - grow, self.x + self.w / 2 + grow,
-                self.y + self.h / 2 + grow)
+        return (
+            self.x - self.w / 2 - grow,
+            self.y - self.h / 2 - grow,
+            self.x + self.w / 2 + grow,
+            self.y + self.h / 2 + grow,
+        )
 
 
 class Edge(NamedTuple):
@@ -147,8 +164,11 @@ def _genes_of(obj) -> tuple[list[dict], list[str]]:
         return [obj], []
     if isinstance(obj, (list, tuple)) and obj and all(isinstance(g, dict) and "nodes" in g for g in obj):
         return list(obj), []
-    raise UserError("controller", "plot_network takes a Controller, a controller document or file, or a gene of one "
-                    f"(a dict with 'nodes' and 'root'), got {type(obj).__name__}")
+    raise UserError(
+        "controller",
+        "plot_network takes a Controller, a controller document or file, or a gene of one "
+        f"(a dict with 'nodes' and 'root'), got {type(obj).__name__}",
+    )
 
 
 def _children(gene: dict) -> dict:
@@ -265,8 +285,15 @@ def _plan_network(gene: dict, order: list[str], digits: int, spread: float):
             rad = 0.0 if m == 1 else 0.5 * (k - (m - 1) / 2)  # repeated inputs: one arc each
             w = r.get("weight")
             child = s_index[r["terminal"]] if "terminal" in r else index[r["node"]]
-            edges.append(Edge(index[p], child, rad, None if w is None else f"{w:.{digits}f}",
-                              LEAF_FRACS if "terminal" in r else NODE_FRACS))
+            edges.append(
+                Edge(
+                    index[p],
+                    child,
+                    rad,
+                    None if w is None else f"{w:.{digits}f}",
+                    LEAF_FRACS if "terminal" in r else NODE_FRACS,
+                )
+            )
     return boxes, edges, width
 
 
@@ -310,8 +337,10 @@ def _point(edge: Edge, boxes, frac: float) -> tuple[float, float]:
     dx, dy = a.x - b.x, a.y - b.y
     cx, cy = (a.x + b.x) / 2 + edge.rad * dy, (a.y + b.y) / 2 - edge.rad * dx
     t = 1.0 - frac
-    return ((1 - t) ** 2 * b.x + 2 * t * (1 - t) * cx + t**2 * a.x,
-            (1 - t) ** 2 * b.y + 2 * t * (1 - t) * cy + t**2 * a.y)
+    return (
+        (1 - t) ** 2 * b.x + 2 * t * (1 - t) * cx + t**2 * a.x,
+        (1 - t) ** 2 * b.y + 2 * t * (1 - t) * cy + t**2 * a.y,
+    )
 
 
 def _route(boxes, edges) -> list:
@@ -325,8 +354,11 @@ def _route(boxes, edges) -> list:
         for bend in (0.0, 0.2, -0.2, 0.35, -0.35, 0.5, -0.5, 0.7, -0.7):
             f = e._replace(rad=e.rad + bend)
             pts = [_point(f, boxes, i / 40) for i in range(1, 40)]
-            n = sum(any(r[0] < x < r[2] and r[1] < y < r[3] for x, y in pts)
-                    for k, r in enumerate(rects) if k not in (e.parent, e.child))
+            n = sum(
+                any(r[0] < x < r[2] and r[1] < y < r[3] for x, y in pts)
+                for k, r in enumerate(rects)
+                if k not in (e.parent, e.child)
+            )
             if hits is None or n < hits:
                 best, hits = f, n
             if n == 0:
@@ -407,13 +439,19 @@ def _legend_entries(genes: list[dict], order: list[str]) -> list:
     if neurons:
         syms = sorted(neurons, key=lambda s: (neurons[s], s))
         what = "a neuron" if len(syms) == 1 else "neurons"
-        out.append((Patch(fc=NEURON_COLOR, ec="0.25"), f"{', '.join(syms)}: {what} with "
-                    f"{', '.join(str(neurons[s]) for s in syms)} inputs, its activation and threshold θ"))
+        out.append(
+            (
+                Patch(fc=NEURON_COLOR, ec="0.25"),
+                f"{', '.join(syms)}: {what} with "
+                f"{', '.join(str(neurons[s]) for s in syms)} inputs, its activation and threshold θ",
+            )
+        )
     if any("weight" in r for n in nodes for r in n["inputs"]):
         out.append((Line2D([], [], color=EDGE_COLOR, lw=1.0), "arrow: an input, labelled with its weight"))
     if any(n["op"] == "iflte" for n in nodes):
-        out.append((Patch(fc=IFLTE_COLOR, ec="0.25"), "IFLTE(a, b, c, d) = c if a <= b else d "
-                    "(the arrows name the arguments)"))
+        out.append(
+            (Patch(fc=IFLTE_COLOR, ec="0.25"), "IFLTE(a, b, c, d) = c if a <= b else d (the arrows name the arguments)")
+        )
     ops = [ARITHMETIC[op] for op in ARITHMETIC if any(n["op"] == op for n in nodes)]
     if ops:
         out.append((Patch(fc=ARITH_COLOR, ec="0.25"), ", ".join(ops)))
@@ -426,8 +464,12 @@ def _legend_entries(genes: list[dict], order: list[str]) -> list:
         text = "inputs"
     out.append((Patch(fc=SENSOR_COLOR, ec="0.25"), "\n".join(textwrap.wrap(text, 72, break_on_hyphens=False))))
     wheels = all(g.get("output") in WHEELS for g in genes)
-    out.append((Patch(fc=WHEEL_COLOR, ec="0.25"), "the wheel speed the gene sets" if wheels else
-                "the output the gene computes"))
+    out.append(
+        (
+            Patch(fc=WHEEL_COLOR, ec="0.25"),
+            "the wheel speed the gene sets" if wheels else "the output the gene computes",
+        )
+    )
     return out
 
 
@@ -442,8 +484,7 @@ def _legend_size(entries) -> tuple[float, float]:
     return w, h
 
 
-_LEGEND = dict(fontsize=FONT, frameon=False, loc="lower center", handlelength=1.6, borderaxespad=0.0,
-               borderpad=0.2)
+_LEGEND = dict(fontsize=FONT, frameon=False, loc="lower center", handlelength=1.6, borderaxespad=0.0, borderpad=0.2)
 
 
 def _rows(panels: list[Panel], max_width: float) -> list[list[Panel]]:
@@ -460,22 +501,62 @@ def _draw_panel(ax, panel: Panel) -> None:
     for b in panel.boxes:
         x0, y0, x1, y1 = b.rect()
         style = f"square,pad={PAD}" if b.square else f"round,pad={PAD}"
-        patch = FancyBboxPatch((x0 + PAD, y0 + PAD), x1 - x0 - 2 * PAD, y1 - y0 - 2 * PAD, boxstyle=style,
-                               fc=b.color, ec="0.25", lw=0.9, zorder=4)
+        patch = FancyBboxPatch(
+            (x0 + PAD, y0 + PAD),
+            x1 - x0 - 2 * PAD,
+            y1 - y0 - 2 * PAD,
+            boxstyle=style,
+            fc=b.color,
+            ec="0.25",
+            lw=0.9,
+            zorder=4,
+        )
         ax.add_patch(patch)
         patches.append(patch)
         ax.text(b.x, b.y, b.text, ha="center", va="center", fontsize=FONT, zorder=5, linespacing=1.15)
     for e in panel.edges:
         a, c = panel.boxes[e.parent], panel.boxes[e.child]
-        ax.add_patch(FancyArrowPatch((c.x, c.y), (a.x, a.y), arrowstyle="-|>", mutation_scale=10, color=EDGE_COLOR,
-                                     lw=1.0, connectionstyle=f"arc3,rad={e.rad}", patchA=patches[e.child],
-                                     patchB=patches[e.parent], shrinkA=1, shrinkB=1, zorder=1))
+        ax.add_patch(
+            FancyArrowPatch(
+                (c.x, c.y),
+                (a.x, a.y),
+                arrowstyle="-|>",
+                mutation_scale=10,
+                color=EDGE_COLOR,
+                lw=1.0,
+                connectionstyle=f"arc3,rad={e.rad}",
+                patchA=patches[e.child],
+                patchB=patches[e.parent],
+                shrinkA=1,
+                shrinkB=1,
+                zorder=1,
+            )
+        )
     for b in panel.labels:
-        ax.text(b.x, b.y, b.text, ha="center", va="center", fontsize=FONT, zorder=3, color="0.1",
-                bbox=dict(boxstyle=f"round,pad={LABEL_PAD * 72 / FONT:.3f}", fc="white", ec="none", alpha=0.9))
+        ax.text(
+            b.x,
+            b.y,
+            b.text,
+            ha="center",
+            va="center",
+            fontsize=FONT,
+            zorder=3,
+            color="0.1",
+            bbox=dict(boxstyle=f"round,pad={LABEL_PAD * 72 / FONT:.3f}", fc="white", ec="none", alpha=0.9),
+        )
     if panel.karva:
-        ax.text(panel.w / 2, panel.y0 + MARGIN / 2, panel.karva, ha="center", va="bottom", fontsize=FONT,
-                family="monospace", color="0.3", linespacing=1.15, multialignment="left")
+        ax.text(
+            panel.w / 2,
+            panel.y0 + MARGIN / 2,
+            panel.karva,
+            ha="center",
+            va="bottom",
+            fontsize=FONT,
+            family="monospace",
+            color="0.3",
+            linespacing=1.15,
+            multialignment="left",
+        )
     ax.set_xlim(0, panel.w)
     ax.set_ylim(panel.y0, panel.y1)
     ax.set_axis_off()
@@ -503,15 +584,21 @@ def _figure(panels: list[Panel], entries, title: str | None, max_width: float) -
             _draw_panel(ax, p)
             x += p.w
         y -= h
-    fig.legend([h for h, _ in entries], [t for _, t in entries], bbox_to_anchor=(0.5, MARGIN / height),
-               bbox_transform=fig.transFigure, **_LEGEND)
+    fig.legend(
+        [h for h, _ in entries],
+        [t for _, t in entries],
+        bbox_to_anchor=(0.5, MARGIN / height),
+        bbox_transform=fig.transFigure,
+        **_LEGEND,
+    )
     if title:
         fig.suptitle(title, fontsize=FONT + 1, y=1.0 - MARGIN / height, va="top")
     return fig
 
 
-def plot_network(controller_or_gene, *, digits: int = 2, title: str | None = None, karva: bool = True,
-                 max_width: float = 11.0) -> Figure:
+def plot_network(
+    controller_or_gene, *, digits: int = 2, title: str | None = None, karva: bool = True, max_width: float = 11.0
+) -> Figure:
     """Draw a controller's genes: GEP-NN genes as networks (the paper's
     Figures 1-3), IFLTE genes as expression trees, side by side, with a
     legend of the symbols drawn.
@@ -542,8 +629,10 @@ def plot_network(controller_or_gene, *, digits: int = 2, title: str | None = Non
         doc = _doc_of(controller_or_gene)
         p = doc.get("provenance", {}) if doc else {}
         if p:
-            title = (f"{p.get('variant')} trained in {p.get('room')}, run {p.get('run')}: fitness "
-                     f"{p.get('fitness', float('nan')):g} of {p.get('max_fitness', float('nan')):g}")
+            title = (
+                f"{p.get('variant')} trained in {p.get('room')}, run {p.get('run')}: fitness "
+                f"{p.get('fitness', float('nan')):g} of {p.get('max_fitness', float('nan')):g}"
+            )
     titles = [f"gene {i + 1}: {_wheel_name(g.get('output', 'output'))}" for i, g in enumerate(genes)]
     for spread in (1.0, 1.3, 1.7, 2.2, 2.9, 3.8):  # wider until every edge label has a clear place
         panels = [plan_gene(g, order, digits, spread, t, karva) for g, t in zip(genes, titles)]

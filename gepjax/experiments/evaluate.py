@@ -48,12 +48,25 @@ from gepjax.experiments.safeio import atomic_path, atomic_write_text, check_writ
 # Seeds are uint32, as a config's seed.
 SEED_MAX = 2**32 - 1
 
-CSV_COLUMNS = ("variant", "train_rooms", "run", "test_room", "start", "fitness", "max_fitness", "normalised_fitness",
-               "covered", "wall_adjacent", "collisions", "wandering")
+CSV_COLUMNS = (
+    "variant",
+    "train_rooms",
+    "run",
+    "test_room",
+    "start",
+    "fitness",
+    "max_fitness",
+    "normalised_fitness",
+    "covered",
+    "wall_adjacent",
+    "collisions",
+    "wandering",
+)
 
 
-def load_controllers(source, *, variant: str | None = None, train_room: str | None = None, run: int | None = None,
-                     all: bool = False) -> list[Controller]:
+def load_controllers(
+    source, *, variant: str | None = None, train_room: str | None = None, run: int | None = None, all: bool = False
+) -> list[Controller]:
     """Controllers from a JSON export or a results folder.
 
     Args:
@@ -80,8 +93,10 @@ def load_controllers(source, *, variant: str | None = None, train_room: str | No
         raise UserError("controller", f"{p} is {kind}; give a controller .json file or a results folder")
     if p.is_file():
         if all or variant is not None or train_room is not None or run is not None:
-            raise UserError("controller", f"{p} is a controller file; --all, --variant, --train-room and --run "
-                            "select runs of a results folder")
+            raise UserError(
+                "controller",
+                f"{p} is a controller file; --all, --variant, --train-room and --run select runs of a results folder",
+            )
         return [load_controller(p)]
     if not p.exists():
         raise UserError("controller", f"{p}: no such file or results folder")
@@ -136,14 +151,22 @@ class Evaluation:
             for r, (room, name) in enumerate(zip(ro.rooms, ro.room_names)):
                 for k in range(ro.fitness.shape[2]):
                     f, m = float(ro.fitness[c, r, k]), float(ro.max_fitness[r])
-                    self.records.append({
-                        "variant": prov.get("variant", ""), "train_rooms": "+".join(ctrl.train_rooms),
-                        "run": prov.get("run", ""), "test_room": name,
-                        "start": "map" if start == "map" else f"random:{k}",
-                        "fitness": f, "max_fitness": m, "normalised_fitness": f / m if m else float("nan"),
-                        "covered": int(ro.covered[c, r, k]), "wall_adjacent": int(room.wall_adjacent_count),
-                        "collisions": int(ro.collisions[c, r, k]), "wandering": int(ro.wandering[c, r, k]),
-                    })
+                    self.records.append(
+                        {
+                            "variant": prov.get("variant", ""),
+                            "train_rooms": "+".join(ctrl.train_rooms),
+                            "run": prov.get("run", ""),
+                            "test_room": name,
+                            "start": "map" if start == "map" else f"random:{k}",
+                            "fitness": f,
+                            "max_fitness": m,
+                            "normalised_fitness": f / m if m else float("nan"),
+                            "covered": int(ro.covered[c, r, k]),
+                            "wall_adjacent": int(room.wall_adjacent_count),
+                            "collisions": int(ro.collisions[c, r, k]),
+                            "wandering": int(ro.wandering[c, r, k]),
+                        }
+                    )
 
     # --- text -------------------------------------------------------------------
     def lines(self) -> list[str]:
@@ -151,9 +174,11 @@ class Evaluation:
         out = []
         for i, rec in enumerate(self.records):
             label = self.controllers[i // (len(self.records) // len(self.controllers))].label
-            out.append(f"{label} in {rec['test_room']} ({rec['start']} start): fitness {rec['fitness']:g} "
-                       f"(equation 8), covered {rec['covered']} of {rec['wall_adjacent']} wall-adjacent cells, "
-                       f"collisions {rec['collisions']}, wandering {rec['wandering']}")
+            out.append(
+                f"{label} in {rec['test_room']} ({rec['start']} start): fitness {rec['fitness']:g} "
+                f"(equation 8), covered {rec['covered']} of {rec['wall_adjacent']} wall-adjacent cells, "
+                f"collisions {rec['collisions']}, wandering {rec['wandering']}"
+            )
         return out
 
     def csv(self) -> str:
@@ -169,9 +194,11 @@ class Evaluation:
         wall-adjacent cells visited."""
         from gepjax.task import SUCCESS_TOL
 
-        value = {"normalised": lambda r: r["normalised_fitness"],
-                 "reached": lambda r: float(r["fitness"] >= r["max_fitness"] - SUCCESS_TOL),
-                 "covered": lambda r: r["covered"] / r["wall_adjacent"] if r["wall_adjacent"] else float("nan")}[measure]
+        value = {
+            "normalised": lambda r: r["normalised_fitness"],
+            "reached": lambda r: float(r["fitness"] >= r["max_fitness"] - SUCCESS_TOL),
+            "covered": lambda r: r["covered"] / r["wall_adjacent"] if r["wall_adjacent"] else float("nan"),
+        }[measure]
         rows, cols = [], []
         for rec in self.records:
             key = (rec["variant"], rec["train_rooms"])
@@ -193,15 +220,29 @@ class Evaluation:
         rows, cols, mean = self.summary()
         _, _, reached = self.summary("reached")
         _, _, covered = self.summary("covered")
-        head = ["variant", "trained in",
-                *(f"{c}: {what}" for c in cols for what in ("reached", "covered", "fitness / max"))]
-        body = [(v, t, *(x for j in range(len(cols))
-                         for x in (f"{reached[i, j]:.2f}", f"{covered[i, j]:.2f}", f"{mean[i, j]:.3f}")))
-                for i, (v, t) in enumerate(rows)]
-        return (md_table(head, body, "---|---|" + "---:|---:|---:|" * len(cols))
-                + "\nMeans over runs and starts: reached = share of rollouts reaching "
-                "the test room's maximum; covered = share of its wall-adjacent cells visited; fitness / max = "
-                "equation 8 over the room's maximum (penalties make it negative)\n")
+        head = [
+            "variant",
+            "trained in",
+            *(f"{c}: {what}" for c in cols for what in ("reached", "covered", "fitness / max")),
+        ]
+        body = [
+            (
+                v,
+                t,
+                *(
+                    x
+                    for j in range(len(cols))
+                    for x in (f"{reached[i, j]:.2f}", f"{covered[i, j]:.2f}", f"{mean[i, j]:.3f}")
+                ),
+            )
+            for i, (v, t) in enumerate(rows)
+        ]
+        return (
+            md_table(head, body, "---|---|" + "---:|---:|---:|" * len(cols))
+            + "\nMeans over runs and starts: reached = share of rollouts reaching "
+            "the test room's maximum; covered = share of its wall-adjacent cells visited; fitness / max = "
+            "equation 8 over the room's maximum (penalties make it negative)\n"
+        )
 
     # --- files ------------------------------------------------------------------
     def write_csv(self, path) -> pathlib.Path:
@@ -223,14 +264,22 @@ class Evaluation:
         im = ax.imshow(reached, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
         for i in range(len(rows)):
             for j in range(len(cols)):
-                ax.text(j, i, f"{reached[i, j]:.2f}\n(cov {covered[i, j]:.2f})", ha="center", va="center",
-                        fontsize=7, color="black" if reached[i, j] > 0.6 else "white")
+                ax.text(
+                    j,
+                    i,
+                    f"{reached[i, j]:.2f}\n(cov {covered[i, j]:.2f})",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="black" if reached[i, j] > 0.6 else "white",
+                )
         ax.set_xticks(range(len(cols)), [pathlib.PurePath(c).name for c in cols], rotation=30, ha="right", fontsize=8)
         ax.set_yticks(range(len(rows)), [f"{v} ({t})" for v, t in rows], fontsize=8)
         ax.set_xlabel("test room")
         ax.set_ylabel("variant (trained in)")
-        ax.set_title("share of rollouts reaching the room's maximum\n(mean share of wall-adjacent cells covered)",
-                     fontsize=8)
+        ax.set_title(
+            "share of rollouts reaching the room's maximum\n(mean share of wall-adjacent cells covered)", fontsize=8
+        )
         fig.colorbar(im, ax=ax, shrink=0.9, label="reached the maximum")
         p = pathlib.Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
@@ -243,12 +292,27 @@ class Evaluation:
         trajectory PNG and an animated GIF per room); needs
         ``evaluate(..., trajectories=True)``.  A file that exists is
         refused (:class:`UserError`) unless ``overwrite``."""
-        return self.backend.pictures(self.rollouts, directory, [c.label for c in self.controllers], index, gif=gif,
-                                     stems=[c.slug for c in self.controllers], overwrite=overwrite)
+        return self.backend.pictures(
+            self.rollouts,
+            directory,
+            [c.label for c in self.controllers],
+            index,
+            gif=gif,
+            stems=[c.slug for c in self.controllers],
+            overwrite=overwrite,
+        )
 
 
-def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = None, start: str = "map",
-             starts: int = 1, seed: int = 0, trajectories: bool = False) -> Evaluation:
+def evaluate(
+    controllers,
+    rooms: Sequence | None = None,
+    *,
+    steps: int | None = None,
+    start: str = "map",
+    starts: int = 1,
+    seed: int = 0,
+    trajectories: bool = False,
+) -> Evaluation:
     """Evaluate controllers in rooms: the one evaluation path.
 
     Args:
@@ -281,8 +345,11 @@ def evaluate(controllers, rooms: Sequence | None = None, *, steps: int | None = 
     problem = make_problem(tasks[0])
     hook = problem.hook("evaluate")
     if hook is None:
-        raise UserError("task", f"task {tasks[0]!r} has no evaluate hook: only controllers of a problem that declares "
-                        "one (wallfollow) can be evaluated")
+        raise UserError(
+            "task",
+            f"task {tasks[0]!r} has no evaluate hook: only controllers of a problem that declares "
+            "one (wallfollow) can be evaluated",
+        )
     backend = hook()
     if rooms is None and hasattr(backend, "training_rooms"):
         rooms = backend.training_rooms(ctrls)
@@ -314,8 +381,9 @@ def _refuse_existing(paths, overwrite: bool) -> None:
     if not overwrite:
         for p in paths:
             if os.path.lexists(p):
-                raise UserError(str(p), "exists (an earlier evaluate's output): pass --overwrite to replace it, "
-                                "or another --out")
+                raise UserError(
+                    str(p), "exists (an earlier evaluate's output): pass --overwrite to replace it, or another --out"
+                )
 
 
 def _refuse_earlier_outputs(out: pathlib.Path, ctrls, rooms, args) -> None:
@@ -331,10 +399,14 @@ def _refuse_earlier_outputs(out: pathlib.Path, ctrls, rooms, args) -> None:
     backend = hook() if hook is not None else None
     if backend is None or not hasattr(backend, "picture_paths"):
         return
-    names = rooms if rooms is not None else (backend.training_rooms(ctrls) if hasattr(backend, "training_rooms")
-                                             else ctrls[0].train_rooms)
-    _refuse_existing(backend.picture_paths(out, ctrls[0].slug, [str(r) for r in names], gif=not args.no_gif),
-                     args.overwrite)
+    names = (
+        rooms
+        if rooms is not None
+        else (backend.training_rooms(ctrls) if hasattr(backend, "training_rooms") else ctrls[0].train_rooms)
+    )
+    _refuse_existing(
+        backend.picture_paths(out, ctrls[0].slug, [str(r) for r in names], gif=not args.no_gif), args.overwrite
+    )
 
 
 def _cmd_evaluate(args) -> int:
@@ -352,10 +424,14 @@ def _cmd_evaluate(args) -> int:
     _refuse_earlier_outputs(out, ctrls, rooms, args)
     from gepjax.experiments import status
 
-    with status.waiting(f"evaluating {len(ctrls)} controller(s): compiling and running the rollouts ...",
-                        repeat="evaluating: compiling and running the rollouts ...", delay=1.0):
-        ev = evaluate(ctrls, rooms, steps=args.steps, start=args.start, starts=starts, seed=args.seed,
-                      trajectories=not args.all)
+    with status.waiting(
+        f"evaluating {len(ctrls)} controller(s): compiling and running the rollouts ...",
+        repeat="evaluating: compiling and running the rollouts ...",
+        delay=1.0,
+    ):
+        ev = evaluate(
+            ctrls, rooms, steps=args.steps, start=args.start, starts=starts, seed=args.seed, trajectories=not args.all
+        )
     if args.all:
         print(ev.table())
         _refuse_existing([out / "generalisation.csv", out / "generalisation.png"], args.overwrite)
@@ -388,26 +464,43 @@ def add_cli(subparsers) -> None:
     """Add ``gepjax evaluate`` to the command line."""
     p = subparsers.add_parser("evaluate", help="run evolved controllers in any rooms, from the map's or random starts")
     p.add_argument("controller", help="a controller .json (gepjax export) or a results folder")
-    p.add_argument("--room", action="extend", nargs="+", default=None, metavar="NAME_OR_MAP_FILE",
-                   help="test rooms: env1, env2, generated:N or map files (default: the training room)")
+    p.add_argument(
+        "--room",
+        action="extend",
+        nargs="+",
+        default=None,
+        metavar="NAME_OR_MAP_FILE",
+        help="test rooms: env1, env2, generated:N or map files (default: the training room)",
+    )
     p.add_argument("--steps", type=int, default=None, help="simulator steps (default: the controller's seconds / dt)")
-    p.add_argument("--start", choices=("map", "random"), default="map",
-                   help="the map's start (default) or random wall-adjacent start poses")
+    p.add_argument(
+        "--start",
+        choices=("map", "random"),
+        default="map",
+        help="the map's start (default) or random wall-adjacent start poses",
+    )
     p.add_argument("--starts", type=int, default=None, help="random starts per room (default 4 with --start random)")
     p.add_argument("--seed", type=_seed, default=0, help=f"seed of the random starts, 0 .. {SEED_MAX} (default 0)")
     p.add_argument("--out", default=None, help="folder for pictures / generalisation.csv (default beside the input)")
     p.add_argument("--variant", default=None, help="results folder: the variant (default: the best run's)")
     p.add_argument("--train-room", default=None, help="results folder: the training room (default: the best run's)")
     p.add_argument("--run", type=int, default=None, help="results folder: the run (default: the best)")
-    p.add_argument("--all", action="store_true", help="results folder: every run's best controller; "
-                   "writes generalisation.csv and a heat map")
+    p.add_argument(
+        "--all",
+        action="store_true",
+        help="results folder: every run's best controller; writes generalisation.csv and a heat map",
+    )
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIFs")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the outputs of an earlier evaluate in --out; without it a file that exists is "
-                   "refused before anything is evaluated (outputs are named trajectory_<controller>_<room>, a map "
-                   "file's room by its stem)")
-    p.set_defaults(fn=_cmd_evaluate, cpu_devices=None, coordinator=None, num_processes=None, process_id=None,
-                   compile_cache=None)
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the outputs of an earlier evaluate in --out; without it a file that exists is "
+        "refused before anything is evaluated (outputs are named trajectory_<controller>_<room>, a map "
+        "file's room by its stem)",
+    )
+    p.set_defaults(
+        fn=_cmd_evaluate, cpu_devices=None, coordinator=None, num_processes=None, process_id=None, compile_cache=None
+    )
 
 
 __all__ = ["CSV_COLUMNS", "Evaluation", "add_cli", "evaluate", "load_controllers"]

@@ -185,7 +185,9 @@ def _thresholds(key, v):
         return v
     if _is_num(v) and math.isfinite(float(v)):
         return _checks.float32(key, v, ConfigError)
-    raise ConfigError(key, f"must be 'evolved' (a Dt domain) or a number (a fixed threshold, Ferreira's 1.0), got {v!r}")
+    raise ConfigError(
+        key, f"must be 'evolved' (a Dt domain) or a number (a fixed threshold, Ferreira's 1.0), got {v!r}"
+    )
 
 
 _thresholds.kind = "'evolved' | number"
@@ -208,11 +210,11 @@ def _mutation(key, v):
     if isinstance(v, str):
         m = _MUTATION_RE.match(v)
         if not m:
-            raise ConfigError(key, f"must be a probability in [0, 1] or 'k/L' (e.g. '2/L', L = chromosome length), got {v!r}")
+            raise ConfigError(
+                key, f"must be a probability in [0, 1] or 'k/L' (e.g. '2/L', L = chromosome length), got {v!r}"
+            )
         return v.replace(" ", "")
     return _rate(key, v)
 
 
 _mutation.kind = "'2/L' | probability in [0, 1]"
-
-

@@ -73,13 +73,22 @@ def check_fits(programs: Sequence, mesh) -> None:
     for cfg, n_runs, mode, block, label in programs:
         need = sweep_bytes(cfg, n_runs, n_dev, mode, block)
         # XLA:CPU's host devices and the host share one memory.
-        checks = [(need.device * n_dev + need.host, have_host, "this machine's memory")] if cpu else [
-            (need.device, have_dev, f"the memory of one {dev.device_kind}"), (need.host, have_host, "host memory")]
+        checks = (
+            [(need.device * n_dev + need.host, have_host, "this machine's memory")]
+            if cpu
+            else [
+                (need.device, have_dev, f"the memory of one {dev.device_kind}"),
+                (need.host, have_host, "host memory"),
+            ]
+        )
         for want, have, where in checks:
             if have and want > have:
                 field = _blame(cfg)
-                raise ConfigError(field, f"the sweep needs at least {_gb(want)} ({_sizes(cfg, n_runs)}), more than "
-                                  f"the {_gb(have)} of {where}; lower {field} (variant {label!r})")
+                raise ConfigError(
+                    field,
+                    f"the sweep needs at least {_gb(want)} ({_sizes(cfg, n_runs)}), more than "
+                    f"the {_gb(have)} of {where}; lower {field} (variant {label!r})",
+                )
 
 
 def _gb(n: float) -> str:
@@ -95,6 +104,8 @@ def _blame(cfg) -> str:
 
 def _sizes(cfg, n_runs: int) -> str:
     spec = cfg.spec()
-    return (f"{n_runs} runs x population {cfg.population} x {individual_bytes(spec)} bytes per individual "
-            f"(genes {spec.n_genes} x {spec.gene_len}, weight_array_size {spec.array_size}), "
-            f"{cfg.generations} generations, chunk {cfg.chunk}")
+    return (
+        f"{n_runs} runs x population {cfg.population} x {individual_bytes(spec)} bytes per individual "
+        f"(genes {spec.n_genes} x {spec.gene_len}, weight_array_size {spec.array_size}), "
+        f"{cfg.generations} generations, chunk {cfg.chunk}"
+    )

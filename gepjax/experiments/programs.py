@@ -33,11 +33,13 @@ from typing import Any, NamedTuple, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from gepjax import evolve
 from gepjax.errors import UserError
-from gepjax.experiments import checkpoint as ckpt, status
+from gepjax.experiments import checkpoint as ckpt
+from gepjax.experiments import status
 from gepjax.experiments.fields import ConfigError
 from gepjax.operators import DEFAULT_LENGTHS
 
@@ -53,7 +55,7 @@ def make_mesh(devices: Sequence[jax.Device] | None = None) -> Mesh:
 SHARD_MODES = ("auto", "runs", "population")
 
 
-def _to_global(tree, mesh: Mesh, spec=P(AXIS)):
+def _to_global(tree, mesh: Mesh, spec=P(AXIS)):  # noqa: B008
     """Host numpy leaves with a leading batch axis -> arrays sharded over the
     mesh (``spec``; ``P()``: replicated).  Works with several processes:
     each supplies its own shards."""
@@ -100,8 +102,11 @@ def _shard_mode(shard: str, n_runs: int, pop_size: int, n_dev: int, platform: st
         platform = platform or jax.default_backend()
         return "population" if platform != "cpu" and n_runs < n_dev and pop_size % n_dev == 0 else "runs"
     if shard == "population" and pop_size % n_dev:
-        raise UserError("shard", f"'population' splits each run's {pop_size} individuals over {n_dev} devices: "
-                        f"set population to a multiple of {n_dev}, or use shard 'runs'")
+        raise UserError(
+            "shard",
+            f"'population' splits each run's {pop_size} individuals over {n_dev} devices: "
+            f"set population to a multiple of {n_dev}, or use shard 'runs'",
+        )
     return shard
 
 
@@ -163,25 +168,21 @@ def _programs(st: _Static, mesh: Mesh):
 
     if pop_sharding is not None:  # the whole batch on every device; the evaluation split (evolve._step)
         init_fn = jax.jit(jax.vmap(init_one), out_shardings=whole)
-        chunk_fn = jax.jit(jax.vmap(chunk_one, in_axes=(0, 0, None)), in_shardings=(whole, whole, whole),
-                           out_shardings=whole, donate_argnums=(0,))
+        chunk_fn = jax.jit(
+            jax.vmap(chunk_one, in_axes=(0, 0, None)),
+            in_shardings=(whole, whole, whole),
+            out_shardings=whole,
+            donate_argnums=(0,),
+        )
         return init_fn, chunk_fn
     spec_b = P(AXIS)
 
     def chunk_all(states, params, n_active):  # n_active: one scalar for every run
         return in_blocks(lambda s, p: chunk_one(s, p, n_active), st.block)(states, params)
 
-    init_fn = jax.jit(
-        jax.shard_map(jax.vmap(init_one), mesh=mesh, in_specs=spec_b, out_specs=spec_b, check_vma=False)
-    )
+    init_fn = jax.jit(jax.shard_map(jax.vmap(init_one), mesh=mesh, in_specs=spec_b, out_specs=spec_b, check_vma=False))
     chunk_fn = jax.jit(
-        jax.shard_map(
-            chunk_all,
-            mesh=mesh,
-            in_specs=(spec_b, spec_b, P()),
-            out_specs=spec_b,
-            check_vma=False,
-        ),
+        jax.shard_map(chunk_all, mesh=mesh, in_specs=(spec_b, spec_b, P()), out_specs=spec_b, check_vma=False),
         donate_argnums=(0,),
     )
     return init_fn, chunk_fn
@@ -288,7 +289,7 @@ def run_program(prog: Program, fns, mesh: Mesh, progress: bool, desc: str, timin
             states, (b, m) = chunk_c(states, params, jnp.asarray(n, jnp.int32))  # a long chunk refreshes the bar
             b, m = _to_host((b, m))
         timing.chunk_done(time.perf_counter() - t, n, B)
-        h_best[:, done:done + n], h_mean[:, done:done + n] = b[:, :n], m[:, :n]
+        h_best[:, done : done + n], h_mean[:, done : done + n] = b[:, :n], m[:, :n]
         done += n
         if bar is not None:
             so_far = h_best[: g.n_real, :done].max(axis=1)
@@ -327,11 +328,15 @@ def _restore(restored: ckpt.Restored, g: Batch, G: int, fresh):
     (XLA replicates zero-size arrays, e.g. moGEP's weights)."""
     B, done = len(g.key_data), restored.step
     saved = ckpt.state_from_arrays(restored.arrays)
-    fits = jax.tree.map(lambda a, s: a.shape[1:] == s.shape[1:] and a.dtype == s.dtype and len(a) >= g.n_real,
-                        saved, fresh)
+    fits = jax.tree.map(
+        lambda a, s: a.shape[1:] == s.shape[1:] and a.dtype == s.dtype and len(a) >= g.n_real, saved, fresh
+    )
     if not all(jax.tree.leaves(fits)) or restored.arrays["best"].shape != (g.n_real, done):
-        raise ConfigError("checkpoint_every", f"the checkpoint at generation {done} of {g.variants[0].label!r} does "
-                          "not fit this program's shapes; start afresh in another folder or with overwrite=True")
+        raise ConfigError(
+            "checkpoint_every",
+            f"the checkpoint at generation {done} of {g.variants[0].label!r} does "
+            "not fit this program's shapes; start afresh in another folder or with overwrite=True",
+        )
     h_best, h_mean = np.zeros((B, G)), np.zeros((B, G))
     h_best[:, :done] = ckpt.pad(restored.arrays["best"], B)
     h_mean[:, :done] = ckpt.pad(restored.arrays["mean"], B)

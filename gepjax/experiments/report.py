@@ -171,8 +171,17 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
         for v, (lo, mid, hi) in enumerate(curves):
             ax.plot(gens, mid, color=colors[v], lw=1.5, zorder=2)
             # markers above every line, staggered, so a line hidden under another still shows its own
-            ax.plot(gens, mid, color=colors[v], ls="", marker=MARKERS[v % len(MARKERS)], ms=5, mfc="white",
-                    markevery=((v * step // V) % G, step), zorder=3)
+            ax.plot(
+                gens,
+                mid,
+                color=colors[v],
+                ls="",
+                marker=MARKERS[v % len(MARKERS)],
+                ms=5,
+                mfc="white",
+                markevery=((v * step // V) % G, step),
+                zorder=3,
+            )
             if N > 1:
                 ax.fill_between(gens, lo, hi, color=colors[v], alpha=0.18, lw=0)
         for v, w in _hidden_lines([c[1] for c in curves], ax):
@@ -186,8 +195,19 @@ def curves_figure(result: SweepResult, which: str, *, band: str = "iqr") -> Figu
     line, spread, _ = BANDS[band]
     what = "Best fitness of each generation" if which == "best" else "Mean population fitness"
     fig.suptitle(f"{what}: {line} of {N} run(s)" + (f", band = {spread} across runs" if N > 1 else ""))
-    handles = [Line2D([], [], color=colors[v], lw=1.5, marker=MARKERS[v % len(MARKERS)], ms=5, mfc="white",
-                      label=result.variants[v] + _overlap_note(result.variants, hidden.get(v, {}))) for v in range(V)]
+    handles = [
+        Line2D(
+            [],
+            [],
+            color=colors[v],
+            lw=1.5,
+            marker=MARKERS[v % len(MARKERS)],
+            ms=5,
+            mfc="white",
+            label=result.variants[v] + _overlap_note(result.variants, hidden.get(v, {})),
+        )
+        for v in range(V)
+    ]
     handles.append(Line2D([], [], color="0.3", ls="--", lw=0.8, label="room maximum"))
     # as many legend columns as fit the width (a "small" character is about 4.6 points), a row 0.22 inch
     longest = max(len(h.get_label()) for h in handles)
@@ -314,7 +334,7 @@ def cd_figure(comparison: stats.Comparison) -> Figure:
     labels, ranks = comparison.labels, np.asarray(comparison.average_ranks, float)
     k = len(labels)
     order = np.argsort(ranks, kind="stable")
-    left, right = order[: (k + 1) // 2], order[(k + 1) // 2:][::-1]
+    left, right = order[: (k + 1) // 2], order[(k + 1) // 2 :][::-1]
     n_rows = max(len(left), len(right))
     y_axis, step = 0.0, 0.5
     y0 = -0.45 - 0.3 * len(comparison.groups)  # first label row, under the group bars
@@ -329,17 +349,36 @@ def cd_figure(comparison: stats.Comparison) -> Figure:
     for t in range(1, int(hi_x) + 1):
         ax.plot([t, t], [y_axis, y_axis + 0.1], color="k", lw=1)
         ax.text(t, y_axis + 0.18, str(t), ha="center", va="bottom", fontsize=9)
-    ax.text((lo_x + hi_x) / 2, y_axis + 0.45, "average rank (1 = best; lower is better)", ha="center",
-            va="bottom", fontsize=9)
+    ax.text(
+        (lo_x + hi_x) / 2,
+        y_axis + 0.45,
+        "average rank (1 = best; lower is better)",
+        ha="center",
+        va="bottom",
+        fontsize=9,
+    )
     if comparison.cd is not None:
         cd = comparison.cd
         ax.plot([lo_x, lo_x + cd], [1.0, 1.0], color="k", lw=1.5)
         for x in (lo_x, lo_x + cd):
             ax.plot([x, x], [0.93, 1.07], color="k", lw=1)
-        ax.text(lo_x + cd / 2, 1.1, f"Nemenyi CD = {cd:.2f} (alpha = {comparison.alpha:g})", ha="left"
-                if cd < 1.0 else "center", va="bottom", fontsize=9)
-    ax.text((ax.get_xlim()[0] + ax.get_xlim()[1]) / 2, top_y - 0.05,
-            f"Friedman ranks of {comparison.description}", ha="center", va="top", fontsize=9.5, weight="bold")
+        ax.text(
+            lo_x + cd / 2,
+            1.1,
+            f"Nemenyi CD = {cd:.2f} (alpha = {comparison.alpha:g})",
+            ha="left" if cd < 1.0 else "center",
+            va="bottom",
+            fontsize=9,
+        )
+    ax.text(
+        (ax.get_xlim()[0] + ax.get_xlim()[1]) / 2,
+        top_y - 0.05,
+        f"Friedman ranks of {comparison.description}",
+        ha="center",
+        va="top",
+        fontsize=9.5,
+        weight="bold",
+    )
     # Group bars sit just under the axis, staggered.
     for g, members in enumerate(comparison.groups):
         rs = [ranks[labels.index(m)] for m in members]
@@ -350,23 +389,35 @@ def cd_figure(comparison: stats.Comparison) -> Figure:
             y = y0 - step * row
             x_end = lo_x - 0.15 if side == "left" else hi_x + 0.15
             ax.plot([ranks[i], ranks[i], x_end], [y_axis, y, y], color="0.25", lw=0.9)
-            ax.text(x_end + (-0.08 if side == "left" else 0.08), y, f"{labels[i]} ({ranks[i]:.2f})",
-                    ha="right" if side == "left" else "left", va="center", fontsize=9)
+            ax.text(
+                x_end + (-0.08 if side == "left" else 0.08),
+                y,
+                f"{labels[i]} ({ranks[i]:.2f})",
+                ha="right" if side == "left" else "left",
+                va="center",
+                fontsize=9,
+            )
     ax.set_axis_off()
     return fig
 
 
-def write_stats(result: SweepResult, directory: str | os.PathLike, *, alpha: float = 0.05) -> tuple[dict[str, stats.Comparison], list[Path]]:
+def write_stats(
+    result: SweepResult, directory: str | os.PathLike, *, alpha: float = 0.05
+) -> tuple[dict[str, stats.Comparison], list[Path]]:
     """``stats.md``, ``stats.json`` and the CD diagrams of Figure 8."""
     d = Path(directory)
     comps = stats.compare_result(result, alpha=alpha)
     written = []
-    lines = ["# Statistical comparison (Friedman's test, Figure 8)", "",
-             "Blocks: every (room, run) pair (run r of every variant shares one random stream, so runs are paired); "
-             "treatments: the variants; rank 1 = highest fitness (lower rank is better), ties share the average "
-             "rank. Post-hoc, two tests, each with its own decision: Nemenyi's test on the average ranks (critical "
-             "difference CD; the CD diagrams), and Wilcoxon's signed-rank test on every pair with Holm's "
-             "correction for the number of pairs.", ""]
+    lines = [
+        "# Statistical comparison (Friedman's test, Figure 8)",
+        "",
+        "Blocks: every (room, run) pair (run r of every variant shares one random stream, so runs are paired); "
+        "treatments: the variants; rank 1 = highest fitness (lower rank is better), ties share the average "
+        "rank. Post-hoc, two tests, each with its own decision: Nemenyi's test on the average ranks (critical "
+        "difference CD; the CD diagrams), and Wilcoxon's signed-rank test on every pair with Holm's "
+        "correction for the number of pairs.",
+        "",
+    ]
     for m, c in comps.items():
         lines.append(c.to_markdown())
         if c.cd is not None:
@@ -378,8 +429,14 @@ def write_stats(result: SweepResult, directory: str | os.PathLike, *, alpha: flo
     return comps, [d / "stats.md", d / "stats.json", *written]
 
 
-def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None = None, alpha: float = 0.05,
-           band: str = "iqr", progress: bool = True) -> list[Path]:
+def report(
+    results_dir: str | os.PathLike,
+    *,
+    extra: Sequence[ExtraHook] | None = None,
+    alpha: float = 0.05,
+    band: str = "iqr",
+    progress: bool = True,
+) -> list[Path]:
     """Write the report files of a results folder (see the module docstring).
 
     The folder is read and checked first (:func:`check_results_folder`): a damaged or
@@ -411,8 +468,10 @@ def report(results_dir: str | os.PathLike, *, extra: Sequence[ExtraHook] | None 
 
 def _report(d: Path, extra: Sequence[ExtraHook] | None, alpha: float, band: str) -> list[Path]:
     result = read_results(d)
-    status(f"writing the report of {d}: {2 + 2 * (len(result.variants) > 1)} figures (fitness over generations, "
-           "critical differences) and the statistics ...")
+    status(
+        f"writing the report of {d}: {2 + 2 * (len(result.variants) > 1)} figures (fitness over generations, "
+        "critical differences) and the statistics ..."
+    )
     written: list[Path] = []
     for fmt in ("md", "csv"):
         written.append(atomic_write_text(d / f"success.{fmt}", result.success_table(fmt)))
@@ -423,8 +482,10 @@ def _report(d: Path, extra: Sequence[ExtraHook] | None, alpha: float, band: str)
     extra_files: list[Path] = []
     if extra is None:
         extra = [problem_figures]
-        status(f"writing the report: the problem's figures of {len(result.variants)} variant(s) x "
-               f"{len(result.rooms)} room(s) ...")
+        status(
+            f"writing the report: the problem's figures of {len(result.variants)} variant(s) x "
+            f"{len(result.rooms)} room(s) ..."
+        )
     for hook in extra:
         extra_files += [Path(p) for p in hook(result, d) or ()]
     written += extra_files
@@ -438,8 +499,10 @@ def problem_figures(result: SweepResult, directory: Path) -> list[Path]:
     from gepjax.task import make_problem
 
     if not (Path(directory) / "config.toml").is_file():
-        warnings.warn(f"{Path(directory) / 'config.toml'} is missing: the problem's figures (trajectories) "
-                      "are skipped", stacklevel=2)
+        warnings.warn(
+            f"{Path(directory) / 'config.toml'} is missing: the problem's figures (trajectories) are skipped",
+            stacklevel=2,
+        )
         return []
     try:
         task = tomllib.loads(result.config_toml).get("task", "wallfollow")
@@ -462,27 +525,63 @@ def _index(result: SweepResult, comps: dict[str, stats.Comparison], extra: list[
     # same config: they live in run.json, so that report.md depends on the
     # results alone.
     lines = [f"# Results: {name}", ""]
-    lines += [f"{len(result.variants)} variant(s), {len(result.rooms)} room(s), {result.n_runs} run(s) of "
-              f"{result.n_generations} generation(s).", "", "## Success rates (Table IV)", "", result.success_table("md"),
-              "## Fitness over generations (Figures 5-7)", "", "![best fitness](fitness_best.png)", "",
-              "![mean fitness](fitness_mean.png)", "", "## Rankings (Figure 8)", ""]
-    for m, c in comps.items():
+    lines += [
+        f"{len(result.variants)} variant(s), {len(result.rooms)} room(s), {result.n_runs} run(s) of "
+        f"{result.n_generations} generation(s).",
+        "",
+        "## Success rates (Table IV)",
+        "",
+        result.success_table("md"),
+        "## Fitness over generations (Figures 5-7)",
+        "",
+        "![best fitness](fitness_best.png)",
+        "",
+        "![mean fitness](fitness_mean.png)",
+        "",
+        "## Rankings (Figure 8)",
+        "",
+    ]
+    for c in comps.values():
         if c.friedman is not None:
-            lines.append(f"- {c.description}: Friedman p = {stats.format_p(c.friedman.pvalue)}; ranks "
-                         + ", ".join(f"{lab} {r:.2f}" for lab, r in sorted(zip(c.labels, c.average_ranks), key=lambda t: t[1])))
+            lines.append(
+                f"- {c.description}: Friedman p = {stats.format_p(c.friedman.pvalue)}; ranks "
+                + ", ".join(f"{lab} {r:.2f}" for lab, r in sorted(zip(c.labels, c.average_ranks), key=lambda t: t[1]))
+            )
         else:
             lines.append(f"- {c.description}: " + ("; ".join(c.notes) or "no Friedman test"))
-    lines += ["", "Details: [stats.md](stats.md); best chromosomes: [best_chromosomes.md](best_chromosomes.md)"
-              + ("; wall and compile times, machine and devices of this run: [run.json](run.json)"
-                 if (d / "run.json").exists() else "") + ".", ""]
+    lines += [
+        "",
+        "Details: [stats.md](stats.md); best chromosomes: [best_chromosomes.md](best_chromosomes.md)"
+        + (
+            "; wall and compile times, machine and devices of this run: [run.json](run.json)"
+            if (d / "run.json").exists()
+            else ""
+        )
+        + ".",
+        "",
+    ]
     if extra:
         lines += ["## More", ""]
         for p in extra:
             rel = os.path.relpath(p, d)
-            lines.append(f"![{rel}]({rel})" if p.suffix.lower() in (".png", ".svg", ".jpg", ".gif") else f"- [{rel}]({rel})")
+            lines.append(
+                f"![{rel}]({rel})" if p.suffix.lower() in (".png", ".svg", ".jpg", ".gif") else f"- [{rel}]({rel})"
+            )
         lines.append("")
     return "\n".join(lines)
 
 
-__all__ = ["report", "status", "check_results_folder", "ResultsFolderError", "curve_bands", "BANDS", "plot_curves",
-           "curves_figure", "plot_cd", "cd_figure", "write_stats", "ExtraHook"]
+__all__ = [
+    "report",
+    "status",
+    "check_results_folder",
+    "ResultsFolderError",
+    "curve_bands",
+    "BANDS",
+    "plot_curves",
+    "curves_figure",
+    "plot_cd",
+    "cd_figure",
+    "write_stats",
+    "ExtraHook",
+]

@@ -91,8 +91,12 @@ def special_kind(path: str | os.PathLike) -> str | None:
         return "a symbolic-link loop" if e.errno == errno.ELOOP else None
     except ValueError:  # a NUL byte in the name
         return "not a valid path"
-    for test, what in ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+    for test, what in (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
         if test(mode):
             return what
     return None
@@ -331,8 +335,9 @@ STAGE_PREFIX = ".saving-"
 SWAP_NAME = ".swapping"
 
 
-def replace_files(folder: str | os.PathLike, files: dict[str, bytes], remove=(),
-                  last: str | None = None) -> list[pathlib.Path]:
+def replace_files(
+    folder: str | os.PathLike, files: dict[str, bytes], remove=(), last: str | None = None
+) -> list[pathlib.Path]:
     """Replace files of ``folder`` as one unit: write them all beside (the
     hidden folder ``.saving-<pid>-...`` inside it, flushed to disk), then
     move them in with ``os.replace``, ``last`` last.
@@ -475,8 +480,9 @@ class FolderLock:
         self._held = False
 
     def _record(self) -> bytes:
-        return json.dumps({"host": socket.gethostname(), "pid": os.getpid(),
-                           "since": time.strftime("%Y-%m-%d %H:%M:%S")}).encode()
+        return json.dumps(
+            {"host": socket.gethostname(), "pid": os.getpid(), "since": time.strftime("%Y-%m-%d %H:%M:%S")}
+        ).encode()
 
     def acquire(self) -> "FolderLock":
         """Take the lock (see the class docstring).
@@ -522,14 +528,19 @@ class FolderLock:
             what = "an empty lock" if size == 0 else "a damaged lock (not a gepjax lock record)"
             warnings.warn(f"{self.path}: taking over {what}, left by a sweep that stopped", stacklevel=4)
         elif rec.host != socket.gethostname():
-            raise UserError(self.field, f"{self.folder} is locked by pid {rec.pid} on host {rec.host} ({self.path}); "
-                            "if no sweep runs there any more, delete that file")
+            raise UserError(
+                self.field,
+                f"{self.folder} is locked by pid {rec.pid} on host {rec.host} ({self.path}); "
+                "if no sweep runs there any more, delete that file",
+            )
         elif rec.live:
-            raise UserError(self.field, f"{self.folder} is being written by another sweep (pid {rec.pid} on this "
-                            "host); wait for it or choose another folder")
+            raise UserError(
+                self.field,
+                f"{self.folder} is being written by another sweep (pid {rec.pid} on this "
+                "host); wait for it or choose another folder",
+            )
         else:
-            warnings.warn(f"{self.path}: taking over the stale lock of pid {rec.pid} (no longer running)",
-                          stacklevel=4)
+            warnings.warn(f"{self.path}: taking over the stale lock of pid {rec.pid} (no longer running)", stacklevel=4)
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
 
@@ -547,6 +558,22 @@ class FolderLock:
         self.release()
 
 
-__all__ = ["MAX_TEXT_BYTES", "STAGE_PREFIX", "SWAP_NAME", "LockRecord", "check_output_file", "read_lock",
-           "read_text_file", "replace_files", "special_kind", "atomic_path", "atomic_write_bytes",
-           "atomic_write_text", "atomic_save_npz", "npz_bytes", "check_writable_folder", "FolderLock", "LOCK_NAME"]
+__all__ = [
+    "MAX_TEXT_BYTES",
+    "STAGE_PREFIX",
+    "SWAP_NAME",
+    "LockRecord",
+    "check_output_file",
+    "read_lock",
+    "read_text_file",
+    "replace_files",
+    "special_kind",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "atomic_save_npz",
+    "npz_bytes",
+    "check_writable_folder",
+    "FolderLock",
+    "LOCK_NAME",
+]

@@ -104,7 +104,7 @@ def nemenyi_groups(ranks: Sequence[float], cd: float) -> list[list[int]]:
         while j + 1 < len(order) and ranks[order[j + 1]] - ranks[order[i]] <= cd + 1e-12:
             j += 1
         if j > i and j > last_end:
-            groups.append([int(x) for x in order[i:j + 1]])
+            groups.append([int(x) for x in order[i : j + 1]])
             last_end = j
     return groups
 
@@ -133,9 +133,14 @@ def friedman(data: np.ndarray) -> FriedmanResult | None:
     if k < 3 or n < 2:
         return None
     if np.all(data == data[:, :1]):
-        return FriedmanResult(math.nan, 1.0, k - 1, math.nan, 1.0,
-                              "every block is a full tie: no treatment differs; the statistic is undefined, "
-                              "p reported as 1")
+        return FriedmanResult(
+            math.nan,
+            1.0,
+            k - 1,
+            math.nan,
+            1.0,
+            "every block is a full tie: no treatment differs; the statistic is undefined, p reported as 1",
+        )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         res = sps.friedmanchisquare(*data.T)
@@ -221,11 +226,13 @@ class Comparison:
             return "\n".join(lines)
         ranked = bool(self.average_ranks)
         order = np.argsort(self.average_ranks, kind="stable") if ranked else range(len(self.labels))
-        rows = [(self.labels[i], f"{self.means[i]:.4g}", f"{self.average_ranks[i]:.3f}" if ranked else "n/a")
-                for i in order]
+        rows = [
+            (self.labels[i], f"{self.means[i]:.4g}", f"{self.average_ranks[i]:.3f}" if ranked else "n/a") for i in order
+        ]
         lines += [md_table(["variant", "mean", "average rank (1 = best)"], rows).rstrip("\n"), ""]
-        lines.append(f"Blocks (room, run pairs): N = {self.n_blocks}; treatments k = {len(self.labels)}; "
-                     f"alpha = {self.alpha}.")
+        lines.append(
+            f"Blocks (room, run pairs): N = {self.n_blocks}; treatments k = {len(self.labels)}; alpha = {self.alpha}."
+        )
         lines.append("")
         f = self.friedman
         if f is not None:
@@ -237,8 +244,9 @@ class Comparison:
             lines.append("")
         if self.cd is not None:
             grp = "; ".join("{" + ", ".join(g) + "}" for g in self.groups) or "none (every pair differs)"
-            lines.append(f"Nemenyi: q_alpha = {self.q_alpha:.3f}, CD = {self.cd:.3f}. "
-                         f"Groups not significantly different: {grp}.")
+            lines.append(
+                f"Nemenyi: q_alpha = {self.q_alpha:.3f}, CD = {self.cd:.3f}. Groups not significantly different: {grp}."
+            )
             lines.append("")
         if self.pairs:
             lines += [
@@ -246,19 +254,38 @@ class Comparison:
                 "Wilcoxon: the signed-rank test on the paired blocks (W, raw p, and p with Holm's correction "
                 "over all pairs; the decision uses the Holm p). Nemenyi: the test on the average ranks (p; "
                 "the decision is a rank gap above the CD, as in the CD diagram).",
-                ""]
-            head = ["pair (a vs b)", "average rank a - b", "Wilcoxon W", "Wilcoxon p", "Wilcoxon p (Holm)",
-                    "differ by Wilcoxon-Holm", "Nemenyi p", "differ by Nemenyi"]
-            rows = [(f"{pr.a} vs {pr.b}", f"{pr.rank_difference:+.3f}",
-                     "" if math.isnan(pr.wilcoxon_statistic) else f"{pr.wilcoxon_statistic:g}",
-                     format_p(pr.wilcoxon_pvalue), format_p(pr.holm_pvalue), "yes" if pr.significant else "no",
-                     format_p(pr.nemenyi_pvalue), "yes" if pr.nemenyi_significant else "no") for pr in self.pairs]
+                "",
+            ]
+            head = [
+                "pair (a vs b)",
+                "average rank a - b",
+                "Wilcoxon W",
+                "Wilcoxon p",
+                "Wilcoxon p (Holm)",
+                "differ by Wilcoxon-Holm",
+                "Nemenyi p",
+                "differ by Nemenyi",
+            ]
+            rows = [
+                (
+                    f"{pr.a} vs {pr.b}",
+                    f"{pr.rank_difference:+.3f}",
+                    "" if math.isnan(pr.wilcoxon_statistic) else f"{pr.wilcoxon_statistic:g}",
+                    format_p(pr.wilcoxon_pvalue),
+                    format_p(pr.holm_pvalue),
+                    "yes" if pr.significant else "no",
+                    format_p(pr.nemenyi_pvalue),
+                    "yes" if pr.nemenyi_significant else "no",
+                )
+                for pr in self.pairs
+            ]
             lines += [md_table(head, rows, "---|---:|---:|---:|---:|:---:|---:|:---:|").rstrip("\n"), ""]
         return "\n".join(lines)
 
 
-def compare(data: np.ndarray, labels: Sequence[str], *, measure: str = "", description: str = "",
-            alpha: float = 0.05) -> Comparison:
+def compare(
+    data: np.ndarray, labels: Sequence[str], *, measure: str = "", description: str = "", alpha: float = 0.05
+) -> Comparison:
     """The full comparison of ``k`` treatments over ``N`` blocks.
 
     ``data``: ``(N, k)``, higher is better.  Blocks holding NaN are dropped
@@ -275,9 +302,21 @@ def compare(data: np.ndarray, labels: Sequence[str], *, measure: str = "", descr
         notes.append(f"{int((~keep).sum())} block(s) with NaN dropped")
         data = data[keep]
     n, k = data.shape
-    empty = Comparison(measure, description or measure, labels, n, alpha,
-                       [float(x) for x in np.mean(data, axis=0)] if n else [math.nan] * k,
-                       [], None, None, None, [], [], notes)
+    empty = Comparison(
+        measure,
+        description or measure,
+        labels,
+        n,
+        alpha,
+        [float(x) for x in np.mean(data, axis=0)] if n else [math.nan] * k,
+        [],
+        None,
+        None,
+        None,
+        [],
+        [],
+        notes,
+    )
     if k < 2:
         notes.append(f"fewer than two variants ({k}): no comparison")
         return empty
@@ -295,15 +334,36 @@ def compare(data: np.ndarray, labels: Sequence[str], *, measure: str = "", descr
     raw = pairwise_wilcoxon(data)
     adj = holm([p for *_, p, _ in raw])
     pairs = [
-        PairResult(labels[i], labels[j], float(ranks[i] - ranks[j]), stat, p, float(h),
-                   nemenyi_pvalue(ranks[i], ranks[j], k, n), bool(h < alpha), note,
-                   bool(abs(ranks[i] - ranks[j]) > cd + 1e-12))
+        PairResult(
+            labels[i],
+            labels[j],
+            float(ranks[i] - ranks[j]),
+            stat,
+            p,
+            float(h),
+            nemenyi_pvalue(ranks[i], ranks[j], k, n),
+            bool(h < alpha),
+            note,
+            bool(abs(ranks[i] - ranks[j]) > cd + 1e-12),
+        )
         for (i, j, stat, p, note), h in zip(raw, adj)
     ]
     groups = [[labels[i] for i in g] for g in nemenyi_groups(ranks, cd)]
-    return Comparison(measure, description or measure, labels, n, alpha,
-                      [float(x) for x in data.mean(axis=0)], [float(r) for r in ranks],
-                      fr, q, cd, groups, pairs, notes)
+    return Comparison(
+        measure,
+        description or measure,
+        labels,
+        n,
+        alpha,
+        [float(x) for x in data.mean(axis=0)],
+        [float(r) for r in ranks],
+        fr,
+        q,
+        cd,
+        groups,
+        pairs,
+        notes,
+    )
 
 
 def blocks(result, measure: str) -> tuple[np.ndarray, list[tuple[str, int]]]:
@@ -342,7 +402,21 @@ def format_p(p: float) -> str:
 
 
 __all__ = [
-    "MEASURES", "rank_blocks", "average_ranks", "nemenyi_q", "critical_difference", "nemenyi_pvalue",
-    "holm", "nemenyi_groups", "friedman", "FriedmanResult", "pairwise_wilcoxon", "PairResult",
-    "Comparison", "compare", "blocks", "compare_result", "format_p",
+    "MEASURES",
+    "rank_blocks",
+    "average_ranks",
+    "nemenyi_q",
+    "critical_difference",
+    "nemenyi_pvalue",
+    "holm",
+    "nemenyi_groups",
+    "friedman",
+    "FriedmanResult",
+    "pairwise_wilcoxon",
+    "PairResult",
+    "Comparison",
+    "compare",
+    "blocks",
+    "compare_result",
+    "format_p",
 ]

@@ -103,8 +103,14 @@ class _Wait:
 
 
 @contextlib.contextmanager
-def waiting(message: str, *, repeat: str | Callable[[], str] | None = None, tick: Callable[[], None] | None = None,
-            every: float | None = None, delay: float | None = None) -> Iterator[None]:
+def waiting(
+    message: str,
+    *,
+    repeat: str | Callable[[], str] | None = None,
+    tick: Callable[[], None] | None = None,
+    every: float | None = None,
+    delay: float | None = None,
+) -> Iterator[None]:
     """A long wait: print ``message`` now (or after ``delay`` seconds, if
     the block still runs) and then ``repeat`` with the elapsed seconds (or
     call ``tick``) every ``every`` seconds until the block ends.

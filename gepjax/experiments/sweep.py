@@ -47,8 +47,19 @@ from gepjax.experiments import checkpoint as ckpt
 from gepjax.experiments.config import Config, ConfigError, load_config, loads_config
 from gepjax.experiments.names import group_name, safe_name
 from gepjax.experiments.programs import (  # noqa: F401  (make_mesh, in_blocks, _shard_mode: the sweep's API)
-    SHARD_MODES, Batch, Program, _mesh_of, _programs, _run_block, _shard_mode, _Static, _to_host, in_blocks,
-    make_mesh, restore_sharding, run_program,
+    SHARD_MODES,
+    Batch,
+    Program,
+    _mesh_of,
+    _programs,
+    _run_block,
+    _shard_mode,
+    _Static,
+    _to_host,
+    in_blocks,
+    make_mesh,
+    restore_sharding,
+    run_program,
 )
 from gepjax.experiments.results import SweepResult, success_from_history
 from gepjax.experiments.variants import Variant, apply_overrides, expand_variants, group_variants
@@ -137,8 +148,15 @@ def _toml_literal(v) -> str:
     return repr(v)
 
 
-def plan(config, overrides: Sequence[str] = (), *, devices: Sequence[jax.Device] | None = None, shard: str = "auto",
-         unroll: int = 1, **axes) -> Plan:
+def plan(
+    config,
+    overrides: Sequence[str] = (),
+    *,
+    devices: Sequence[jax.Device] | None = None,
+    shard: str = "auto",
+    unroll: int = 1,
+    **axes,
+) -> Plan:
     """Check and build a sweep on the host, compiling nothing (the first
     step of :func:`sweep`, whose arguments it takes).
 
@@ -189,6 +207,7 @@ def _parts(v: Variant) -> VariantParts:
 def _whose(variants: Sequence[Variant], v: Variant, key: str) -> str:
     """Whom a failure of variant ``v`` on field ``key`` belongs to: ``v``,
     or every variant when each of them fails on the same field."""
+
     def fails(w):
         try:
             _parts(w)
@@ -217,13 +236,17 @@ def _check_file_names(variants: Sequence[Variant], instances: Sequence[Instance]
             n = len(safe_name(label).encode("utf-8"))
             if n > MAX_NAME_PART:
                 what = "label" if field == "variants" else "room"
-                raise ConfigError(field, f"the {what} {label[:40]!r}... gives a file-name part of {n} bytes, over "
-                                  f"{MAX_NAME_PART} (file names must stay under the file system's 255-byte limit); "
-                                  f"shorten it")
+                raise ConfigError(
+                    field,
+                    f"the {what} {label[:40]!r}... gives a file-name part of {n} bytes, over "
+                    f"{MAX_NAME_PART} (file names must stay under the file system's 255-byte limit); "
+                    f"shorten it",
+                )
             other = seen.setdefault(safe_name(label), label)
             if other != label:
-                raise ConfigError(field, f"{other!r} and {label!r} give the same file name "
-                                  f"{safe_name(label)!r}; rename one")
+                raise ConfigError(
+                    field, f"{other!r} and {label!r} give the same file name {safe_name(label)!r}; rename one"
+                )
 
 
 def validate(variants: Sequence[Variant]) -> None:
@@ -375,9 +398,12 @@ def _checkpoint_folder(c_first: Config, out, checkpoint_dir):
     """The checkpoint folder of a sweep, or ``None`` when it saves none."""
     if c_first.checkpoint_every == 0:
         if checkpoint_dir is not None:
-            warnings.warn(f"checkpoint_dir {checkpoint_dir} is ignored: checkpoint_every = 0 saves no checkpoints; "
-                          f"set checkpoint_every (--set checkpoint_every={c_first.chunk}) to save them there",
-                          UserWarning, stacklevel=3)
+            warnings.warn(
+                f"checkpoint_dir {checkpoint_dir} is ignored: checkpoint_every = 0 saves no checkpoints; "
+                f"set checkpoint_every (--set checkpoint_every={c_first.chunk}) to save them there",
+                UserWarning,
+                stacklevel=3,
+            )
         return None
     if checkpoint_dir is None and out is not None:
         checkpoint_dir = pathlib.Path(out) / "checkpoints"
@@ -394,8 +420,9 @@ def _open_folders(locks: contextlib.ExitStack, cfg: Config, out, checkpoint_dir,
         _check_results_folder(out, cfg, overwrite)
     if checkpoint_dir is not None:
         checkpoint_dir = safeio.check_writable_folder(checkpoint_dir, "checkpoint_dir")
-        inside = out is not None and (out.resolve() == checkpoint_dir.resolve()
-                                      or out.resolve() in checkpoint_dir.resolve().parents)
+        inside = out is not None and (
+            out.resolve() == checkpoint_dir.resolve() or out.resolve() in checkpoint_dir.resolve().parents
+        )
         if not inside and jax.process_index() == 0:  # one lock for the processes of a sweep, which share the folder
             locks.enter_context(safeio.FolderLock(checkpoint_dir, "checkpoint_dir"))
     return out, checkpoint_dir
@@ -409,11 +436,13 @@ def _with_checkpoints(p: Plan, checkpoint_dir, overwrite: bool) -> Plan:
     generations = p.variants[0].config.generations
     programs = []
     for gi, prog in enumerate(p.programs):
-        store = ckpt.GroupCheckpoints(pathlib.Path(checkpoint_dir) / f"group{gi}", p.cfg.checkpoint_keep,
-                                      async_save=True)
+        store = ckpt.GroupCheckpoints(
+            pathlib.Path(checkpoint_dir) / f"group{gi}", p.cfg.checkpoint_keep, async_save=True
+        )
         store.remove_temporaries()
-        restored = store.resume_point(generations, prog.fingerprint, overwrite,
-                                      restore_sharding(p.mesh, prog.static.shard))
+        restored = store.resume_point(
+            generations, prog.fingerprint, overwrite, restore_sharding(p.mesh, prog.static.shard)
+        )
         programs.append(prog._replace(store=store, restored=restored))
     return p._replace(programs=programs)
 
@@ -425,8 +454,9 @@ def _with_checkpoints(p: Plan, checkpoint_dir, overwrite: bool) -> Plan:
 def _run(p: Plan, progress: bool) -> list[ProgramRun]:
     """Run every program of a plan, one after the other."""
     c_first = p.variants[0].config
-    timing = _LongSweepWarning(c_first.checkpoint_every, sum(len(q.batch.key_data) for q in p.programs),
-                               c_first.generations)
+    timing = _LongSweepWarning(
+        c_first.checkpoint_every, sum(len(q.batch.key_data) for q in p.programs), c_first.generations
+    )
     runs = []
     for gi, prog in enumerate(p.programs):
         name = group_name([p.variants[i].label for i in prog.indices])
@@ -467,14 +497,16 @@ def _check_results_folder(out: pathlib.Path, cfg: Config, overwrite: bool) -> No
     a, b = _comparable(prev), _comparable(cfg)
     for key in list(b) + [k for k in a if k not in b]:
         if a.get(key) != b.get(key):
-            shown = ("a different [[variants]] list" if key == "variants"
-                     else f"{key} = {a.get(key)!r}, not {b.get(key)!r}")
+            shown = (
+                "a different [[variants]] list" if key == "variants" else f"{key} = {a.get(key)!r}, not {b.get(key)!r}"
+            )
             raise UserError("out", f"{out} holds results of another config ({shown}); {how}")
     if prev.generations > cfg.generations:
-        raise UserError("out", f"{out} holds {prev.generations} generations of this config, more than generations = "
-                        f"{cfg.generations}; set generations >= {prev.generations}, or {how}")
-
-
+        raise UserError(
+            "out",
+            f"{out} holds {prev.generations} generations of this config, more than generations = "
+            f"{cfg.generations}; set generations >= {prev.generations}, or {how}",
+        )
 
 
 # --------------------------------------------------------------------------
@@ -593,6 +625,9 @@ class _LongSweepWarning:
         self.active = False
         estimate = seconds / (n_generations * runs) * self.generations * self.total_runs
         if estimate > LONG_SWEEP_S:
-            warnings.warn(f"this sweep will take about {estimate / 60:.0f} min (from its first chunk) and "
-                          "checkpoint_every = 0: an interruption loses it all; set checkpoint_every "
-                          "(e.g. equal to chunk) to be able to resume", stacklevel=4)
+            warnings.warn(
+                f"this sweep will take about {estimate / 60:.0f} min (from its first chunk) and "
+                "checkpoint_every = 0: an interruption loses it all; set checkpoint_every "
+                "(e.g. equal to chunk) to be able to resume",
+                stacklevel=4,
+            )

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 
 _MISSING = object()
 
+
 @dataclasses.dataclass(frozen=True)
 class VariantSpec:
     """One ``[[variants]]`` table: a ``label`` and field overrides
@@ -57,8 +58,11 @@ def _variant_spec(i: int, table) -> VariantSpec:
         raise ConfigError(where + "label", f"every [[variants]] table needs a non-empty string label, got {label!r}")
     bad = next((c for c in label if not c.isprintable()), None)
     if bad is not None:  # a label names files and the rows of success.md
-        raise ConfigError(where + "label", f"{label!r} holds the control character {bad!r} at position "
-                          f"{label.index(bad)}; a label is one line of printable text")
+        raise ConfigError(
+            where + "label",
+            f"{label!r} holds the control character {bad!r} at position "
+            f"{label.index(bad)}; a label is one line of printable text",
+        )
     overrides = {}
     for key, value in table.items():
         if key == "label":
@@ -75,7 +79,7 @@ def _variant_spec(i: int, table) -> VariantSpec:
 
 
 def _message(e: ConfigError) -> str:
-    return str(e)[len(e.key) + 2:]
+    return str(e)[len(e.key) + 2 :]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -287,5 +291,13 @@ def group_variants(variants: Sequence[Variant]) -> list[list[int]]:
     return list(groups.values())
 
 
-__all__ = ["Variant", "VariantSpec", "apply_overrides", "expand_variants", "group_variants", "parse_value",
-           "static_key", "unused_fields"]
+__all__ = [
+    "Variant",
+    "VariantSpec",
+    "apply_overrides",
+    "expand_variants",
+    "group_variants",
+    "parse_value",
+    "static_key",
+    "unused_fields",
+]

@@ -191,16 +191,27 @@ def multiplexer6(
         n_genes = 4 if n_genes is None else n_genes
         pop_size, n_generations = pop_size or 50, n_generations or 2000
         rate_values = dict(
-            mutation=0.044, weight_mutation=0.002, two_point=0.6, gene_recombination=0.1, gene_transposition=0.1,
-            is_transposition=0.1, ris_transposition=0.1, dw_transposition=0.1,
+            mutation=0.044,
+            weight_mutation=0.002,
+            two_point=0.6,
+            gene_recombination=0.1,
+            gene_transposition=0.1,
+            is_transposition=0.1,
+            ris_transposition=0.1,
+            dw_transposition=0.1,
         )
         selection = "clamp_zero"
     elif setting == "modular":
         n_genes = 6 if n_genes is None else n_genes
         pop_size, n_generations = pop_size or 200, n_generations or 500
         rate_values = dict(
-            mutation=0.008, weight_mutation=0.01, gene_recombination=0.8, gene_transposition=0.5,
-            is_transposition=0.1, ris_transposition=0.1, dw_transposition=0.1,
+            mutation=0.008,
+            weight_mutation=0.01,
+            gene_recombination=0.8,
+            gene_transposition=0.5,
+            is_transposition=0.1,
+            ris_transposition=0.1,
+            dw_transposition=0.1,
         )
         selection = "rank"
     else:
@@ -216,7 +227,9 @@ def multiplexer6(
         combine="multi",
         fixed_threshold=1.0,
     )
-    params = EvolveParams(eval_params("step"), _rates(spec, **rate_values), transform_id(selection), multiplexer6_data())
+    params = EvolveParams(
+        eval_params("step"), _rates(spec, **rate_values), transform_id(selection), multiplexer6_data()
+    )
     task = boolean_task(spec, "or", "multiplexer6")
     return Setup("multiplexer6", spec, task, params, TransposonLengths(), pop_size, n_generations)
 
@@ -232,10 +245,21 @@ def evolve_setup(setup: Setup, seed: int = 0, n_runs: int = 1, n_generations: in
     _checks.integer("n_generations", G, 0)
     _checks.finite_tree("params", setup.params, allow_inf=True)  # inside the jitted runs the values are traced
     spec = setup.spec
-    _checks.fits_memory("n_runs", 3 * 4 * n_runs * setup.pop_size * spec.n_genes * (spec.gene_len + spec.array_size),
-                        f"{n_runs} runs of {setup.pop_size} individuals")
-    return _evolve_runs(evolve.run_keys(seed, n_runs), setup.spec, setup.task, setup.params, setup.pop_size, G,
-                        setup.elitism, setup.lengths)
+    _checks.fits_memory(
+        "n_runs",
+        3 * 4 * n_runs * setup.pop_size * spec.n_genes * (spec.gene_len + spec.array_size),
+        f"{n_runs} runs of {setup.pop_size} individuals",
+    )
+    return _evolve_runs(
+        evolve.run_keys(seed, n_runs),
+        setup.spec,
+        setup.task,
+        setup.params,
+        setup.pop_size,
+        G,
+        setup.elitism,
+        setup.lengths,
+    )
 
 
 @functools.partial(jax.jit, static_argnames=("spec", "task", "pop_size", "n_generations", "elitism", "lengths"))
@@ -254,8 +278,16 @@ class Xor(Problem):
     name = "xor"
     description = "exclusive-or of two inputs (Ferreira's GEP-NN benchmark)"
     terminals = ("a", "b")
-    config_example = {"function_set": "xor", "head": 3, "genes": 1, "combine": "single", "thresholds": 1.0,
-                      "activation": "step", "weight_array_size": 10, "population": 30}
+    config_example = {
+        "function_set": "xor",
+        "head": 3,
+        "genes": 1,
+        "combine": "single",
+        "thresholds": 1.0,
+        "activation": "step",
+        "weight_array_size": 10,
+        "population": 30,
+    }
 
     def task(self, cfg, **options) -> Task:
         return boolean_task(cfg.spec(), "first", "xor")
@@ -276,8 +308,16 @@ class Multiplexer6(Problem):
     name = "multiplexer6"
     description = "6-multiplexer, address a0 a1 = a b, data d0..d3 = c d e f"
     terminals = tuple("abcdef")
-    config_example = {"function_set": "xor", "head": 5, "genes": 1, "combine": "single", "thresholds": 1.0,
-                      "activation": "step", "weight_array_size": 10, "population": 50}
+    config_example = {
+        "function_set": "xor",
+        "head": 5,
+        "genes": 1,
+        "combine": "single",
+        "thresholds": 1.0,
+        "activation": "step",
+        "weight_array_size": 10,
+        "population": 50,
+    }
 
     def task(self, cfg, **options) -> Task:
         spec = cfg.spec()

@@ -56,16 +56,30 @@ OBS_NAMES = {
 # Returns at which an environment counts as solved: Gymnasium's reward
 # thresholds, except CartPole-v1, whose 500 is its maximum (every step of
 # the episode balanced; Gymnasium registers 475).
-SOLVED_RETURNS = {"CartPole-v1": 500.0, "Acrobot-v1": -100.0, "MountainCar-v0": -110.0,
-                  "MountainCarContinuous-v0": 90.0}
+SOLVED_RETURNS = {
+    "CartPole-v1": 500.0,
+    "Acrobot-v1": -100.0,
+    "MountainCar-v0": -110.0,
+    "MountainCarContinuous-v0": 90.0,
+}
 
 FIELDS = (
     Field("env", DEFAULT_ENV, _str, "gymnax environment id (task = 'gymnax'), e.g. CartPole-v1, Acrobot-v1"),
     Field("episodes", 4, _int(1), "gymnax episodes per evaluation, fitness their mean return"),
-    Field("discrete_output", "auto", _enum(DISCRETE_OUTPUTS), "discrete actions from the outputs: 'argmax' (one gene "
-          "per action), 'sign' (two actions, one output: action 1 when > 0), 'auto' (sign for two, else argmax)"),
-    Field("success_return", None, _optional(_float()), "mean return that counts as solved ('none' = the "
-          "environment's documented one, CartPole-v1 500, Acrobot-v1 -100)"),
+    Field(
+        "discrete_output",
+        "auto",
+        _enum(DISCRETE_OUTPUTS),
+        "discrete actions from the outputs: 'argmax' (one gene "
+        "per action), 'sign' (two actions, one output: action 1 when > 0), 'auto' (sign for two, else argmax)",
+    ),
+    Field(
+        "success_return",
+        None,
+        _optional(_float()),
+        "mean return that counts as solved ('none' = the "
+        "environment's documented one, CartPole-v1 500, Acrobot-v1 -100)",
+    ),
 )
 
 
@@ -97,12 +111,15 @@ def env_info(env_id: str) -> EnvInfo:
     except ImportError:
         raise UserError("env", "task 'gymnax' needs gymnax: pip install 'gepjax[peers]'") from None
     if env_id not in gymnax.registered_envs:
-        raise UserError("env", f"unknown gymnax environment {env_id!r}; registered: {', '.join(gymnax.registered_envs)}")
+        raise UserError(
+            "env", f"unknown gymnax environment {env_id!r}; registered: {', '.join(gymnax.registered_envs)}"
+        )
     env, params = gymnax.make(env_id)
     obs = env.observation_space(params)
     if not isinstance(obs, spaces.Box) or len(obs.shape) != 1:
-        raise UserError("env", f"{env_id}: the observation space is {obs!r}; task 'gymnax' reads a flat Box of shape "
-                        "(n,)")
+        raise UserError(
+            "env", f"{env_id}: the observation space is {obs!r}; task 'gymnax' reads a flat Box of shape (n,)"
+        )
     act = env.action_space(params)
     n_obs = int(obs.shape[0])
     names = OBS_NAMES.get(env_id, tuple(f"o{i}" for i in range(n_obs)))
@@ -112,10 +129,12 @@ def env_info(env_id: str) -> EnvInfo:
     if isinstance(act, spaces.Box) and len(act.shape) <= 1:
         low = jnp.broadcast_to(jnp.asarray(act.low, jnp.float32), act.shape)
         high = jnp.broadcast_to(jnp.asarray(act.high, jnp.float32), act.shape)
-        return EnvInfo(env, params, names, False, max(1, int(act.shape[0]) if act.shape else 1), low, high,
-                       tuple(act.shape), steps)
-    raise UserError("env", f"{env_id}: the action space is {act!r}; task 'gymnax' drives a Discrete space or a Box of "
-                    "shape (m,)")
+        return EnvInfo(
+            env, params, names, False, max(1, int(act.shape[0]) if act.shape else 1), low, high, tuple(act.shape), steps
+        )
+    raise UserError(
+        "env", f"{env_id}: the action space is {act!r}; task 'gymnax' drives a Discrete space or a Box of shape (m,)"
+    )
 
 
 def _mode(info: EnvInfo, discrete_output: str) -> str:
@@ -125,8 +144,9 @@ def _mode(info: EnvInfo, discrete_output: str) -> str:
     if discrete_output == "auto":
         return "sign" if info.n_actions == 2 else "argmax"
     if discrete_output == "sign" and info.n_actions != 2:
-        raise UserError("discrete_output", f"'sign' picks one of two actions; this environment has {info.n_actions} "
-                        "(use 'argmax')")
+        raise UserError(
+            "discrete_output", f"'sign' picks one of two actions; this environment has {info.n_actions} (use 'argmax')"
+        )
     return discrete_output
 
 
@@ -172,14 +192,16 @@ def gymnax_task(spec: GenomeSpec, env_id: str, episodes: int, discrete_output: s
         ep_keys = jax.vmap(lambda e: jax.random.fold_in(key, e))(jnp.arange(episodes))
         pop = jax.tree.leaves(programs)[0].shape[0]
         # (pop, episodes): every individual from the same starts.
-        reset = jax.vmap(jax.vmap(lambda k: env.reset_env(jax.random.fold_in(k, 0), env_params)), in_axes=None,
-                         axis_size=pop)
+        reset = jax.vmap(
+            jax.vmap(lambda k: env.reset_env(jax.random.fold_in(k, 0), env_params)), in_axes=None, axis_size=pop
+        )
         obs, state = reset(ep_keys)
 
         def step(prog, k, o, s, t):
             action = policy(prog, o)
-            o, s, r, terminated, _ = env.step_env(jax.random.fold_in(jax.random.fold_in(k, 1), t), s, action,
-                                                  env_params)
+            o, s, r, terminated, _ = env.step_env(
+                jax.random.fold_in(jax.random.fold_in(k, 1), t), s, action, env_params
+            )
             return o, s, jnp.asarray(r, jnp.float32), terminated | env.is_truncated(s, env_params)
 
         steps = jax.vmap(jax.vmap(step, in_axes=(None, 0, 0, 0, None)), in_axes=(0, None, 0, 0, None))
@@ -208,13 +230,23 @@ class Gymnax(Problem):
     # The default environment's: a config of another environment gets its own (inputs, outputs).
     terminals = OBS_NAMES[DEFAULT_ENV]
     n_outputs = 1
-    outputs_doc = ("one gene per action dimension (Box), per action (Discrete, argmax), or one output whose sign "
-                   "picks one of two actions")
+    outputs_doc = (
+        "one gene per action dimension (Box), per action (Discrete, argmax), or one output whose sign "
+        "picks one of two actions"
+    )
     fields = FIELDS
     # Every generation meets new episodes, so a re-evaluated elite may score lower: the best need not rise.
     stochastic = True
-    config_example = {"env": DEFAULT_ENV, "function_set": "neural", "head": 3, "genes": 1, "combine": "single",
-                      "weight_array_size": 10, "population": 8, "episodes": 2}
+    config_example = {
+        "env": DEFAULT_ENV,
+        "function_set": "neural",
+        "head": 3,
+        "genes": 1,
+        "combine": "single",
+        "weight_array_size": 10,
+        "population": 8,
+        "episodes": 2,
+    }
 
     @staticmethod
     def _info(cfg) -> EnvInfo:
@@ -236,8 +268,11 @@ class Gymnax(Problem):
         info = self._info(cfg)
         bad = [t for t in cfg.terminals if t not in info.obs_names]
         if bad:
-            raise UserError("terminals", f"{cfg.env} observes {list(info.obs_names)}, got unknown {bad} "
-                            "(terminals = [] takes the environment's)")
+            raise UserError(
+                "terminals",
+                f"{cfg.env} observes {list(info.obs_names)}, got unknown {bad} "
+                "(terminals = [] takes the environment's)",
+            )
         self.outputs(cfg)
         self._success(cfg, info)
 
@@ -260,4 +295,3 @@ class Gymnax(Problem):
     def work(self, cfg) -> int:
         """Environment steps per evaluation, at most: episodes x the episode's step limit."""
         return cfg.episodes * self._info(cfg).max_steps
-

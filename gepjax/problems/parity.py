@@ -55,8 +55,16 @@ class Parity3(Problem):
     name = "parity3"
     description = "even parity of three inputs with GEP-NN step units"
     terminals = ("a", "b", "c")
-    config_example = {"function_set": "neural", "head": 5, "genes": 1, "combine": "single", "thresholds": 1.0,
-                      "activation": "step", "weight_array_size": 10, "population": 50}
+    config_example = {
+        "function_set": "neural",
+        "head": 5,
+        "genes": 1,
+        "combine": "single",
+        "thresholds": 1.0,
+        "activation": "step",
+        "weight_array_size": 10,
+        "population": 50,
+    }
 
     def task(self, cfg, **options) -> Task:
         return parity_task(cfg.spec())

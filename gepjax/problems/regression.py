@@ -78,11 +78,7 @@ def mse_of(fitness) -> jax.Array:
 
 
 def symbolic_regression(
-    pop_size: int = 50,
-    n_generations: int = 100,
-    data: RegressionData | None = None,
-    head: int = 6,
-    n_genes: int = 3,
+    pop_size: int = 50, n_generations: int = 100, data: RegressionData | None = None, head: int = 6, n_genes: int = 3
 ) -> Setup:
     """Recover ``x^4 + x^3 + x^2 + x`` (or ``data``): ``+ - * /``, terminal x,
     ``n_genes`` genes of head ``head`` linked by ``+`` (mgGEP, Ferreira's
@@ -104,8 +100,14 @@ class SymbolicRegression(Problem):
     name = "symreg"
     description = "symbolic regression of x^4 + x^3 + x^2 + x from 20 samples in [-2, 2]"
     terminals = ("x",)
-    config_example = {"function_set": "arithmetic", "head": 6, "genes": 3, "combine": "link", "linker": "+",
-                      "population": 50}
+    config_example = {
+        "function_set": "arithmetic",
+        "head": 6,
+        "genes": 3,
+        "combine": "link",
+        "linker": "+",
+        "population": 50,
+    }
 
     def task(self, cfg, **options) -> Task:
         return regression_task(cfg.spec())

@@ -19,8 +19,9 @@ from gepjax.selection import transform_id
 from gepjax.task import Task
 
 
-def check_task(task: Task, spec: GenomeSpec, task_params: Any, eval_params=None, *, pop_size: int = 6,
-               seed: int = 0) -> None:
+def check_task(
+    task: Task, spec: GenomeSpec, task_params: Any, eval_params=None, *, pop_size: int = 6, seed: int = 0
+) -> None:
     """Check that ``task`` keeps the task protocol for ``spec``.
 
     Checks: the fitness of a random population has shape ``(pop_size,)``

@@ -161,8 +161,12 @@ def _ref_gene(toks, *, head, arity, op_of, act_of, inputs, warr, has_dt, thresho
         y, ey, amb2 = _ref_activation(act, total, err, cfg)
         if cfg["scaled"] and act != "linear":
             lo, hi = cfg["scale_range"]
-            vmin, vmax = {"ramp": (-cfg["ramp_lambda"], cfg["ramp_lambda"]), "logistic": (0.0, 1.0),
-                          "hyperbolic": (-1.0, 1.0), "step": (0.0, 1.0)}[act]
+            vmin, vmax = {
+                "ramp": (-cfg["ramp_lambda"], cfg["ramp_lambda"]),
+                "logistic": (0.0, 1.0),
+                "hyperbolic": (-1.0, 1.0),
+                "step": (0.0, 1.0),
+            }[act]
             y = (y - vmin) / (vmax - vmin) * (hi - lo) + lo  # equation (9), corrected
             ey = ey * (hi - lo) / (vmax - vmin) + 4 * _U * (abs(y) + abs(lo) + abs(vmin) * (hi - lo) / (vmax - vmin))
         return _clamp(y), _cap(ey), amb or amb2
@@ -212,15 +216,27 @@ def reference_evaluate(
     if ops is None:
         unknown = [s for s in arity if not neural and s not in ARITHMETIC_SYMBOLS]
         if unknown:
-            raise SpecError("arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, "
-                            f"got {unknown[0]!r}")
+            raise SpecError(
+                "arity", f"without weights the function symbols are {tuple(ARITHMETIC_SYMBOLS)}, got {unknown[0]!r}"
+            )
         ops = {s: ("neuron" if neural else ARITHMETIC_SYMBOLS[s]) for s in arity}
-    cfg = dict(activation=activation, scaled=scaled, ramp_lambda=ramp_lambda, ramp_eps=ramp_eps,
-               scale_range=scale_range)
+    cfg = dict(
+        activation=activation, scaled=scaled, ramp_lambda=ramp_lambda, ramp_eps=ramp_eps, scale_range=scale_range
+    )
     vals = [
-        _ref_gene(t, head=head, arity=dict(arity), op_of=ops, act_of=dict(activations or {}), inputs=inputs,
-                  warr=w, has_dt=has_dt, threshold=1.0 if threshold is None else threshold,
-                  weight_order=weight_order, cfg=cfg)
+        _ref_gene(
+            t,
+            head=head,
+            arity=dict(arity),
+            op_of=ops,
+            act_of=dict(activations or {}),
+            inputs=inputs,
+            warr=w,
+            has_dt=has_dt,
+            threshold=1.0 if threshold is None else threshold,
+            weight_order=weight_order,
+            cfg=cfg,
+        )
         for t, w in zip(toks_list, warrs)
     ]
     out = vals[0]

@@ -22,11 +22,11 @@ Public API (one robot; ``jax.vmap`` for many, or ``rollout_batch``):
 """
 
 from .errors import MapError, SimError, SimParamsError
+from .generate import GeneratedRoom, generate_room, generate_room_info, generate_rooms
 from .geometry import SENSOR_NAMES
 from .robot import SimParams, drive, sim_params
-from .generate import GeneratedRoom, generate_room, generate_room_info, generate_rooms
-from .rooms import CELL_FREE, CELL_WALL, CELL_WALL_ADJACENT, Room, RoomArrays, room_from_map, stack_rooms
 from .roomnames import BUILTIN_ROOMS, NamedRoom, load_room, load_rooms
+from .rooms import CELL_FREE, CELL_WALL, CELL_WALL_ADJACENT, Room, RoomArrays, room_from_map, stack_rooms
 from .schedule import sensor_schedule
 from .simulate import COLLISION_MODES, RolloutResult, noise_normals, rollout, rollout_batch, sense, step_robot
 

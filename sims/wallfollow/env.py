@@ -27,6 +27,7 @@ This module imports gymnax and flax; ``import sims`` does not load it
 from __future__ import annotations
 
 import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -88,8 +89,9 @@ class EnvParams(environment.EnvParams):
         return SimParams(*(jnp.asarray(getattr(self, f), jnp.float32) for f in SimParams._fields))
 
 
-def _params(room, steps: int, sensor_hz, sensor_schedule_mode: str, sensor_mask, collision: str,
-            sim_fields: dict) -> EnvParams:
+def _params(
+    room, steps: int, sensor_hz, sensor_schedule_mode: str, sensor_mask, collision: str, sim_fields: dict
+) -> EnvParams:
     _check_collision(collision)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
@@ -97,15 +99,22 @@ def _params(room, steps: int, sensor_hz, sensor_schedule_mode: str, sensor_mask,
     room = room if isinstance(room, Room) else load_room(room)
     if sensor_mask is None:
         # The configured dt, not its float32: simbad's float64 accumulator decides ties at whole seconds.
-        sensor_mask = sensor_schedule(int(steps), float(sim_fields.get("dt", DEFAULTS["dt"])), sensor_hz,
-                                      sensor_schedule_mode)
+        sensor_mask = sensor_schedule(
+            int(steps), float(sim_fields.get("dt", DEFAULTS["dt"])), sensor_hz, sensor_schedule_mode
+        )
     mask = np.asarray(sensor_mask, bool)
     if mask.shape not in ((steps,), (steps + 1,)):
         raise ValueError(f"sensor_mask must have shape ({steps},) or ({steps + 1},), got {mask.shape}")
     mask = np.concatenate([mask, np.zeros(steps + 1 - mask.shape[0], bool)])
     noisy = float(sim.sensor_noise) > 0.0 or float(sim.motor_noise) > 0.0
-    return EnvParams(room=room.arrays(None), **sim._asdict(), sensor_mask=jnp.asarray(mask),
-                     max_steps_in_episode=int(steps), collision=collision, noisy=noisy)
+    return EnvParams(
+        room=room.arrays(None),
+        **sim._asdict(),
+        sensor_mask=jnp.asarray(mask),
+        max_steps_in_episode=int(steps),
+        collision=collision,
+        noisy=noisy,
+    )
 
 
 class WallFollowEnv(environment.Environment[EnvState, EnvParams]):
@@ -125,8 +134,16 @@ class WallFollowEnv(environment.Environment[EnvState, EnvParams]):
     Raises ``ValueError`` (``SimParamsError``, ``MapError``) for bad values.
     """
 
-    def __init__(self, room="env2", steps: int = 1000, sensor_hz=EVERY_STEP, sensor_schedule: str = "simbad",
-                 sensor_mask=None, collision: str = "swept", **sim_fields):
+    def __init__(
+        self,
+        room="env2",
+        steps: int = 1000,
+        sensor_hz=EVERY_STEP,
+        sensor_schedule: str = "simbad",
+        sensor_mask=None,
+        collision: str = "swept",
+        **sim_fields,
+    ):
         super().__init__()
         self.room_name = room.name if isinstance(room, Room) else str(room)
         self._default = _params(room, steps, sensor_hz, sensor_schedule, sensor_mask, collision, sim_fields)
@@ -139,12 +156,21 @@ class WallFollowEnv(environment.Environment[EnvState, EnvParams]):
     def reset_env(self, key: jax.Array, params: EnvParams) -> tuple[jax.Array, EnvState]:
         room, sim = params.room, params.sim
         start = _pose(room.start[0], room.start[1], room.start[2])
-        readings, _ = sense_step(room, sim, start, 0, params.sensor_mask[0], jnp.zeros(8, jnp.float32),
-                                 key if params.noisy else None)
+        readings, _ = sense_step(
+            room, sim, start, 0, params.sensor_mask[0], jnp.zeros(8, jnp.float32), key if params.noisy else None
+        )
         visited = fit.cell_bit(start.x, start.y, room.grid_cols, room.adjacent_bits.shape[-1])
-        state = EnvState(x=start.x, y=start.y, theta=start.theta, readings=readings, visited=visited,
-                         collisions=jnp.zeros((), jnp.int32), fitness=jnp.zeros((), jnp.float32), key=key,
-                         time=jnp.zeros((), jnp.int32))
+        state = EnvState(
+            x=start.x,
+            y=start.y,
+            theta=start.theta,
+            readings=readings,
+            visited=visited,
+            collisions=jnp.zeros((), jnp.int32),
+            fitness=jnp.zeros((), jnp.float32),
+            key=key,
+            time=jnp.zeros((), jnp.int32),
+        )
         return readings, state
 
     def step_env(self, key: jax.Array, state: EnvState, action, params: EnvParams):
@@ -162,8 +188,17 @@ class WallFollowEnv(environment.Environment[EnvState, EnvParams]):
         f = fit.fitness(covered, collisions, wandering, stationary, sim)
         refresh = params.sensor_mask[jnp.minimum(k + 1, params.sensor_mask.shape[0] - 1)]
         readings, _ = sense_step(room, sim, pose, k + 1, refresh, state.readings, noise_key)
-        new = EnvState(x=pose.x, y=pose.y, theta=pose.theta, readings=readings, visited=visited,
-                       collisions=collisions, fitness=f, key=state.key, time=k + 1)
+        new = EnvState(
+            x=pose.x,
+            y=pose.y,
+            theta=pose.theta,
+            readings=readings,
+            visited=visited,
+            collisions=collisions,
+            fitness=f,
+            key=state.key,
+            time=k + 1,
+        )
         reward = f - state.fitness
         info = {"fitness": f, "blocked": blocked}
         return jax.lax.stop_gradient(readings), jax.lax.stop_gradient(new), reward, jnp.zeros((), bool), info
@@ -196,12 +231,14 @@ class WallFollowEnv(environment.Environment[EnvState, EnvParams]):
     def state_space(self, params: EnvParams | None = None) -> spaces.Dict:
         params = self.default_params if params is None else params
         rows, cols = params.room.cell_class.shape[-2:]
-        return spaces.Dict({
-            "x": spaces.Box(0.0, float(cols), (), jnp.float32),
-            "y": spaces.Box(0.0, float(rows), (), jnp.float32),
-            "theta": spaces.Box(-math.pi, math.pi, (), jnp.float32),
-            "time": spaces.Discrete(int(params.max_steps_in_episode) + 1),
-        })
+        return spaces.Dict(
+            {
+                "x": spaces.Box(0.0, float(cols), (), jnp.float32),
+                "y": spaces.Box(0.0, float(rows), (), jnp.float32),
+                "theta": spaces.Box(-math.pi, math.pi, (), jnp.float32),
+                "time": spaces.Discrete(int(params.max_steps_in_episode) + 1),
+            }
+        )
 
 
 def make_env(room="env2", **fields) -> tuple[WallFollowEnv, EnvParams]:

@@ -430,9 +430,15 @@ def generate_room_info(seed: int, **options) -> GeneratedRoom:
     return generate_rooms([seed], **options)[0]
 
 
-def generate_room(seed: int, *, rows=DEFAULT_OPTIONS["rows"], cols=DEFAULT_OPTIONS["cols"],
-                  protrusions=DEFAULT_OPTIONS["protrusions"], notches=DEFAULT_OPTIONS["notches"],
-                  pillars=DEFAULT_OPTIONS["pillars"]) -> str:
+def generate_room(
+    seed: int,
+    *,
+    rows=DEFAULT_OPTIONS["rows"],
+    cols=DEFAULT_OPTIONS["cols"],
+    protrusions=DEFAULT_OPTIONS["protrusions"],
+    notches=DEFAULT_OPTIONS["notches"],
+    pillars=DEFAULT_OPTIONS["pillars"],
+) -> str:
     """A random closed rectilinear room as map text (``room_from_map``'s
     format), deterministic in ``seed`` and the options.
 

@@ -94,8 +94,17 @@ def _legend(ax, n_paths: int, end: str = "end") -> None:
     handles.append(Patch(color=ADJACENT_COLOR, label="wall-adjacent cell"))
     # below the x label whatever the room's aspect: anchored at the axes' bottom edge, pushed down by
     # borderaxespad (in font sizes) past the tick labels and the label
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=4.0,
-              ncol=min(len(handles), 6), fontsize=8, frameon=False, handletextpad=0.4, columnspacing=1.2)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        borderaxespad=4.0,
+        ncol=min(len(handles), 6),
+        fontsize=8,
+        frameon=False,
+        handletextpad=0.4,
+        columnspacing=1.2,
+    )
 
 
 def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, legend: bool = True):
@@ -126,8 +135,18 @@ def draw_room(room: Room, ax=None, trajectory=None, visited=None, title=None, le
     paths = _trajectories(trajectory)
     starts = [p[0] for p in paths] if paths else [np.asarray(room.start)]
     for sx, sy, st in starts:
-        ax.add_patch(FancyArrow(sx, sy, 0.6 * math.cos(st), 0.6 * math.sin(st), width=0.08, color=START_COLOR,
-                                length_includes_head=True, zorder=4))
+        ax.add_patch(
+            FancyArrow(
+                sx,
+                sy,
+                0.6 * math.cos(st),
+                0.6 * math.sin(st),
+                width=0.08,
+                color=START_COLOR,
+                length_includes_head=True,
+                zorder=4,
+            )
+        )
     for traj, color in zip(paths, path_colors(len(paths))):
         ax.plot(traj[:, 0], traj[:, 1], color=color, lw=1.2, zorder=3)
         ax.add_patch(Circle(traj[-1, :2], RADIUS, fill=False, ec=color, lw=1.5, zorder=3))
@@ -189,8 +208,18 @@ def rollout_animation(room: Room, trajectory, stride: int = 10, title=None):
     draw_room(room, ax, title=title, legend=False)
     ax.patches[-1].remove()  # the map's start arrow: draw the run's own
     st = traj[0]
-    ax.add_patch(FancyArrow(st[0], st[1], 0.6 * math.cos(st[2]), 0.6 * math.sin(st[2]), width=0.08,
-                            color=START_COLOR, length_includes_head=True, zorder=4))
+    ax.add_patch(
+        FancyArrow(
+            st[0],
+            st[1],
+            0.6 * math.cos(st[2]),
+            0.6 * math.sin(st[2]),
+            width=0.08,
+            color=START_COLOR,
+            length_includes_head=True,
+            zorder=4,
+        )
+    )
     _legend(ax, 1, end="robot")
     marker = ax.get_legend().get_texts()[2]
     color = PATH_COLORS[0]
@@ -211,8 +240,9 @@ def rollout_animation(room: Room, trajectory, stride: int = 10, title=None):
     return fig, update, len(frames)
 
 
-def animate_rollout(room: Room, trajectory, path, stride: int = 10, fps: int = 20, dpi: int = 60, title=None,
-                    progress=None):
+def animate_rollout(
+    room: Room, trajectory, path, stride: int = 10, fps: int = 20, dpi: int = 60, title=None, progress=None
+):
     """Write an animated GIF of a run: one frame per ``stride`` steps
     (:func:`rollout_animation`).
 

@@ -226,7 +226,7 @@ def room_from_map(text: str, name: str = "map", *, check: bool = True) -> Room:
     if len(open_cells):
         r, c = open_cells[0]
         raise MapError(f"map not closed: free cell on the border at row {r + top}, column {c}")
-    (sr, sc), = starts
+    ((sr, sc),) = starts
     reached = reachable(free, (sr, sc))
     stray = np.argwhere(free & ~reached)
     if len(stray):

@@ -228,8 +228,16 @@ def settle_move(room: RoomArrays, params: SimParams, pose: _Pose, move: _Move, c
     ``collision`` test, see ``COLLISION_MODES``)."""
     if collision == "swept":
         hit = swept_disc_hits(
-            pose.x, pose.y, move.to.x, move.to.y, move.slope_h, move.slope_v, move.inv_len2,
-            room.walls, room.corners, params.radius,
+            pose.x,
+            pose.y,
+            move.to.x,
+            move.to.y,
+            move.slope_h,
+            move.slope_v,
+            move.inv_len2,
+            room.walls,
+            room.corners,
+            params.radius,
         )
     elif collision == "predicted":
         # Wall cells are solid (simbad's boxes): a centre inside a thick wall
@@ -382,8 +390,7 @@ def _result(final: _Carry, trace, room: RoomArrays, params: SimParams) -> Rollou
 
 
 @functools.partial(
-    jax.jit,
-    static_argnames=("controller", "n_steps", "trajectory", "room_axis", "params_axis", "unroll", "collision"),
+    jax.jit, static_argnames=("controller", "n_steps", "trajectory", "room_axis", "params_axis", "unroll", "collision")
 )
 def rollout_batch(
     controller: Controller,

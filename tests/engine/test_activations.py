@@ -139,8 +139,9 @@ def test_bad_values_name_the_field(kw, field):
 def test_eval_params_are_traced_pytrees():
     p = activations.eval_params("hyperbolic", scaled=True)
     assert p.activation.dtype == jnp.int32 and p.scaled.dtype == jnp.bool_
-    stacked = jax.tree_util.tree_map(lambda *a: jnp.stack(a), activations.eval_params("ramp"),
-                                     activations.eval_params("logistic"))
+    stacked = jax.tree_util.tree_map(
+        lambda *a: jnp.stack(a), activations.eval_params("ramp"), activations.eval_params("logistic")
+    )
     out = jax.vmap(lambda q: activations.activate(q.activation, jnp.float32(0.0), q))(stacked)
     np.testing.assert_allclose(np.asarray(out), [0.0, 0.5])
 

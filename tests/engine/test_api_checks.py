@@ -16,8 +16,15 @@ from gepjax.problems import boolean
 from gepjax.selection import transform_id
 from gepjax.task import Task
 
-SPEC = GenomeSpec(head=3, n_genes=1, functions=function_set("neural"), terminals=("a", "b"), neural=True,
-                  weight_array_size=10, combine="single")
+SPEC = GenomeSpec(
+    head=3,
+    n_genes=1,
+    functions=function_set("neural"),
+    terminals=("a", "b"),
+    neural=True,
+    weight_array_size=10,
+    combine="single",
+)
 POP = 8
 
 
@@ -68,8 +75,9 @@ def test_step_refuses_elitism_outside_the_population(state, elitism):
 
 def _with(state, genes=None, weights=None):
     pop = state.population
-    return state._replace(population=Population(pop.genes if genes is None else genes,
-                                                pop.weights if weights is None else weights))
+    return state._replace(
+        population=Population(pop.genes if genes is None else genes, pop.weights if weights is None else weights)
+    )
 
 
 def test_step_and_run_refuse_genes_that_do_not_fit_the_spec(state):
@@ -86,7 +94,7 @@ def test_step_and_run_refuse_genes_that_do_not_fit_the_spec(state):
         "NaN weights": _with(state, weights=np.full(state.population.weights.shape, np.nan, np.float32)),
     }
     for what, s in cases.items():
-        for call in (lambda: evolve.step(s, SPEC, TASK, PARAMS), lambda: evolve.run(s, SPEC, TASK, PARAMS, 2)):
+        for call in (lambda: evolve.step(s, SPEC, TASK, PARAMS), lambda: evolve.run(s, SPEC, TASK, PARAMS, 2)):  # noqa: B023
             with pytest.raises(UserError) as e:
                 call()
             _one_line(e.value, "state.population")
@@ -128,10 +136,15 @@ def test_a_regression_task_checks_its_data_when_built():
         regression.symbolic_regression(data=bad)
 
 
-@pytest.mark.parametrize("kw, field", [(dict(ramp_lambda=1e-300, ramp_eps=1e-300), "ramp_lambda"),
-                                       (dict(ramp_lambda=1e308), "ramp_lambda"),
-                                       (dict(scale_range=(0.0, 1e-45)), "scale_range"),
-                                       (dict(scale_range=(-3e38, 3e38)), "scale_range")])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        (dict(ramp_lambda=1e-300, ramp_eps=1e-300), "ramp_lambda"),
+        (dict(ramp_lambda=1e308), "ramp_lambda"),
+        (dict(scale_range=(0.0, 1e-45)), "scale_range"),
+        (dict(scale_range=(-3e38, 3e38)), "scale_range"),
+    ],
+)
 def test_evaluation_parameters_are_checked_in_float32(kw, field):
     with pytest.raises(SpecError) as e:
         eval_params("ramp", **kw)
@@ -141,8 +154,9 @@ def test_evaluation_parameters_are_checked_in_float32(kw, field):
 def test_a_weight_range_is_checked_in_float32():
     for bad in ((-1e308, 1e308), (1.0, 1.00000001), (-3e38, 3e38)):
         with pytest.raises(SpecError) as e:
-            GenomeSpec(head=2, n_genes=1, functions=function_set("neural"), terminals=("a",), neural=True,
-                       weight_range=bad)
+            GenomeSpec(
+                head=2, n_genes=1, functions=function_set("neural"), terminals=("a",), neural=True, weight_range=bad
+            )
         assert e.value.field == "weight_range"
 
 
@@ -151,8 +165,9 @@ def test_the_checks_are_not_traced_and_the_step_compiles_once(state):
     aside, the traced program is the bare jitted step (one call, no check
     op), and repeated calls reuse one compiled program."""
     jaxpr = jax.make_jaxpr(lambda s: evolve.step(s, SPEC, TASK, PARAMS))(state)
-    assert [e.primitive.name for e in jaxpr.jaxpr.eqns] == ["jit"] or [
-        e.primitive.name for e in jaxpr.jaxpr.eqns] == ["pjit"], jaxpr.jaxpr.eqns
+    assert [e.primitive.name for e in jaxpr.jaxpr.eqns] == ["jit"] or [e.primitive.name for e in jaxpr.jaxpr.eqns] == [
+        "pjit"
+    ], jaxpr.jaxpr.eqns
     traced = jax.jit(lambda s: evolve.step(s, SPEC, TASK, PARAMS)[0])
     s, _m = evolve.step(traced(state), SPEC, TASK, PARAMS)
     before = evolve._step_jit._cache_size()
@@ -175,8 +190,9 @@ def test_init_refuses_what_is_not_one_key(key):
     _one_line(e.value, "key")
 
 
-@pytest.mark.parametrize("seed, run, field", [(-5, 0, "seed"), (2**64, 0, "seed"), (1.5, 0, "seed"),
-                                              (0, -1, "run"), (0, 2.0, "run")])
+@pytest.mark.parametrize(
+    "seed, run, field", [(-5, 0, "seed"), (2**64, 0, "seed"), (1.5, 0, "seed"), (0, -1, "run"), (0, 2.0, "run")]
+)
 def test_run_key_refuses_seeds_and_runs_out_of_range(seed, run, field):
     with pytest.raises(UserError) as e:
         evolve.run_key(seed, run)

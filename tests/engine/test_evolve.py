@@ -82,7 +82,13 @@ def test_init_state(raw0, states0):
     assert (np.asarray(s.generation) == 0).all()
     np.testing.assert_array_equal(s.best_fitness, s.fitness.max(axis=1))
     assert set(evolve.State._fields) == {
-        "population", "fitness", "key", "generation", "best_genes", "best_weights", "best_fitness"
+        "population",
+        "fitness",
+        "key",
+        "generation",
+        "best_genes",
+        "best_weights",
+        "best_fitness",
     }
 
 
@@ -151,6 +157,7 @@ def test_run_equals_chained_steps(single):
 def test_generation_of_100_x_20_runs_compiles_once(states0):
     """One compiled call per generation of 20 runs x 100 individuals, and no
     retrace on the next generation (nor for other traced rates/selection)."""
+
     def step_runs(states, spec, task, params, elitism=1, lengths=DEFAULT_LENGTHS):
         return jax.vmap(lambda s: evolve._step(s, spec, task, params, elitism, lengths))(states)
 

@@ -7,7 +7,17 @@ import sys
 
 import pytest
 
-FORBIDDEN = ("gepjax.experiments", "gepjax.problems.", "sims", "matplotlib", "orbax", "scipy", "tomllib", "tomli", "tqdm")
+FORBIDDEN = (
+    "gepjax.experiments",
+    "gepjax.problems.",
+    "sims",
+    "matplotlib",
+    "orbax",
+    "scipy",
+    "tomllib",
+    "tomli",
+    "tqdm",
+)
 
 
 def test_import_gepjax_loads_the_engine_only():
@@ -52,10 +62,12 @@ def test_only_a_checkpointing_sweep_loads_orbax(tmp_path):
     """The runner imports orbax when it opens a checkpoint, not before:
     ``import gepjax.experiments.sweep`` and a sweep without checkpoints
     leave it unloaded."""
-    code = ("import sys, numpy as np\n"
-            "from gepjax.experiments import checkpoint, sweep\n"
-            "before = any(m.startswith('orbax') for m in sys.modules)\n"
-            "checkpoint.GroupCheckpoints(sys.argv[1]).save(1, {'a': np.zeros(2)}, {})\n"
-            "print(before, any(m.startswith('orbax') for m in sys.modules))")
+    code = (
+        "import sys, numpy as np\n"
+        "from gepjax.experiments import checkpoint, sweep\n"
+        "before = any(m.startswith('orbax') for m in sys.modules)\n"
+        "checkpoint.GroupCheckpoints(sys.argv[1]).save(1, {'a': np.zeros(2)}, {})\n"
+        "print(before, any(m.startswith('orbax') for m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "g")], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "True"]

@@ -313,7 +313,15 @@ def test_default_rates():
     np.testing.assert_allclose(ops.paper_rates(moGEP).mutation, 2 / 34)
     p = ops.paper_rates(SPECS["gepnn"])
     np.testing.assert_allclose(
-        [p.one_point, p.two_point, p.dw_transposition, p.is_transposition, p.ris_transposition, p.gene_transposition, p.gene_recombination],
+        [
+            p.one_point,
+            p.two_point,
+            p.dw_transposition,
+            p.is_transposition,
+            p.ris_transposition,
+            p.gene_transposition,
+            p.gene_recombination,
+        ],
         [0.7, 0.2, 0.1, 0.1, 0.1, 0.1, 0.1],
     )
     assert float(r.weight_mutation) == pytest.approx(0.01) and float(r.inversion) == 0.0

@@ -19,14 +19,7 @@ from hypothesis import strategies as st
 
 from gepjax import activations, karva
 from gepjax import program as ev
-from gepjax.genome import (
-    ACTIVATIONS,
-    FUNCTION_SETS,
-    GenomeSpec,
-    Population,
-    SpecError,
-    function_set,
-)
+from gepjax.genome import ACTIVATIONS, FUNCTION_SETS, GenomeSpec, Population, SpecError, function_set
 from gepjax.testing import reference_evaluate
 
 SENSORS = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
@@ -47,8 +40,18 @@ def one(spec, text, weights=None):
 
 
 def xor_spec(**kw):
-    kw = dict(head=3, n_genes=1, functions=function_set("xor"), terminals=("a", "b"), neural=True,
-              weight_array_size=10, combine="single") | kw
+    kw = (
+        dict(
+            head=3,
+            n_genes=1,
+            functions=function_set("xor"),
+            terminals=("a", "b"),
+            neural=True,
+            weight_array_size=10,
+            combine="single",
+        )
+        | kw
+    )
     return GenomeSpec(**kw)
 
 
@@ -102,8 +105,9 @@ def test_paper_gene_weights_and_thresholds(order, widx, tidx):
 
 
 def test_orf_lengths_depths_and_first_children_of_the_literature_genes():
-    spec = GenomeSpec(head=6, n_genes=3, functions=function_set("arithmetic_sqrt"), terminals=("a", "b"),
-                      combine="link", linker="+")
+    spec = GenomeSpec(
+        head=6, n_genes=3, functions=function_set("arithmetic_sqrt"), terminals=("a", "b"), combine="link", linker="+"
+    )
     ind = one(spec, ["QaQ+-Qbbaaaba", "+Q+ab+abababa", "*-**b+aabbaba"])
     prog = decode(spec, ind, activations.eval_params())
     np.testing.assert_array_equal(prog.orf_len, [2, 8, 11])  # ORFs end at positions 1, 7, 10
@@ -116,17 +120,18 @@ def test_orf_lengths_depths_and_first_children_of_the_literature_genes():
 
 
 def test_unbalanced_tree_depths():
-    spec = GenomeSpec(head=4, n_genes=1, functions=function_set("arithmetic_sqrt"), terminals=tuple("abcd"),
-                      combine="single")
+    spec = GenomeSpec(
+        head=4, n_genes=1, functions=function_set("arithmetic_sqrt"), terminals=tuple("abcd"), combine="single"
+    )
     prog = decode(spec, one(spec, "Q*-+abcda"), activations.eval_params())
     np.testing.assert_array_equal(prog.depth[0], [0, 1, 2, 2, 3, 3, 3, 3, -1])
-    np.testing.assert_allclose(np.asarray(apply(spec, prog, jnp.array([5.0, 2.0, 3.0, 1.0]))), [3.464102],
-                               rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(apply(spec, prog, jnp.array([5.0, 2.0, 3.0, 1.0]))), [3.464102], rtol=1e-6)
 
 
 def test_noncoding_region_is_ignored():
-    spec = GenomeSpec(head=4, n_genes=1, functions=function_set("arithmetic_sqrt"), terminals=tuple("abcd"),
-                      combine="single")
+    spec = GenomeSpec(
+        head=4, n_genes=1, functions=function_set("arithmetic_sqrt"), terminals=tuple("abcd"), combine="single"
+    )
     x = jnp.array([5.0, 2.0, 3.0, 1.0])
     base = karva.parse_gene(spec, "Q*-+abcda")
     for tail_sym in "abcd":
@@ -174,22 +179,54 @@ def test_protected_arithmetic_never_makes_nan_or_inf():
 # (name, spec); every function set of genome.FUNCTION_SETS, both weight orders
 # for the neural ones, every combine mode, with and without Dt.
 SPECS = {
-    "neural-deepest-dt": GenomeSpec(head=4, n_genes=2, functions=function_set("neural"), terminals=SENSORS,
-                                    neural=True, has_dt=True, weight_array_size=12),
-    "neural-breadth-link": GenomeSpec(head=4, n_genes=2, functions=function_set("neural"), terminals=SENSORS,
-                                      neural=True, weight_array_size=10, weight_order="breadth_first",
-                                      combine="link", linker="-", fixed_threshold=0.5),
-    "mixed-deepest": GenomeSpec(head=4, n_genes=2, functions=function_set("mixed"), terminals=SENSORS[:5],
-                                neural=True, has_dt=True, weight_array_size=10),
-    "mixed-breadth": GenomeSpec(head=3, n_genes=2, functions=function_set("mixed"), terminals=SENSORS[:3],
-                                neural=True, weight_array_size=10, weight_order="breadth_first"),
+    "neural-deepest-dt": GenomeSpec(
+        head=4,
+        n_genes=2,
+        functions=function_set("neural"),
+        terminals=SENSORS,
+        neural=True,
+        has_dt=True,
+        weight_array_size=12,
+    ),
+    "neural-breadth-link": GenomeSpec(
+        head=4,
+        n_genes=2,
+        functions=function_set("neural"),
+        terminals=SENSORS,
+        neural=True,
+        weight_array_size=10,
+        weight_order="breadth_first",
+        combine="link",
+        linker="-",
+        fixed_threshold=0.5,
+    ),
+    "mixed-deepest": GenomeSpec(
+        head=4,
+        n_genes=2,
+        functions=function_set("mixed"),
+        terminals=SENSORS[:5],
+        neural=True,
+        has_dt=True,
+        weight_array_size=10,
+    ),
+    "mixed-breadth": GenomeSpec(
+        head=3,
+        n_genes=2,
+        functions=function_set("mixed"),
+        terminals=SENSORS[:3],
+        neural=True,
+        weight_array_size=10,
+        weight_order="breadth_first",
+    ),
     "xor-deepest": xor_spec(head=5),
     "xor-breadth-dt": xor_spec(head=5, has_dt=True, weight_order="breadth_first"),
     "iflte": GenomeSpec(head=4, n_genes=2, functions=function_set("iflte"), terminals=SENSORS),
-    "arithmetic": GenomeSpec(head=5, n_genes=3, functions=function_set("arithmetic"), terminals=("a", "b", "c"),
-                             combine="link", linker="+"),
-    "arithmetic_sqrt": GenomeSpec(head=6, n_genes=2, functions=function_set("arithmetic_sqrt"),
-                                  terminals=("a", "b"), combine="link", linker="/"),
+    "arithmetic": GenomeSpec(
+        head=5, n_genes=3, functions=function_set("arithmetic"), terminals=("a", "b", "c"), combine="link", linker="+"
+    ),
+    "arithmetic_sqrt": GenomeSpec(
+        head=6, n_genes=2, functions=function_set("arithmetic_sqrt"), terminals=("a", "b"), combine="link", linker="/"
+    ),
 }
 assert {s.functions for s in SPECS.values()} == {function_set(n) for n in FUNCTION_SETS}
 
@@ -232,37 +269,55 @@ def _random_params(rng, spec, n):
     lam_eps = np.asarray(RAMP)[rng.integers(0, len(RAMP), n)]
     ranges = np.asarray(RANGES)[rng.integers(0, len(RANGES), n)]
     return activations.EvalParams(
-        activation=jnp.asarray(acts, jnp.int32), scaled=jnp.asarray(scaled),
-        ramp_lambda=jnp.asarray(lam_eps[:, 0], jnp.float32), ramp_eps=jnp.asarray(lam_eps[:, 1], jnp.float32),
-        scale_low=jnp.asarray(ranges[:, 0], jnp.float32), scale_high=jnp.asarray(ranges[:, 1], jnp.float32))
+        activation=jnp.asarray(acts, jnp.int32),
+        scaled=jnp.asarray(scaled),
+        ramp_lambda=jnp.asarray(lam_eps[:, 0], jnp.float32),
+        ramp_eps=jnp.asarray(lam_eps[:, 1], jnp.float32),
+        scale_low=jnp.asarray(ranges[:, 0], jnp.float32),
+        scale_high=jnp.asarray(ranges[:, 1], jnp.float32),
+    )
 
 
 def _random_inputs(rng, spec):
     T = spec.n_terminals
-    X = np.stack([rng.uniform(0.0, 1.5, T),  # sensor-like
-                  rng.uniform(-3.0, 3.0, T),
-                  np.where(rng.random(T) < 0.3, 0.0, rng.normal(0, 1, T) * 10.0 ** rng.integers(-3, 9, T))])
+    X = np.stack(
+        [
+            rng.uniform(0.0, 1.5, T),  # sensor-like
+            rng.uniform(-3.0, 3.0, T),
+            np.where(rng.random(T) < 0.3, 0.0, rng.normal(0, 1, T) * 10.0 ** rng.integers(-3, 9, T)),
+        ]
+    )
     return X.astype(np.float32)
 
 
 def _reference(spec, genes, warr, x, p):
     """reference_evaluate on each output of one individual."""
-    toks = [tuple(spec.symbols[s] for s in g[: spec.expr_len]) + tuple(int(i) for i in g[spec.expr_len:])
-            for g in genes]
-    kw = dict(head=spec.head, arity={f.name: f.arity for f in spec.functions},
-              inputs=dict(zip(spec.terminals, map(float, x))),
-              activation=ACTIVATIONS[int(p.activation)], threshold=spec.fixed_threshold,
-              weight_order=spec.weight_order, ops={f.name: f.op for f in spec.functions},
-              activations={f.name: f.activation for f in spec.functions if f.activation},
-              scaled=bool(p.scaled), ramp_lambda=float(p.ramp_lambda), ramp_eps=float(p.ramp_eps),
-              scale_range=(float(p.scale_low), float(p.scale_high)), with_error=True)
+    toks = [
+        tuple(spec.symbols[s] for s in g[: spec.expr_len]) + tuple(int(i) for i in g[spec.expr_len :]) for g in genes
+    ]
+    kw = dict(
+        head=spec.head,
+        arity={f.name: f.arity for f in spec.functions},
+        inputs=dict(zip(spec.terminals, map(float, x))),
+        activation=ACTIVATIONS[int(p.activation)],
+        threshold=spec.fixed_threshold,
+        weight_order=spec.weight_order,
+        ops={f.name: f.op for f in spec.functions},
+        activations={f.name: f.activation for f in spec.functions if f.activation},
+        scaled=bool(p.scaled),
+        ramp_lambda=float(p.ramp_lambda),
+        ramp_eps=float(p.ramp_eps),
+        scale_range=(float(p.scale_low), float(p.scale_high)),
+        with_error=True,
+    )
     neural = spec.neural
     if spec.combine == "multi":
         return [reference_evaluate(t, weights=list(w) if neural else None, **kw) for t, w in zip(toks, warr)]
     if spec.combine == "single":
         return [reference_evaluate(toks[0], weights=list(warr[0]) if neural else None, **kw)]
-    return [reference_evaluate(list(toks), weights=[list(w) for w in warr] if neural else None,
-                                     linker=spec.linker, **kw)]
+    return [
+        reference_evaluate(list(toks), weights=[list(w) for w in warr] if neural else None, linker=spec.linker, **kw)
+    ]
 
 
 @pytest.mark.parametrize("name", list(SPECS))
@@ -313,8 +368,12 @@ def test_terminal_root_outputs_its_terminal(evaluators, name):
         want = want.astype(np.float64)
         acc = want
         for _ in range(spec.n_genes - 1):
-            acc = {"+": acc + want, "-": acc - want, "*": acc * want,
-                   "/": np.where(np.abs(want) < 1e-6, 1.0, acc / np.where(want == 0, 1, want))}[spec.linker]
+            acc = {
+                "+": acc + want,
+                "-": acc - want,
+                "*": acc * want,
+                "/": np.where(np.abs(want) < 1e-6, 1.0, acc / np.where(want == 0, 1, want)),
+            }[spec.linker]
         want = acc
     else:
         want = np.broadcast_to(want, got.shape)
@@ -344,10 +403,12 @@ def test_evaluate_population_compiles_once_for_many_populations():
 
 @pytest.mark.parametrize("combine,linker,n_out", [("multi", None, 3), ("link", "*", 1)])
 def test_output_shapes_per_combine(combine, linker, n_out):
-    spec = GenomeSpec(head=3, n_genes=3, functions=function_set("arithmetic"), terminals=("a", "b"),
-                      combine=combine, linker=linker)
-    out = ev.evaluate_population(spec, _random_genomes(np.random.default_rng(0), spec, 5), activations.eval_params(),
-                                 jnp.ones((7, 2)))
+    spec = GenomeSpec(
+        head=3, n_genes=3, functions=function_set("arithmetic"), terminals=("a", "b"), combine=combine, linker=linker
+    )
+    out = ev.evaluate_population(
+        spec, _random_genomes(np.random.default_rng(0), spec, 5), activations.eval_params(), jnp.ones((7, 2))
+    )
     chex.assert_shape(out, (5, 7, n_out))
 
 

@@ -108,8 +108,11 @@ def test_loop_terminal_root_outputs_its_terminal(name):
     genes = np.array(pop.genes)
     genes[:, :, 0] = spec.n_functions + np.arange(20)[:, None] % spec.n_terminals
     X = _random_inputs(rng, spec)
-    got = np.asarray(_evaluator(spec, True)(Population(jnp.asarray(genes), pop.weights), _random_params(rng, spec, 20),
-                                            jnp.asarray(X)))
+    got = np.asarray(
+        _evaluator(spec, True)(
+            Population(jnp.asarray(genes), pop.weights), _random_params(rng, spec, 20), jnp.asarray(X)
+        )
+    )
     want = X[:, np.arange(20) % spec.n_terminals].T[..., None]
     np.testing.assert_allclose(got, np.broadcast_to(want, got.shape), rtol=1e-6)
 
@@ -134,8 +137,9 @@ def test_programs_minor_loop_equals_a_plain_vmap_bit_for_bit(name, monkeypatch):
     spec = dataclasses.replace(SPECS[name], head=max(head_loop.MINOR_HEAD) + 2)  # a head no other test traces
     rng = np.random.default_rng(5)
     n = 37
-    progs = jax.vmap(lambda ind, p: ev._decode(spec, ind, p, True))(_random_genomes(rng, spec, n),
-                                                                     _random_params(rng, spec, n))
+    progs = jax.vmap(lambda ind, p: ev._decode(spec, ind, p, True))(
+        _random_genomes(rng, spec, n), _random_params(rng, spec, n)
+    )
     X = jnp.asarray(rng.uniform(-3, 3, (3, n, spec.n_terminals)), jnp.float32)
     one = ev.apply.__wrapped__  # traced afresh under each setting (apply's own jit caches per spec)
 

@@ -28,9 +28,17 @@ def test_gpu_preset_smoke_on_cpu_writes_one_json(tmp_path):
 
 @pytest.mark.skipif(jax.default_backend() == "gpu", reason="this machine has a GPU")
 def test_gpu_preset_refuses_in_one_line_without_a_gpu(tmp_path):
-    out = subprocess.run([sys.executable, "-c", "import sys; from gepjax.experiments.cli import main; "
-                          "sys.exit(main(['bench', '--gpu', '--smoke']))"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from gepjax.experiments.cli import main; sys.exit(main(['bench', '--gpu', '--smoke']))",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "no GPU backend" in lines[0] and "--gpu" in lines[0], out.stderr
@@ -38,8 +46,16 @@ def test_gpu_preset_refuses_in_one_line_without_a_gpu(tmp_path):
 
 
 def test_scaling_curves_write_json_and_figure(tmp_path):
-    data = bench.scaling(batches=(512,), heads=(4, 8), steps=20, head_robots=512, first_generation=False,
-                         room_counts=(1, 2), room_robots=512, complexity_rooms=("dense:17",))
+    data = bench.scaling(
+        batches=(512,),
+        heads=(4, 8),
+        steps=20,
+        head_robots=512,
+        first_generation=False,
+        room_counts=(1, 2),
+        room_robots=512,
+        complexity_rooms=("dense:17",),
+    )
     assert [r["robots"] for r in data["batch"]] == [512]
     assert [r["head"] for r in data["head"]] == [4, 8] and [r["rooms"] for r in data["rooms"]] == [1, 2]
     for r in data["batch"] + data["head"] + data["rooms"]:

@@ -135,12 +135,15 @@ def no_compile(monkeypatch):
     monkeypatch.setattr(sweeps, "_programs", refuse)
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"seed": 1}, "seed"),
-    ({"one_point": 0.5}, "one_point"),
-    ({"runs": 2}, "runs"),
-    ({"population": 8}, "population"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"seed": 1}, "seed"),
+        ({"one_point": 0.5}, "one_point"),
+        ({"runs": 2}, "runs"),
+        ({"population": 8}, "population"),
+    ],
+)
 def test_other_config_is_refused_before_compiling(cfg, resumed, tmp_path, no_compile, change, field):
     ck = _copy_checkpoints(resumed, tmp_path)
     with pytest.raises(ConfigError, match="holds another config") as e:
@@ -192,9 +195,22 @@ def test_sigkill_at_any_point_of_a_save_leaves_a_folder_that_resumes(tmp_path):
     folder): every folder resumes, bit-exactly."""
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
     delays = (0.003, 0.02, 0.1)
-    procs = [subprocess.Popen([sys.executable, "-c", _KILLED_SWEEP, str(ROOT / "configs" / "xor.toml"),
-                               str(tmp_path / f"k{i}"), *XOR_KILL], env=env, stdout=subprocess.PIPE, text=True)
-             for i in range(len(delays))]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                _KILLED_SWEEP,
+                str(ROOT / "configs" / "xor.toml"),
+                str(tmp_path / f"k{i}"),
+                *XOR_KILL,
+            ],
+            env=env,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(len(delays))
+    ]
     for p, delay in zip(procs, delays):  # they run side by side; each is killed at its own moment
         for line in p.stdout:
             if line.strip() == "save 3":
@@ -221,9 +237,12 @@ def test_sigkill_at_any_point_of_a_save_leaves_a_folder_that_resumes(tmp_path):
 
 
 def _arrays():
-    return {"state/population/genes": np.arange(24, dtype=np.int32).reshape(2, 3, 4),
-            "state/population/weights": np.zeros((2, 3, 0), np.float32),  # moGEP: no weight domain
-            "state/key": np.arange(4, dtype=np.uint32).reshape(2, 2), "best": np.linspace(0, 1, 6).reshape(2, 3)}
+    return {
+        "state/population/genes": np.arange(24, dtype=np.int32).reshape(2, 3, 4),
+        "state/population/weights": np.zeros((2, 3, 0), np.float32),  # moGEP: no weight domain
+        "state/key": np.arange(4, dtype=np.uint32).reshape(2, 2),
+        "best": np.linspace(0, 1, 6).reshape(2, 3),
+    }
 
 
 def test_zero_size_arrays_live_in_the_metadata_and_come_back_empty(tmp_path):
@@ -269,8 +288,9 @@ def test_a_checkpoint_of_two_devices_resumes_on_one_and_on_two(tmp_path):
     real runs and lays them out in the resuming program's sharding."""
     import jax
 
-    cfg = sweeps.resolve(ROOT / "configs" / "xor.toml", ["runs=3", "population=10", "generations=4", "chunk=2",
-                                                         "checkpoint_every=2"])
+    cfg = sweeps.resolve(
+        ROOT / "configs" / "xor.toml", ["runs=3", "population=10", "generations=4", "chunk=2", "checkpoint_every=2"]
+    )
     one, two = jax.devices()[:1], jax.devices()[:2]
     full = sweeps.sweep(cfg, progress=False, devices=one)
     sweeps.sweep(cfg.replace(generations=2), checkpoint_dir=tmp_path / "two", progress=False, devices=two)

@@ -3,8 +3,6 @@ multi-variant configs, and ``report`` rebuilds a results folder."""
 
 import pathlib
 
-import pytest
-
 from gepjax.experiments import cli
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
@@ -31,8 +29,22 @@ def test_run_refuses_a_sweep_config(capsys):
 
 def test_sweep_then_report(tmp_path, capsys):
     out = tmp_path / "xor"
-    assert cli.main(["sweep", str(ROOT / "configs" / "xor.toml"), "--set", "runs=2", "--set", "generations=3",
-                     "--quiet", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "sweep",
+                str(ROOT / "configs" / "xor.toml"),
+                "--set",
+                "runs=2",
+                "--set",
+                "generations=3",
+                "--quiet",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "% of 2 runs" in capsys.readouterr().out
     (out / "report.md").unlink()
     assert cli.main(["report", str(out)]) == 0

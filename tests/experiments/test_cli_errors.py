@@ -72,7 +72,7 @@ CONFIGS = {
     "table.toml": "[genome]\nhead = 4\n",
     "variants_table.toml": "[variants]\nlabel = 'a'\n",
     "nolabel.toml": "task = 'xor'\nfunction_set = 'xor'\nterminals = ['a', 'b']\ncombine = 'single'\ngenes = 1\n"
-                    "[[variants]]\nhead = 3\n",
+    "[[variants]]\nhead = 3\n",
     "emptylabel.toml": "[[variants]]\nlabel = ''\n",
     "intlabel.toml": "[[variants]]\nlabel = 5\n",
     "duplabels.toml": "[[variants]]\nlabel = 'a'\n[[variants]]\nlabel = 'a'\nactivation = 'linear'\n",
@@ -88,7 +88,7 @@ CONFIGS = {
     "emptyaxis.toml": "activation = []\n",
     "repeataxis.toml": "activation = ['ramp', 'ramp']\n",
     "samefile.toml": "[[variants]]\nlabel = 'a b'\n[[variants]]\nlabel = 'a:b'\nactivation = 'linear'\n",
-    "axisdup.toml": "[[variants]]\nlabel = 'a'\nactivation = ['linear', 'ramp']\n[[variants]]\nlabel = 'a[activation=ramp]'\n",
+    "axisdup.toml": "[[variants]]\nlabel = 'a'\nactivation = ['linear', 'ramp']\n[[variants]]\nlabel = 'a[activation=ramp]'\n",  # noqa: E501
     "unknownkey.toml": "haed = 4\n",
     "badname.toml": "name = '../escape'\n",
     "scaledlinear.toml": "activation = 'linear'\nscaled = true\n",
@@ -100,9 +100,9 @@ CONFIGS = {
     "sensorname.toml": "terminals = ['F', 'XX']\n",
     "run_multi.toml": "[[variants]]\nlabel = 'a'\n[[variants]]\nlabel = 'b'\nactivation = 'linear'\n",
     "rooms_table.toml": "rooms = {a = 1}\n",
-    "nullabel.toml": "[[variants]]\nlabel = \"a\\u0000b\"\n",
-    "newlinelabel.toml": "[[variants]]\nlabel = \"a\\nb\"\n",
-    "tablabel.toml": "[[variants]]\nlabel = \"a\\tb\"\n",
+    "nullabel.toml": '[[variants]]\nlabel = "a\\u0000b"\n',
+    "newlinelabel.toml": '[[variants]]\nlabel = "a\\nb"\n',
+    "tablabel.toml": '[[variants]]\nlabel = "a\\tb"\n',
     "longlabel.toml": "[[variants]]\nlabel = '" + "x" * 300 + "'\n",
     "longlabel_axis.toml": "[[variants]]\nlabel = '" + "y" * 50 + "'\nactivation = ['linear', 'ramp']\n",
     "latin1.toml": None,  # bytes, below
@@ -174,17 +174,19 @@ def _results_folders(t: pathlib.Path) -> None:
         def edit(d):
             s = dict(summary, **kw)
             (d / "summary.json").write_text(json.dumps(s))
+
         return edit
 
     def write(name, text):
         def edit(d):
             p = d / name
             p.write_bytes(text) if isinstance(text, bytes) else p.write_text(text)
+
         return edit
 
     copy("r_no_summary", lambda d: (d / "summary.json").unlink())
     copy("r_no_history", lambda d: (d / "history.csv").unlink())
-    copy("r_summary_notjson", write("summary.json", "{\"variants\": [\"a\""))
+    copy("r_summary_notjson", write("summary.json", '{"variants": ["a"'))
     copy("r_summary_list", write("summary.json", "[1, 2]"))
     copy("r_summary_binary", write("summary.json", bytes(range(200, 256))))
     copy("r_summary_nokey", write("summary.json", json.dumps({k: v for k, v in summary.items() if k != "runs"})))
@@ -197,8 +199,15 @@ def _results_folders(t: pathlib.Path) -> None:
     copy("r_variant_extra", set_summary(variants=["a", "b", "c"]))
     copy("r_rooms_fewer", set_summary(rooms=["env1"]))
     copy("r_maxfit_missing", set_summary(max_fitness={"env1": 72.0}))
-    copy("r_firstsuccess_short", set_summary(results={v: {r: dict(summary["results"][v][r], first_success=[0])
-                                                           for r in summary["rooms"]} for v in summary["variants"]}))
+    copy(
+        "r_firstsuccess_short",
+        set_summary(
+            results={
+                v: {r: dict(summary["results"][v][r], first_success=[0]) for r in summary["rooms"]}
+                for v in summary["variants"]
+            }
+        ),
+    )
     copy("r_hist_empty", write("history.csv", ""))
     copy("r_hist_header", write("history.csv", "a,b,c\n" + "".join(lines[1:])))
     copy("r_hist_trunc_row", write("history.csv", hist[: len(hist) // 2]))
@@ -211,10 +220,12 @@ def _results_folders(t: pathlib.Path) -> None:
     copy("r_hist_run_range", write("history.csv", hist.replace(lines[1], "a,env1,7,0,1.0,1.0\n")))
     copy("r_hist_gen_text", write("history.csv", hist.replace(lines[1], "a,env1,0,x,1.0,1.0\n")))
     copy("r_hist_binary", write("history.csv", lines[0].encode() + bytes(range(128, 256))))
-    copy("r_chrom_broken", write("best_chromosomes.json", "{\"runs\": ["))
-    copy("r_chrom_wrong", write("best_chromosomes.json", json.dumps({"runs": [{"variant": "zz", "room": "env1",
-                                                                               "run": 0}]})))
-    copy("r_runjson_broken", write("run.json", "{\"wall"))
+    copy("r_chrom_broken", write("best_chromosomes.json", '{"runs": ['))
+    copy(
+        "r_chrom_wrong",
+        write("best_chromosomes.json", json.dumps({"runs": [{"variant": "zz", "room": "env1", "run": 0}]})),
+    )
+    copy("r_runjson_broken", write("run.json", '{"wall'))
     copy("r_npz_broken", write("best_a.npz", b"PK\x03\x04 not really a zip"))
     copy("r_npz_shape", lambda d: np.savez(d / "best_a.npz", genes=np.zeros((1, 1, 2)), weights=np.zeros((1, 1, 2))))
     copy("r_npz_keys", lambda d: np.savez(d / "best_a.npz", other=np.zeros((2, 3))))
@@ -231,10 +242,18 @@ def _results_folders(t: pathlib.Path) -> None:
         genes = np.zeros((R, N, spec.n_genes, spec.gene_len), np.int32)
         genes[..., : spec.expr_len] = spec.n_functions + terminal  # one terminal everywhere
         karva = [[[" | ".join(g) for g in to_karvas(spec, genes[r])] for r in range(R)]]
-        robot = SweepResult.from_history([label], ["env1", "env2"], best[:1] + shift, best[:1] - 1.0, [72.0, 76.0],
-                                         config_toml=cfg.replace(seed=shift).to_toml(), best_karva=karva)
-        robot.best_arrays = {label: {"genes": genes, "weights": np.zeros((R, N, spec.n_genes, spec.array_size),
-                                                                         np.float32)}}
+        robot = SweepResult.from_history(
+            [label],
+            ["env1", "env2"],
+            best[:1] + shift,
+            best[:1] - 1.0,
+            [72.0, 76.0],
+            config_toml=cfg.replace(seed=shift).to_toml(),
+            best_karva=karva,
+        )
+        robot.best_arrays = {
+            label: {"genes": genes, "weights": np.zeros((R, N, spec.n_genes, spec.array_size), np.float32)}
+        }
         robot.save(t / name)
 
     robot_folder("toy", 0, 0)
@@ -265,6 +284,7 @@ def _manifest_folders(t: pathlib.Path, label: str) -> None:
             text = p.read_text()
             assert old in text, (name, old)
             p.write_text(text.replace(old, new, count))
+
         return edit
 
     def arrays(**change):
@@ -274,6 +294,7 @@ def _manifest_folders(t: pathlib.Path, label: str) -> None:
             for k, f in change.items():
                 a[k] = f(a[k])
             np.savez(d / npz, **a)
+
         return edit
 
     def at(value, where=(0, 0, 0, 0)):
@@ -281,11 +302,18 @@ def _manifest_folders(t: pathlib.Path, label: str) -> None:
             a = a.copy()
             a[where] = value
             return a
+
         return f
 
-    for short, name in (("summary", "summary.json"), ("history", "history.csv"), ("config", "config.toml"),
-                        ("chromosomes", "best_chromosomes.json"), ("npz", npz)):
+    for short, name in (
+        ("summary", "summary.json"),
+        ("history", "history.csv"),
+        ("config", "config.toml"),
+        ("chromosomes", "best_chromosomes.json"),
+        ("npz", npz),
+    ):
         copy("m_other_" + short, swap(name))
+
     def edit_rate(d):
         s = json.loads((d / "summary.json").read_text())
         s["results"][label]["env1"]["success_rate"] = 1.0
@@ -304,9 +332,10 @@ def _manifest_folders(t: pathlib.Path, label: str) -> None:
     copy("m_weights_range", arrays(weights=at(1e6)))
     copy("m_npz_empty", lambda d: (d / npz).write_bytes(b""))
     copy("m_config_edit", sub("config.toml", "population = ", "population = 1"))
-    copy("m_manifest_broken", lambda d: (d / "manifest.json").write_text("{\"files\": "))
+    copy("m_manifest_broken", lambda d: (d / "manifest.json").write_text('{"files": '))
     copy("m_manifest_edit", sub("manifest.json", '"fingerprint": "', '"fingerprint": "0'))
     copy("m_missing_md", lambda d: (d / "success.md").unlink())
+
     def unlist(d):
         m = json.loads((d / "manifest.json").read_text())
         del m["files"][npz]
@@ -314,8 +343,12 @@ def _manifest_folders(t: pathlib.Path, label: str) -> None:
 
     copy("m_unlisted_npz", unlist)
     copy("m_swapping", lambda d: (d / ".swapping").mkdir())
-    copy("m_locked", lambda d: (d / ".lock").write_text(json.dumps({"host": socket.gethostname(),
-                                                                     "pid": os.getppid(), "since": "now"})))
+    copy(
+        "m_locked",
+        lambda d: (d / ".lock").write_text(
+            json.dumps({"host": socket.gethostname(), "pid": os.getppid(), "since": "now"})
+        ),
+    )
 
 
 # --------------------------------------------------------------------------
@@ -346,8 +379,11 @@ CASES: list[tuple[str, list[str], str]] = [
     ("command line", S + ["--process-id", "-1"], "--process-id"),
     ("command line", S + ["--coordinator", "localhost:1234"], "--num-processes"),
     ("command line", S + ["--num-processes", "2", "--process-id", "0"], "--coordinator"),
-    ("command line", S + ["--coordinator", "localhost:1234", "--num-processes", "2", "--process-id", "2"],
-     "--process-id"),
+    (
+        "command line",
+        S + ["--coordinator", "localhost:1234", "--num-processes", "2", "--process-id", "2"],
+        "--process-id",
+    ),
     ("command line", S + ["--compile-cache", "{t}/afile"], "--compile-cache"),
     ("command line", ["report"], "results_dir"),
     ("command line", ["report", "{t}/good", "{t}/good"], "unrecognized"),
@@ -763,8 +799,11 @@ CASES: list[tuple[str, list[str], str]] = [
     ("controller", ["evaluate", "{t}/c_n_steps_huge.json"], "simulator.n_steps"),
     ("controller", ["evaluate", "{t}/c_n_steps_text.json"], "simulator.n_steps"),
     ("evaluate", ["evaluate", "{t}/c_good.json", "--out", "{t}/c_evaluated"], "--overwrite"),
-    ("evaluate", ["evaluate", "{t}/c_good.json", "--room", "{t}/mapsdir/open.txt", "--out", "{t}/c_evaluated"],
-     "open.txt"),
+    (
+        "evaluate",
+        ["evaluate", "{t}/c_good.json", "--room", "{t}/mapsdir/open.txt", "--out", "{t}/c_evaluated"],
+        "open.txt",
+    ),
 ]
 
 
@@ -892,8 +931,11 @@ def test_help_is_not_an_error(capsys):
 
 
 def test_debug_shows_the_traceback_and_still_exits_2(files, no_compile, monkeypatch):
-    for argv, env in ((["sweep", XOR, "--set", "head=0", "--debug"], None),
-                      (["--debug", "sweep", XOR, "--set", "head=0"], None), (["sweep", XOR, "--set", "head=0"], "1")):
+    for argv, env in (
+        (["sweep", XOR, "--set", "head=0", "--debug"], None),
+        (["--debug", "sweep", XOR, "--set", "head=0"], None),
+        (["sweep", XOR, "--set", "head=0"], "1"),
+    ):
         if env:
             monkeypatch.setenv("GEPJAX_DEBUG", env)
         err = io.StringIO()
@@ -924,8 +966,9 @@ def test_ctrl_c_exits_130_and_says_how_to_resume(files, monkeypatch, every, expe
         raise KeyboardInterrupt
 
     monkeypatch.setattr(sweep, "sweep", interrupted)
-    outcome, rc, lines = run_cli(["sweep", XOR, "--set", f"checkpoint_every={every}", "--out",
-                                  str(files / f"ctrlc{every}"), "--quiet"])
+    outcome, rc, lines = run_cli(
+        ["sweep", XOR, "--set", f"checkpoint_every={every}", "--out", str(files / f"ctrlc{every}"), "--quiet"]
+    )
     assert rc == 130 and len(lines) == 1 and expect in lines[0], lines
     if every == 0:
         assert "checkpoint_every" in lines[0]
@@ -973,8 +1016,10 @@ def test_the_generic_command_imports_no_simulator_and_catches_user_errors_only()
     from gepjax.errors import UserError
 
     assert cli.user_error_types() == (UserError, *cli.FILE_ERRORS)
-    code = ("import json, sys; from gepjax.experiments import cli; cli.build_parser(); "
-            "print(json.dumps([m for m in sys.modules if m == 'sims' or m.startswith('sims.')]))")
+    code = (
+        "import json, sys; from gepjax.experiments import cli; cli.build_parser(); "
+        "print(json.dumps([m for m in sys.modules if m == 'sims' or m.startswith('sims.')]))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     assert json.loads(out) == []
 
@@ -988,8 +1033,9 @@ def _room_files(t: pathlib.Path) -> None:
     (t / "onecell.txt").write_text("###\n#>#\n###\n")
     (t / "enclosed.txt").write_text("#####\n#...#\n#####\n#>#.#\n#####\n")
     (t / "corridor.txt").write_text("###\n#>#\n" + "#.#\n" * 9997 + "###\n")
-    (t / "square300.txt").write_text("\n".join(["#" * 300, "#>" + "." * 297 + "#"] + ["#" + "." * 298 + "#"] * 297
-                                               + ["#" * 300]))
+    (t / "square300.txt").write_text(
+        "\n".join(["#" * 300, "#>" + "." * 297 + "#"] + ["#" + "." * 298 + "#"] * 297 + ["#" * 300])
+    )
     (t / "blankfirst.txt").write_text("\n\n#####\n#>..#\n#..x#\n#####\n")
     (t / "huge.txt").write_bytes(b"#" * (4 * 2**20 + 1))
     os.mkfifo(t / "fifo.txt")
@@ -1056,8 +1102,11 @@ def test_default_evaluation_rooms_are_each_room_once():
 
     from gepjax.problems.wallfollow.controllers import training_rooms
 
-    ctrls = [SimpleNamespace(train_rooms=["generated:0-2"]), SimpleNamespace(train_rooms=["generated:1", "env1"]),
-             SimpleNamespace(train_rooms=["generated:2-3", "generated:x"])]
+    ctrls = [
+        SimpleNamespace(train_rooms=["generated:0-2"]),
+        SimpleNamespace(train_rooms=["generated:1", "env1"]),
+        SimpleNamespace(train_rooms=["generated:2-3", "generated:x"]),
+    ]
     assert training_rooms(ctrls) == ["generated:0", "generated:1", "generated:2", "env1", "generated:3", "generated:x"]
 
 

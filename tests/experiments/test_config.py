@@ -11,25 +11,69 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gepjax.experiments import config as C
-from gepjax.experiments.config import Config, ConfigError, tomllib, apply_overrides, expand_variants, load_config, loads_config, static_key
+from gepjax.experiments.config import (
+    Config,
+    ConfigError,
+    apply_overrides,
+    expand_variants,
+    load_config,
+    loads_config,
+    static_key,
+    tomllib,
+)
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[2] / "configs"
 SHIPPED = (
-    "gepnn-linear", "gepnn-ramp", "gepnn-logistic", "gepnn-hyperbolic", "mogep",
-    "table4", "scaled", "mixed", "quick", "xor", "symreg", "fidelity", "generalisation",
-    "cartpole", "acrobot",
+    "gepnn-linear",
+    "gepnn-ramp",
+    "gepnn-logistic",
+    "gepnn-hyperbolic",
+    "mogep",
+    "table4",
+    "scaled",
+    "mixed",
+    "quick",
+    "xor",
+    "symreg",
+    "fidelity",
+    "generalisation",
+    "cartpole",
+    "acrobot",
 )
 
 # Table III of the paper (GEP-NN column) and section IV-B, field by field.
 TABLE_III = dict(
-    generations=500, population=100, head=4, genes=2, function_set="neural",
-    weight_range=(-2.0, 2.0), weight_array_size=100,
+    generations=500,
+    population=100,
+    head=4,
+    genes=2,
+    function_set="neural",
+    weight_range=(-2.0, 2.0),
+    weight_array_size=100,
     terminals=("F", "FL", "L", "BL", "B", "BR", "R", "FR"),
-    mutation="2/L", one_point=0.7, two_point=0.2, dw_transposition=0.1, is_transposition=0.1,
-    ris_transposition=0.1, gene_transposition=0.1, gene_recombination=0.1,
-    runs=20, seconds=50.0, rooms=("env1", "env2"), elitism=1, thresholds="evolved", combine="multi",
-    activation="ramp", ramp_lambda=2.0, ramp_eps=1.5, scaled=False, scale_range=(-2.0, 2.0),
-    collision_penalty=5.0, wander_penalty=1000.0, weight_mutation=0.01, inversion=0.0,
+    mutation="2/L",
+    one_point=0.7,
+    two_point=0.2,
+    dw_transposition=0.1,
+    is_transposition=0.1,
+    ris_transposition=0.1,
+    gene_transposition=0.1,
+    gene_recombination=0.1,
+    runs=20,
+    seconds=50.0,
+    rooms=("env1", "env2"),
+    elitism=1,
+    thresholds="evolved",
+    combine="multi",
+    activation="ramp",
+    ramp_lambda=2.0,
+    ramp_eps=1.5,
+    scaled=False,
+    scale_range=(-2.0, 2.0),
+    collision_penalty=5.0,
+    wander_penalty=1000.0,
+    weight_mutation=0.01,
+    inversion=0.0,
 )
 
 
@@ -58,7 +102,7 @@ def test_toy_task_room_axis_defaults_to_the_task():
     assert Config(task="xor", function_set="xor", terminals=["a", "b"], genes=1, combine="single").rooms == ("xor",)
     toy = Config(task="xor", function_set="xor", genes=1, combine="single")  # terminals default to the task's too
     assert toy.terminals == ("a", "b") and toy.rooms == ("xor",)
-    assert apply_overrides(load_config(CONFIGS / "symreg.toml"), ["rooms=[\"p1\", \"p2\"]"]).rooms == ("p1", "p2")
+    assert apply_overrides(load_config(CONFIGS / "symreg.toml"), ['rooms=["p1", "p2"]']).rooms == ("p1", "p2")
 
 
 def test_fixed_threshold_has_no_dt():
@@ -136,8 +180,11 @@ def test_unknown_key_names_it_and_suggests():
         (dict(max_wheel_speed=0), "max_wheel_speed", ["> 0"]),
         (dict(name="a/b"), "name", ["file name"]),
         (dict(task="maze"), "task", ["wallfollow"]),
-        (dict(task="xor", rooms=["xor"], genes=1, combine="single", terminals=["a", "b", "c"]), "terminals",
-         ["2 inputs"]),
+        (
+            dict(task="xor", rooms=["xor"], genes=1, combine="single", terminals=["a", "b", "c"]),
+            "terminals",
+            ["2 inputs"],
+        ),
         (dict(task="xor", rooms=["xor"]), "genes", ["1 output"]),  # terminals default to the task's (a, b)
         (dict(sensor_period=2), "sensor_period", ["sensor_hz", "sensor_schedule"]),
         (dict(variants=[{"activation": "ramp"}]), "variants[0].label", ["label"]),
@@ -179,8 +226,18 @@ def test_name_defaults_to_file_stem(tmp_path):
 
 
 def test_overrides():
-    c = apply_overrides(Config(), ["generations=50", "activation=['ramp','linear']", "selection=rank",
-                                   "max_wheel_speed=2", "scale_range=[-1, 1]", "rooms=env1", "description=a b c"])
+    c = apply_overrides(
+        Config(),
+        [
+            "generations=50",
+            "activation=['ramp','linear']",
+            "selection=rank",
+            "max_wheel_speed=2",
+            "scale_range=[-1, 1]",
+            "rooms=env1",
+            "description=a b c",
+        ],
+    )
     assert c.generations == 50 and c.activation == ("ramp", "linear") and c.selection == "rank"
     assert c.max_wheel_speed == 2.0 and c.scale_range == (-1.0, 1.0) and c.rooms == ("env1",)
     assert c.description == "a b c"
@@ -241,9 +298,12 @@ def test_variants_with_axes_and_static_groups():
     vs = expand_variants(c)
     labels = [v.label for v in vs]
     assert labels == [
-        "gepnn[activation=linear,seed=3]", "gepnn[activation=linear,seed=4]",
-        "gepnn[activation=ramp,seed=3]", "gepnn[activation=ramp,seed=4]",
-        "mogep[seed=3]", "mogep[seed=4]",
+        "gepnn[activation=linear,seed=3]",
+        "gepnn[activation=linear,seed=4]",
+        "gepnn[activation=ramp,seed=3]",
+        "gepnn[activation=ramp,seed=4]",
+        "mogep[seed=3]",
+        "mogep[seed=4]",
     ]
     groups = C.group_variants(vs)
     assert groups == [[0, 1, 2, 3], [4, 5]]
@@ -255,16 +315,29 @@ def test_variants_with_axes_and_static_groups():
 def test_irrelevant_axes_collapse():
     # moGEP has no activation; a logistic network has no ramp lambda; an
     # unscaled network has no scale range.
-    c = Config(activation=["ramp", "logistic"], ramp_lambda=[1.0, 2.0], scale_range=[[-2, 2], [-1, 1]],
-               variants=[{"label": "nn"}, {"label": "mogep", "function_set": "iflte"}])
+    c = Config(
+        activation=["ramp", "logistic"],
+        ramp_lambda=[1.0, 2.0],
+        scale_range=[[-2, 2], [-1, 1]],
+        variants=[{"label": "nn"}, {"label": "mogep", "function_set": "iflte"}],
+    )
     labels = [v.label for v in expand_variants(c)]
-    assert labels == ["nn[activation=ramp,ramp_lambda=1]", "nn[activation=ramp,ramp_lambda=2]",
-                      "nn[activation=logistic]", "mogep"]
+    assert labels == [
+        "nn[activation=ramp,ramp_lambda=1]",
+        "nn[activation=ramp,ramp_lambda=2]",
+        "nn[activation=logistic]",
+        "mogep",
+    ]
     mogep = expand_variants(c)[-1].config
     assert mogep.activation == "ramp" and mogep.scale_range == (-2.0, 2.0)  # defaults
     # An irrelevant scaled axis does not trip moGEP's "no scaling" check.
-    vs = expand_variants(Config(scaled=[True, False], activation="ramp",
-                                variants=[{"label": "nn"}, {"label": "mogep", "function_set": "iflte"}]))
+    vs = expand_variants(
+        Config(
+            scaled=[True, False],
+            activation="ramp",
+            variants=[{"label": "nn"}, {"label": "mogep", "function_set": "iflte"}],
+        )
+    )
     assert [v.label for v in vs] == ["nn[scaled=true]", "nn[scaled=false]", "mogep"]
 
 
@@ -278,11 +351,32 @@ def test_static_and_sweepable_partition():
     sweep, static = set(C.sweepable_fields()), set(C.static_fields())
     assert not sweep & static
     assert sweep | static | {"name", "description"} == {f.name for f in dataclasses.fields(Config)} - {"variants"}
-    for f in ("activation", "scaled", "ramp_lambda", "scale_range", "mutation", "one_point", "selection", "seed",
-              "collision_penalty", "max_wheel_speed"):
+    for f in (
+        "activation",
+        "scaled",
+        "ramp_lambda",
+        "scale_range",
+        "mutation",
+        "one_point",
+        "selection",
+        "seed",
+        "collision_penalty",
+        "max_wheel_speed",
+    ):
         assert f in sweep
-    for f in ("head", "genes", "function_set", "population", "generations", "runs", "rooms", "seconds", "dt",
-              "weight_array_size", "terminals"):
+    for f in (
+        "head",
+        "genes",
+        "function_set",
+        "population",
+        "generations",
+        "runs",
+        "rooms",
+        "seconds",
+        "dt",
+        "weight_array_size",
+        "terminals",
+    ):
         assert f in static
 
 
@@ -295,9 +389,23 @@ def _roundtrip(c: Config):
 
 def test_to_toml_round_trip():
     _roundtrip(Config())
-    _roundtrip(Config(description='quotes " and \\ and\nnewline, ünïcode', max_wheel_speed=1.5, linker="+",
-                      combine="link", task="symreg", rooms=["symreg"], function_set="arithmetic", terminals=["x"],
-                      genes=3, thresholds=0.5, mutation=1e-5, seed=[1, 2], scale_range=[[-2, 2], [-1, 1]]))
+    _roundtrip(
+        Config(
+            description='quotes " and \\ and\nnewline, ünïcode',
+            max_wheel_speed=1.5,
+            linker="+",
+            combine="link",
+            task="symreg",
+            rooms=["symreg"],
+            function_set="arithmetic",
+            terminals=["x"],
+            genes=3,
+            thresholds=0.5,
+            mutation=1e-5,
+            seed=[1, 2],
+            scale_range=[[-2, 2], [-1, 1]],
+        )
+    )
     _roundtrip(load_config(CONFIGS / "table4.toml").replace(seed=[0, 7]))
 
 
@@ -352,7 +460,9 @@ def test_experiment_configs_match_the_paper():
     for act in ("linear", "ramp", "logistic", "hyperbolic"):
         c = load_config(CONFIGS / f"gepnn-{act}.toml")
         assert c.activation == act and c.replace(name="gepnn-ramp", description="", activation="ramp") == Config()
-    assert load_config(CONFIGS / "mogep.toml").replace(name="gepnn-ramp", description="") == Config(function_set="iflte")
+    assert load_config(CONFIGS / "mogep.toml").replace(name="gepnn-ramp", description="") == Config(
+        function_set="iflte"
+    )
 
 
 def test_transposon_lengths_are_validated_config_fields():

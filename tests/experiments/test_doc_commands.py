@@ -102,7 +102,9 @@ def test_the_docs_give_commands():
 
 def test_a_continued_line_and_a_chain_are_read_whole():
     assert _argvs("gepjax sweep a.toml --set runs=2 && gepjax report results/a  # note") == [
-        ["sweep", "a.toml", "--set", "runs=2"], ["report", "results/a"]]
+        ["sweep", "a.toml", "--set", "runs=2"],
+        ["report", "results/a"],
+    ]
     assert _argvs("$ .venv/bin/gepjax demo | head") == [["demo"]]
     assert _argvs("python -m gepjax.experiments.cli run x.toml") == [["run", "x.toml"]]
 

@@ -15,11 +15,11 @@ import pytest
 from matplotlib.figure import Figure
 
 import gepjax
+from gepjax import karva
 from gepjax.activations import eval_params
 from gepjax.experiments import export
 from gepjax.experiments.drawing import save_network
 from gepjax.genome import GenomeSpec, Population, function_set
-from gepjax import karva
 from sims.wallfollow import SENSOR_NAMES, load_room
 
 SENSORS = tuple(SENSOR_NAMES)
@@ -32,25 +32,47 @@ def _texts(fig):
 @pytest.fixture(scope="module")
 def network_doc():
     """A two-level GEP-NN controller: left wheel T(D(F, FL), R, L), right Q(F, FR, B, BR)."""
-    spec = GenomeSpec(head=2, n_genes=2, functions=function_set("neural"), terminals=SENSORS, neural=True,
-                      has_dt=True, weight_array_size=10)
-    genes = np.stack([karva.parse_gene(spec, "T D R L F FL F F F 0 1 2 3 4 5 6 7 8 9"),
-                      karva.parse_gene(spec, "Q F FR B BR F F F F 0 1 2 3 4 5 6 7 8 9")])
+    spec = GenomeSpec(
+        head=2,
+        n_genes=2,
+        functions=function_set("neural"),
+        terminals=SENSORS,
+        neural=True,
+        has_dt=True,
+        weight_array_size=10,
+    )
+    genes = np.stack(
+        [
+            karva.parse_gene(spec, "T D R L F FL F F F 0 1 2 3 4 5 6 7 8 9"),
+            karva.parse_gene(spec, "Q F FR B BR F F F F 0 1 2 3 4 5 6 7 8 9"),
+        ]
+    )
     weights = np.linspace(-1.5, 1.8, 20, dtype=np.float32).reshape(2, 10)
-    return export.controller_document(spec, Population(genes, weights), eval_params("ramp", spec=spec),
-                                      task="wallfollow", inputs=SENSORS, outputs=("v_left", "v_right"),
-                                      provenance={"variant": "v", "room": "env1", "run": 0, "fitness": 1.0,
-                                                  "max_fitness": 72.0})
+    return export.controller_document(
+        spec,
+        Population(genes, weights),
+        eval_params("ramp", spec=spec),
+        task="wallfollow",
+        inputs=SENSORS,
+        outputs=("v_left", "v_right"),
+        provenance={"variant": "v", "room": "env1", "run": 0, "fitness": 1.0, "max_fitness": 72.0},
+    )
 
 
 @pytest.fixture(scope="module")
 def iflte_doc():
     spec = GenomeSpec(head=2, n_genes=2, functions=function_set("iflte"), terminals=SENSORS)
-    genes = np.stack([karva.parse_gene(spec, "IFLTE IFLTE F R L BL B BR FR"),
-                      karva.parse_gene(spec, "L F F F F F F F F")])
-    return export.controller_document(spec, Population(genes, np.zeros((2, 0), np.float32)),
-                                      eval_params("linear"), task="wallfollow", inputs=SENSORS,
-                                      outputs=("v_left", "v_right"))
+    genes = np.stack(
+        [karva.parse_gene(spec, "IFLTE IFLTE F R L BL B BR FR"), karva.parse_gene(spec, "L F F F F F F F F")]
+    )
+    return export.controller_document(
+        spec,
+        Population(genes, np.zeros((2, 0), np.float32)),
+        eval_params("linear"),
+        task="wallfollow",
+        inputs=SENSORS,
+        outputs=("v_left", "v_right"),
+    )
 
 
 def test_network_drawing_names_functions_weights_thresholds_sensors_and_wheels(network_doc, tmp_path):
@@ -123,8 +145,10 @@ def test_drawings_are_readable_and_no_two_texts_overlap(network_doc, iflte_doc):
         _readable(gepjax.plot_network(doc))
 
 
-@pytest.mark.parametrize("functions, head, seed", [("neural", 5, 0), ("mixed", 6, 1), ("neural", 9, 2),
-                                                   ("iflte", 5, 3), ("arithmetic_sqrt", 6, 4)])
+@pytest.mark.parametrize(
+    "functions, head, seed",
+    [("neural", 5, 0), ("mixed", 6, 1), ("neural", 9, 2), ("iflte", 5, 3), ("arithmetic_sqrt", 6, 4)],
+)
 def test_random_genomes_draw_without_overlapping_texts(functions, head, seed):
     """A property over random chromosomes: the largest of a few random
     individuals is drawn with every text clear of every other."""
@@ -133,13 +157,27 @@ def test_random_genomes_draw_without_overlapping_texts(functions, head, seed):
     from gepjax.genome import random_population
 
     neural = functions in ("neural", "mixed")
-    spec = GenomeSpec(head=head, n_genes=2, functions=function_set(functions), terminals=SENSORS, neural=neural,
-                      has_dt=neural, weight_array_size=16 if neural else 0)
+    spec = GenomeSpec(
+        head=head,
+        n_genes=2,
+        functions=function_set(functions),
+        terminals=SENSORS,
+        neural=neural,
+        has_dt=neural,
+        weight_array_size=16 if neural else 0,
+    )
     pop = random_population(jax.random.key(seed), spec, 12)
-    docs = [export.controller_document(spec, Population(np.asarray(pop.genes[i]), np.asarray(pop.weights[i])),
-                                       eval_params("ramp", spec=spec) if neural else eval_params("linear"),
-                                       task="wallfollow", inputs=SENSORS, outputs=("v_left", "v_right"))
-            for i in range(12)]
+    docs = [
+        export.controller_document(
+            spec,
+            Population(np.asarray(pop.genes[i]), np.asarray(pop.weights[i])),
+            eval_params("ramp", spec=spec) if neural else eval_params("linear"),
+            task="wallfollow",
+            inputs=SENSORS,
+            outputs=("v_left", "v_right"),
+        )
+        for i in range(12)
+    ]
     docs.sort(key=lambda d: -sum(len(g["nodes"]) for g in d["genes"]))
     for doc in docs[:2]:
         _readable(gepjax.plot_network(doc))
@@ -148,8 +186,9 @@ def test_random_genomes_draw_without_overlapping_texts(functions, head, seed):
 COMMITTED = pathlib.Path(__file__).resolve().parents[2] / "docs" / "results"
 
 
-@pytest.mark.parametrize("folder, variants", [("table4", None), ("mixed", None),
-                                              ("fidelity", ["default[activation=linear]"])])
+@pytest.mark.parametrize(
+    "folder, variants", [("table4", None), ("mixed", None), ("fidelity", ["default[activation=linear]"])]
+)
 def test_committed_networks_draw_without_overlapping_texts(folder, variants):
     """Every network the report draws for Table IV and the mixed study, and
     the widest of the fidelity study."""
@@ -194,8 +233,14 @@ def test_each_start_has_its_own_legend_entry_or_a_colour_bar():
 
     room = load_room("env1")
     ax = draw_room(room, trajectory=_paths(3))
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["start", "path 1", "path 2", "path 3", "end",
-                                                                    "wall-adjacent cell"]
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        "start",
+        "path 1",
+        "path 2",
+        "path 3",
+        "end",
+        "wall-adjacent cell",
+    ]
     assert len({ln.get_color() for ln in ax.get_lines()[-3:]}) == 3
     ax = draw_room(room, trajectory=_paths(10))
     labels = [t.get_text() for t in ax.get_legend().get_texts()]

@@ -58,10 +58,15 @@ def _reference_fitness(ctrl, room, steps=None):
     sim = ctrl.simulator
     n = steps or sim["n_steps"]
     params = reference.ReferenceParams(
-        dt=sim["dt"], radius=sim["radius"], wheel_distance=sim["wheel_distance"], sensor_range=sim["sensor_range"],
-        collision_penalty=sim["collision_penalty"], wander_penalty=sim["wander_penalty"],
+        dt=sim["dt"],
+        radius=sim["radius"],
+        wheel_distance=sim["wheel_distance"],
+        sensor_range=sim["sensor_range"],
+        collision_penalty=sim["collision_penalty"],
+        wander_penalty=sim["wander_penalty"],
         stationary_penalty=sim["stationary_penalty"],
-        max_wheel_speed=math.inf if sim["max_wheel_speed"] is None else sim["max_wheel_speed"])
+        max_wheel_speed=math.inf if sim["max_wheel_speed"] is None else sim["max_wheel_speed"],
+    )
     mask = sensor_schedule(n, sim["dt"], sim["sensor_hz"], sim["sensor_schedule"])
     return reference.run(room, lambda r: ctrl(r), n, params, sensor_mask=mask, collision=sim["collision"]).fitness
 
@@ -143,11 +148,33 @@ def test_cli_evaluate_a_json_export_prints_and_draws(ctrls, small_map, tmp_path,
     f = tmp_path / "c.json"
     ctrls[2].save(f)
     out = tmp_path / "eval"
-    assert cli.main(["evaluate", str(f), "--room", "env2", str(small_map), "--steps", "40", "--start", "random",
-                     "--starts", "2", "--seed", "1", "--out", str(out)]) == 0
+    assert (
+        cli.main(
+            [
+                "evaluate",
+                str(f),
+                "--room",
+                "env2",
+                str(small_map),
+                "--steps",
+                "40",
+                "--start",
+                "random",
+                "--starts",
+                "2",
+                "--seed",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     lines = capsys.readouterr().out.splitlines()
     text = [line for line in lines if "fitness" in line]
-    assert len(text) == 4 and "covered" in text[0] and "of 76 wall-adjacent cells" in text[0] and "collisions" in text[0]
+    assert (
+        len(text) == 4 and "covered" in text[0] and "of 76 wall-adjacent cells" in text[0] and "collisions" in text[0]
+    )
     pngs, gifs = sorted(out.glob("*.png")), sorted(out.glob("*.gif"))
     assert len(pngs) == 2 and len(gifs) == 2
     with Image.open(gifs[0]) as im:  # frames at steps 0, 10, 20, 30, 40 (identical ones merged)
@@ -209,4 +236,7 @@ def test_picture_stems_stay_under_the_file_name_limit():
     stems = robot.picture_stems("x" * 300, ["maps/" + "r" * 300 + ".txt", "env1"])
     assert all(len(s.encode()) <= robot.MAX_STEM_BYTES for s in stems) and stems[0] != stems[1]
     assert robot.picture_stems("c", ["generated:3", "env1", "room.txt"]) == [
-        "trajectory_c_generated_3", "trajectory_c_env1", "trajectory_c_room"]
+        "trajectory_c_generated_3",
+        "trajectory_c_env1",
+        "trajectory_c_room",
+    ]

@@ -57,8 +57,15 @@ MEASURED: dict = {}  # the agreement numbers, for the report
 
 def _spec(fset, terminals):
     neural = fset != "iflte"
-    return GenomeSpec(head=4, n_genes=2, functions=function_set(fset), terminals=tuple(terminals), neural=neural,
-                      has_dt=neural, weight_array_size=100)
+    return GenomeSpec(
+        head=4,
+        n_genes=2,
+        functions=function_set(fset),
+        terminals=tuple(terminals),
+        neural=neural,
+        has_dt=neural,
+        weight_array_size=100,
+    )
 
 
 def _random_genomes(spec, n, rng):
@@ -66,12 +73,17 @@ def _random_genomes(spec, n, rng):
     function at the root and at 80% of the other head positions."""
     F, T, h = spec.n_functions, spec.n_terminals, spec.head
     genes = np.empty((n, spec.n_genes, spec.gene_len), np.int32)
-    head = np.where(rng.random((n, spec.n_genes, h)) < 0.8, rng.integers(0, F, (n, spec.n_genes, h)),
-                    rng.integers(F, F + T, (n, spec.n_genes, h)))
+    head = np.where(
+        rng.random((n, spec.n_genes, h)) < 0.8,
+        rng.integers(0, F, (n, spec.n_genes, h)),
+        rng.integers(F, F + T, (n, spec.n_genes, h)),
+    )
     head[..., 0] = rng.integers(0, F, (n, spec.n_genes))
     genes[..., :h] = head
-    genes[..., h:spec.expr_len] = rng.integers(F, F + T, (n, spec.n_genes, spec.tail))
-    genes[..., spec.expr_len:] = rng.integers(0, max(spec.array_size, 1), (n, spec.n_genes, spec.gene_len - spec.expr_len))
+    genes[..., h : spec.expr_len] = rng.integers(F, F + T, (n, spec.n_genes, spec.tail))
+    genes[..., spec.expr_len :] = rng.integers(
+        0, max(spec.array_size, 1), (n, spec.n_genes, spec.gene_len - spec.expr_len)
+    )
     weights = rng.uniform(-2, 2, (n, spec.n_genes, spec.array_size)).astype(np.float32)
     return genes, weights
 
@@ -104,9 +116,9 @@ def _near_discontinuity(doc, x):
             if "terminal" in ref:
                 return xx[:, col[ref["terminal"]]], True
             p = ref["node"]
-            if p in memo:
-                return memo[p]
-            n = nodes[p]
+            if p in memo:  # noqa: B023
+                return memo[p]  # noqa: B023
+            n = nodes[p]  # noqa: B023
             args = [value(r) for r in n["inputs"]]
             if n["op"] == "neuron":
                 s = sum(r["weight"] * a for r, (a, _) in zip(n["inputs"], args)) - n["threshold"]
@@ -135,7 +147,7 @@ def _near_discontinuity(doc, x):
                 out = (np.where(np.abs(b) < 1e-6, 1.0, a / np.where(np.abs(b) < 1e-6, 1.0, b)), False)
             else:
                 raise AssertionError(n["op"])
-            memo[p] = out
+            memo[p] = out  # noqa: B023
             return out
 
         value(gene["root"])
@@ -207,10 +219,18 @@ def agreement(tmp_path_factory):
         cols = [SENSORS.index(t) for t in spec.terminals]
         engine.append(np.asarray(evaluate_population(spec, Population(genes, weights), ep, x[:, cols])))
         for i in range(N_CTRL):
-            docs.append(export.controller_document(
-                spec, Population(genes[i], weights[i]), ep, task="wallfollow", inputs=SENSORS,
-                outputs=("v_left", "v_right"), eval_fields=dict(activation=act, scaled=scaled),
-                provenance={"variant": name, "room": "env1", "run": i}))
+            docs.append(
+                export.controller_document(
+                    spec,
+                    Population(genes[i], weights[i]),
+                    ep,
+                    task="wallfollow",
+                    inputs=SENSORS,
+                    outputs=("v_left", "v_right"),
+                    eval_fields=dict(activation=act, scaled=scaled),
+                    provenance={"variant": name, "room": "env1", "run": i},
+                )
+            )
             names.append(f"gx_{si}_{i}")
     engine = np.concatenate(engine)  # (C, N, 2)
     near = np.stack([_near_discontinuity(doc, x) for doc in docs])  # (C, N)
@@ -228,8 +248,13 @@ def agreement(tmp_path_factory):
         pyfiles += export.write(doc, d / f"{n}.py", "python")
     np.save(d / "x.npy", x)
     (d / "run_exports.py").write_text(_NO_JAX)
-    proc = subprocess.run([sys.executable, "-I", str(d / "run_exports.py"), str(d / "x.npy"), str(d / "py.npy"),
-                           *map(str, pyfiles)], capture_output=True, text=True, cwd=d, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-I", str(d / "run_exports.py"), str(d / "x.npy"), str(d / "py.npy"), *map(str, pyfiles)],
+        capture_output=True,
+        text=True,
+        cwd=d,
+        timeout=300,
+    )
     python = np.load(d / "py.npy") if proc.returncode == 0 else None
 
     # the C functions, compiled in one compiler call into one shared library
@@ -240,13 +265,34 @@ def agreement(tmp_path_factory):
             src, hdr = export.to_c(doc, name=n)
             (d / f"{n}.c").write_text(src)
             (d / f"{n}.h").write_text(hdr)
-        (d / "harness.c").write_text(_HARNESS.format(
-            includes="\n".join(f'#include "{n}.c"' for n in names), fns=", ".join(names),
-            tests=", ".join(f"{n}_self_test" for n in names)))
+        (d / "harness.c").write_text(
+            _HARNESS.format(
+                includes="\n".join(f'#include "{n}.c"' for n in names),
+                fns=", ".join(names),
+                tests=", ".join(f"{n}_self_test" for n in names),
+            )
+        )
         lib = d / "libexports.so"
-        comp = subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-shared", "-fPIC",
-                               "-o", str(lib), str(d / "harness.c"), "-lm"], capture_output=True, text=True,
-                              timeout=300)
+        comp = subprocess.run(
+            [
+                cc,
+                "-std=c99",
+                "-O2",
+                "-Wall",
+                "-Wextra",
+                "-pedantic",
+                "-Werror",
+                "-shared",
+                "-fPIC",
+                "-o",
+                str(lib),
+                str(d / "harness.c"),
+                "-lm",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         if comp.returncode == 0:
             so = ctypes.CDLL(str(lib))
             so.run_one.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
@@ -258,8 +304,20 @@ def agreement(tmp_path_factory):
             c_error = None
         else:
             c_error = comp.stderr[-3000:]
-    return dict(x=x, docs=docs, engine=engine, near=near, loaded=loaded, python=python, proc=proc, c=c_out,
-                c_selftest=c_selftest, c_error=c_error, cc=cc, dir=d)
+    return dict(
+        x=x,
+        docs=docs,
+        engine=engine,
+        near=near,
+        loaded=loaded,
+        python=python,
+        proc=proc,
+        c=c_out,
+        c_selftest=c_selftest,
+        c_error=c_error,
+        cc=cc,
+        dir=d,
+    )
 
 
 def _check(got, want, near, what):
@@ -268,14 +326,18 @@ def _check(got, want, near, what):
     worst = np.unravel_index(np.argmax(err), err.shape)
     MEASURED[what] = float(err.max())
     print(f"{what}: max |a - b| / max(1, |b|) = {err.max():.2e} over {err.size} outputs")
-    assert err.max() <= 1e-5, (f"{what}: controller {worst[0]} ({SETTINGS[worst[0] // N_CTRL][0]}), vector {worst[1]}, "
-                               f"output {worst[2]}: {got[worst]} vs the engine's {want[worst]}")
+    assert err.max() <= 1e-5, (
+        f"{what}: controller {worst[0]} ({SETTINGS[worst[0] // N_CTRL][0]}), vector {worst[1]}, "
+        f"output {worst[2]}: {got[worst]} vs the engine's {want[worst]}"
+    )
 
 
 def test_few_vectors_are_near_a_discontinuity(agreement):
     frac = agreement["near"].mean()
     MEASURED["excluded_fraction"] = float(frac)
-    print(f"vectors near a discontinuity (excluded): {agreement['near'].sum()} of {agreement['near'].size} = {frac:.2e}")
+    print(
+        f"vectors near a discontinuity (excluded): {agreement['near'].sum()} of {agreement['near'].size} = {frac:.2e}"
+    )
     assert frac < 1e-3
     assert agreement["near"].shape == (len(SETTINGS) * N_CTRL, N_VEC)
 
@@ -308,7 +370,9 @@ def test_exports_are_not_trivial(agreement):
     assert kinds == {"neuron", "iflte"}
     acts = {n.get("activation") for doc in agreement["docs"] for g in doc["genes"] for n in g["nodes"]}
     assert {"linear", "ramp", "logistic", "hyperbolic", "step"} <= acts
-    assert any(n["scaled"] for doc in agreement["docs"] for g in doc["genes"] for n in g["nodes"] if n["op"] == "neuron")
+    assert any(
+        n["scaled"] for doc in agreement["docs"] for g in doc["genes"] for n in g["nodes"] if n["op"] == "neuron"
+    )
 
 
 def test_decoded_network_matches_the_plain_reference_evaluator(agreement):
@@ -328,11 +392,20 @@ def test_decoded_network_matches_the_plain_reference_evaluator(agreement):
             inputs = {t: float(x[j, SENSORS.index(t)]) for t in genome["terminals"]}
             for g, gene in enumerate(doc["genes"]):
                 toks = tuple(gene["karva"].split())
-                want = reference_evaluate(toks, head=genome["head"], arity=arity, inputs=inputs,
-                                          weights=gene["raw"]["weights"] if genome["neural"] else None,
-                                          activation=ev["activation"], ops=ops, activations=acts or None,
-                                          scaled=ev["scaled"], ramp_lambda=ev["ramp_lambda"], ramp_eps=ev["ramp_eps"],
-                                          scale_range=tuple(ev["scale_range"]))
+                want = reference_evaluate(
+                    toks,
+                    head=genome["head"],
+                    arity=arity,
+                    inputs=inputs,
+                    weights=gene["raw"]["weights"] if genome["neural"] else None,
+                    activation=ev["activation"],
+                    ops=ops,
+                    activations=acts or None,
+                    scaled=ev["scaled"],
+                    ramp_lambda=ev["ramp_lambda"],
+                    ramp_eps=ev["ramp_eps"],
+                    scale_range=tuple(ev["scale_range"]),
+                )
                 got = float(agreement["loaded"][ci, j, g])
                 assert got == pytest.approx(want, rel=1e-4, abs=1e-4), (ci, j, g, gene["expression"])
 
@@ -341,8 +414,15 @@ def test_expressions_write_each_sign_once(agreement):
     exprs = [g["expression"] for doc in agreement["docs"] for g in doc["genes"]]
     assert not [e for e in exprs if "+ -" in e or "- -" in e]
     assert any(" - " in e for e in exprs)
-    spec = GenomeSpec(head=1, n_genes=1, functions=function_set("xor"), terminals=("L", "R"), neural=True,
-                      has_dt=True, weight_array_size=3)
+    spec = GenomeSpec(
+        head=1,
+        n_genes=1,
+        functions=function_set("xor"),
+        terminals=("L", "R"),
+        neural=True,
+        has_dt=True,
+        weight_array_size=3,
+    )
     from gepjax import karva
 
     ind = Population(karva.parse_gene(spec, "DLR012")[None], np.array([[1.35, -1.2, -1.6]], np.float32))
@@ -351,15 +431,18 @@ def test_expressions_write_each_sign_once(agreement):
     assert karva.to_expression(spec, ind, eval_params("ramp")) == ["D[ramp](-0.50*L + 0.25*R + 0.00)"]
 
 
-@pytest.mark.parametrize("kw, field", [
-    (dict(threshold=float("nan")), "threshold"),
-    (dict(threshold=float("inf")), "threshold"),
-    (dict(threshold=1e39), "threshold"),
-    (dict(weights=[0.5, 1e39, 0.1]), "weights"),
-    (dict(weights=[0.5, float("-inf"), 0.1]), "weights"),
-    (dict(inputs={"a": float("nan"), "b": 0.0}), "inputs['a']"),
-    (dict(inputs={"a": 1.0, "b": float("inf")}), "inputs['b']"),
-])
+@pytest.mark.parametrize(
+    "kw, field",
+    [
+        (dict(threshold=float("nan")), "threshold"),
+        (dict(threshold=float("inf")), "threshold"),
+        (dict(threshold=1e39), "threshold"),
+        (dict(weights=[0.5, 1e39, 0.1]), "weights"),
+        (dict(weights=[0.5, float("-inf"), 0.1]), "weights"),
+        (dict(inputs={"a": float("nan"), "b": 0.0}), "inputs['a']"),
+        (dict(inputs={"a": 1.0, "b": float("inf")}), "inputs['b']"),
+    ],
+)
 def test_karva_evaluate_rejects_non_finite_and_out_of_range_values(kw, field):
     from gepjax import karva
     from gepjax.errors import SpecError
@@ -369,8 +452,12 @@ def test_karva_evaluate_rejects_non_finite_and_out_of_range_values(kw, field):
     with pytest.raises(SpecError) as e:
         karva.evaluate("Dab01", **args)
     assert e.value.field == field and "\n" not in str(e.value)
-    assert karva.evaluate("Dab01", head=1, arity={"D": 2}, inputs={"a": 1.0, "b": 0.0}, weights=[0.5, -0.5],
-                          threshold=0.25) == 1.0  # finite values still work: 0.5 - 0.25 >= 0
+    assert (
+        karva.evaluate(
+            "Dab01", head=1, arity={"D": 2}, inputs={"a": 1.0, "b": 0.0}, weights=[0.5, -0.5], threshold=0.25
+        )
+        == 1.0
+    )  # finite values still work: 0.5 - 0.25 >= 0
 
 
 # --- documents, formats, errors ---------------------------------------------------
@@ -419,8 +506,19 @@ def test_non_robot_results_folder_has_no_export_hook(tmp_path, capsys):
     from gepjax.experiments.config import load_config
     from gepjax.experiments.results import SweepResult
 
-    cfg = load_config({"task": "xor", "function_set": "xor", "head": 3, "genes": 1, "combine": "single",
-                       "thresholds": 1.0, "runs": 1, "generations": 2, "population": 4})
+    cfg = load_config(
+        {
+            "task": "xor",
+            "function_set": "xor",
+            "head": 3,
+            "genes": 1,
+            "combine": "single",
+            "thresholds": 1.0,
+            "runs": 1,
+            "generations": 2,
+            "population": 4,
+        }
+    )
     hist = np.zeros((1, 1, 1, 2))
     SweepResult.from_history(["xor"], ["xor"], hist, hist, [4.0], config_toml=cfg.to_toml()).save(tmp_path)
     assert cli.main(["export", str(tmp_path)]) == 2
@@ -462,15 +560,33 @@ def test_cli_export_default_is_the_best_run(tiny, tmp_path, capsys):
     if cc:  # the exported file on its own: C99, warnings as errors, only <math.h>
         (tmp_path / "main.c").write_text(
             '#include <stdio.h>\n#include "ctrl.h"\nint main(void) {\n'
-            '    const float in[8] = {1.5f, 0.25f, 0.5f, 1.5f, 1.0f, 0.0f, 0.75f, 1.25f};\n    float out[2];\n'
-            '    gepjax_controller(in, out);\n    printf("%d %.9g %.9g\\n", gepjax_controller_self_test(), out[0], out[1]);\n'
-            '    return 0;\n}\n')
+            "    const float in[8] = {1.5f, 0.25f, 0.5f, 1.5f, 1.0f, 0.0f, 0.75f, 1.25f};\n    float out[2];\n"
+            '    gepjax_controller(in, out);\n    printf("%d %.9g %.9g\\n", gepjax_controller_self_test(), out[0], out[1]);\n'  # noqa: E501
+            "    return 0;\n}\n"
+        )
         exe = tmp_path / "ctrl"
-        subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", "-o", str(exe),
-                        str(tmp_path / "ctrl.c"), str(tmp_path / "main.c"), "-lm"], check=True, timeout=120)
+        subprocess.run(
+            [
+                cc,
+                "-std=c99",
+                "-O2",
+                "-Wall",
+                "-Wextra",
+                "-pedantic",
+                "-Werror",
+                "-o",
+                str(exe),
+                str(tmp_path / "ctrl.c"),
+                str(tmp_path / "main.c"),
+                "-lm",
+            ],
+            check=True,
+            timeout=120,
+        )
         bad, left, right = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
         want = export.Controller(export.export_document(tiny, variant="mogep", run=1))(
-            np.array([1.5, 0.25, 0.5, 1.5, 1.0, 0.0, 0.75, 1.25]))
+            np.array([1.5, 0.25, 0.5, 1.5, 1.0, 0.0, 0.75, 1.25])
+        )
         assert bad == "0" and [float(left), float(right)] == want.tolist()
     assert cli.main(["export", str(tiny), "--variant", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
@@ -492,8 +608,10 @@ def test_cli_lists_export_and_evaluate(capsys):
 
 
 def test_cli_lists_the_studies_without_loading_the_simulator(capsys):
-    code = ("import sys\nfrom gepjax.experiments import cli\ncli.build_parser()\n"
-            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'sims' or 'wallfollow' in m))")
+    code = (
+        "import sys\nfrom gepjax.experiments import cli\ncli.build_parser()\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'sims' or 'wallfollow' in m))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert out.strip() == "[]"
     assert cli.main(["study", "--help"]) == 0
@@ -505,7 +623,8 @@ def test_the_export_tables_are_the_engines():
     """The tables the export checks against and writes into Python and C
     source are the engine's."""
     from gepjax import activations, genome
-    from gepjax.experiments.export import csource, format as fmt
+    from gepjax.experiments.export import csource
+    from gepjax.experiments.export import format as fmt
 
     assert fmt.OPS == genome.OPS and fmt.ACTIVATIONS == activations.ACTIVATIONS
     assert fmt.SATURATION == activations.SATURATION and fmt.PROTECTED_DIV_EPS == activations.PROTECTED_DIV_EPS
@@ -526,12 +645,17 @@ def test_export_states_how_it_picked_the_run(tiny, tmp_path, capsys):
 
     assert cli.main(["export", str(tiny), "-o", str(tmp_path / "a.json")]) == 0
     assert json.loads((tmp_path / "a.json").read_text())["provenance"]["selection"] == (
-        f"nothing given; the rest chosen by {SELECTION_RULE}")
+        f"nothing given; the rest chosen by {SELECTION_RULE}"
+    )
     assert cli.main(["export", str(tiny), "--best-of", "mogep", "-o", str(tmp_path / "b.json")]) == 0
     p = json.loads((tmp_path / "b.json").read_text())["provenance"]
     assert p["variant"] == "mogep" and p["selection"].startswith("variant 'mogep' given; the rest chosen by")
-    assert cli.main(["export", str(tiny), "--best-of", "mogep", "--room", "env1", "--run", "1", "-o",
-                     str(tmp_path / "c.json")]) == 0
+    assert (
+        cli.main(
+            ["export", str(tiny), "--best-of", "mogep", "--room", "env1", "--run", "1", "-o", str(tmp_path / "c.json")]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "c.json").read_text())["provenance"]["selection"] == "variant, room and run given"
     with pytest.raises(SystemExit):
         cli.build_parser().parse_args(["export", "--help"])
@@ -546,27 +670,48 @@ def _edited(edit):
     return doc
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 3),
-     "genes[0].nodes[0].inputs[1].terminal: 'R' does not match genes[0].raw, which decodes to 'L'"),
-    (lambda d: d["genes"][1]["nodes"][0].__setitem__("op", "add"),
-     "genes[1].nodes[0].op: 'add' does not match genes[1].raw, which decodes to 'neuron'"),
-    (lambda d: d["genes"][0]["raw"]["weights"].__setitem__(0, float("nan")),
-     "genes[0].raw.weights[0]: must be a finite float32 number, got nan"),
-    (lambda d: d["evaluation"].__setitem__("ramp_lambda", 1e308),
-     "evaluation.ramp_lambda: must be a finite float32 number, got 1e+308"),
-    (lambda d: d["provenance"].__setitem__("train_rooms", [5]),
-     "provenance.train_rooms[0]: must be a string, got an integer"),
-    (lambda d: d["simulator"].__setitem__("n_steps", 10**12), "simulator.n_steps: must be <= 100000, got 1000000000000"),
-    (lambda d: d["simulator"].__setitem__("dt", 0), "simulator.dt: must be > 0, got 0"),
-    (lambda d: d["genes"][0]["raw"].__setitem__("gene", {}), "genes[0].raw.gene: must be a list, got an object"),
-    (lambda d: d["genes"][0]["raw"].__setitem__("gene", []), "genes[0].raw.gene: must have at least 1 item(s), got 0"),
-    (lambda d: d["genes"][1]["nodes"][0].pop("op"), "genes[1].nodes[0]: 'op' is a required property"),
-    (lambda d: d["test_vectors"].pop("outputs"), "test_vectors: 'outputs' is a required property"),
-    (lambda d: d["genome"].__setitem__("head", 1000), "genome.head: must be <= 64, got 1000"),
-    (lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 0),
-     "genes[0].raw.gene[2]: must be a terminal, in [1, 8], got 0"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 3),
+            "genes[0].nodes[0].inputs[1].terminal: 'R' does not match genes[0].raw, which decodes to 'L'",
+        ),
+        (
+            lambda d: d["genes"][1]["nodes"][0].__setitem__("op", "add"),
+            "genes[1].nodes[0].op: 'add' does not match genes[1].raw, which decodes to 'neuron'",
+        ),
+        (
+            lambda d: d["genes"][0]["raw"]["weights"].__setitem__(0, float("nan")),
+            "genes[0].raw.weights[0]: must be a finite float32 number, got nan",
+        ),
+        (
+            lambda d: d["evaluation"].__setitem__("ramp_lambda", 1e308),
+            "evaluation.ramp_lambda: must be a finite float32 number, got 1e+308",
+        ),
+        (
+            lambda d: d["provenance"].__setitem__("train_rooms", [5]),
+            "provenance.train_rooms[0]: must be a string, got an integer",
+        ),
+        (
+            lambda d: d["simulator"].__setitem__("n_steps", 10**12),
+            "simulator.n_steps: must be <= 100000, got 1000000000000",
+        ),
+        (lambda d: d["simulator"].__setitem__("dt", 0), "simulator.dt: must be > 0, got 0"),
+        (lambda d: d["genes"][0]["raw"].__setitem__("gene", {}), "genes[0].raw.gene: must be a list, got an object"),
+        (
+            lambda d: d["genes"][0]["raw"].__setitem__("gene", []),
+            "genes[0].raw.gene: must have at least 1 item(s), got 0",
+        ),
+        (lambda d: d["genes"][1]["nodes"][0].pop("op"), "genes[1].nodes[0]: 'op' is a required property"),
+        (lambda d: d["test_vectors"].pop("outputs"), "test_vectors: 'outputs' is a required property"),
+        (lambda d: d["genome"].__setitem__("head", 1000), "genome.head: must be <= 64, got 1000"),
+        (
+            lambda d: d["genes"][0]["raw"]["gene"].__setitem__(2, 0),
+            "genes[0].raw.gene[2]: must be a terminal, in [1, 8], got 0",
+        ),
+    ],
+)
 def test_an_edited_document_is_refused_naming_its_json_path(edit, message):
     with pytest.raises(UserError) as e:
         export.Controller(_edited(edit), source="c.json")
@@ -586,4 +731,3 @@ def test_deep_json_is_one_line(tmp_path):
     p.write_text("[" * 100000 + "]" * 100000)
     with pytest.raises(UserError, match="nested too deeply"):
         export.load_controller(p)
-

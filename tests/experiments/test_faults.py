@@ -36,8 +36,9 @@ def _result(seed: int) -> SweepResult:
     rng = np.random.default_rng(seed)
     best = np.maximum.accumulate(rng.uniform(0, 4, (1, 1, 3, 4)), axis=-1)
     res = SweepResult.from_history(["a"], ["xor"], best, best - 1.0, [4.0], config_toml=f"seed = {seed}\n")
-    res.best_arrays = {"a": {"genes": np.full((1, 3, 1, 7), seed, np.int32), "weights": np.zeros((1, 3, 1, 0),
-                                                                                                 np.float32)}}
+    res.best_arrays = {
+        "a": {"genes": np.full((1, 3, 1, 7), seed, np.int32), "weights": np.zeros((1, 3, 1, 0), np.float32)}
+    }
     return res
 
 
@@ -183,8 +184,9 @@ def test_a_full_disk_and_a_full_stdout_end_in_one_line(tmp_path, monkeypatch):
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(FullStdout()):
         rc = cli.main(["report", str(d)])
-    assert rc == 2 and err.getvalue().strip() == ("gepjax: <standard output>: No space left on device (the disk is "
-                                                  "full: free some space or write elsewhere)")
+    assert rc == 2 and err.getvalue().strip() == (
+        "gepjax: <standard output>: No space left on device (the disk is full: free some space or write elsewhere)"
+    )
 
 
 def test_changing_only_the_description_does_not_block_a_resume(tmp_path):
@@ -228,8 +230,13 @@ sys.exit(cli.main(["sweep", sys.argv[1], "--out", sys.argv[2], "--quiet"]))
 
 def test_sigterm_says_how_to_resume_releases_the_lock_and_exits_143(tmp_path):
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-c", _HOLD, XOR, str(out)], cwd=ROOT, stderr=subprocess.PIPE,
-                         stdout=subprocess.DEVNULL, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", _HOLD, XOR, str(out)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
     try:
         assert p.stderr.readline().strip() == "ready"
         assert (out / safeio.LOCK_NAME).exists()
@@ -245,8 +252,12 @@ def test_sigterm_says_how_to_resume_releases_the_lock_and_exits_143(tmp_path):
 
 
 def test_a_closed_stdout_ends_quietly_with_status_0():
-    p = subprocess.Popen([sys.executable, "-m", "gepjax.experiments.cli", "sweep", "--help"], cwd=ROOT,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gepjax.experiments.cli", "sweep", "--help"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     p.stdout.close()  # `gepjax ... | head` once head has exited
     rc = p.wait(timeout=120)
     assert rc == 0 and p.stderr.read() == b""

@@ -30,16 +30,26 @@ from gepjax import karva  # noqa: E402
 from gepjax.errors import UserError  # noqa: E402
 from gepjax.experiments import config as config_mod  # noqa: E402
 from gepjax.experiments import sweep  # noqa: E402
-from sims.wallfollow import MapError, SimParamsError, room_from_map, sim_params  # noqa: E402
-from sims.wallfollow import follower, reference  # noqa: E402
+from sims.wallfollow import MapError, SimParamsError, follower, reference, room_from_map, sim_params  # noqa: E402  # noqa: E402
 
 # The user-error types: what a bad input may raise (anything else is a bug).
 USER_ERRORS = (UserError, MapError, SimParamsError, karva.GeneError)
 
-settings.register_profile("default", max_examples=200, deadline=None, derandomize=True, database=None,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-settings.register_profile("explore", max_examples=2000, deadline=None, database=None,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+settings.register_profile(
+    "default",
+    max_examples=200,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
+settings.register_profile(
+    "explore",
+    max_examples=2000,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 FUZZ = os.environ.get("HYPOTHESIS_PROFILE", "default")
 
 
@@ -54,11 +64,64 @@ def _fuzz(n: int):
 # allowed words of the enum fields, short strings and lists of those.
 
 FIELDS = list(config_mod.field_docs())
-WORDS = sorted({"ramp", "linear", "logistic", "hyperbolic", "step", "neural", "mixed", "iflte", "xor", "wallfollow",
-                "parity3", "symreg", "multi", "link", "single", "evolved", "none", "+", "-", "*", "/", "2/L", "0/L",
-                "env1", "env2", "generated:0", "generated:x", "F", "FL", "L", "BL", "B", "BR", "R", "FR", "a", "b",
-                "rank", "clamp_zero", "shift_min", "swept", "cell", "simbad", "even", "every_step", "each", "all",
-                "mean", "min", "deepest_first", "breadth_first", "", " ", "x/L"})
+WORDS = sorted(
+    {
+        "ramp",
+        "linear",
+        "logistic",
+        "hyperbolic",
+        "step",
+        "neural",
+        "mixed",
+        "iflte",
+        "xor",
+        "wallfollow",
+        "parity3",
+        "symreg",
+        "multi",
+        "link",
+        "single",
+        "evolved",
+        "none",
+        "+",
+        "-",
+        "*",
+        "/",
+        "2/L",
+        "0/L",
+        "env1",
+        "env2",
+        "generated:0",
+        "generated:x",
+        "F",
+        "FL",
+        "L",
+        "BL",
+        "B",
+        "BR",
+        "R",
+        "FR",
+        "a",
+        "b",
+        "rank",
+        "clamp_zero",
+        "shift_min",
+        "swept",
+        "cell",
+        "simbad",
+        "even",
+        "every_step",
+        "each",
+        "all",
+        "mean",
+        "min",
+        "deepest_first",
+        "breadth_first",
+        "",
+        " ",
+        "x/L",
+    }
+)
 numbers = st.one_of(
     st.integers(-3, 12),
     st.sampled_from([0, 1, 2, 64, 65, 100, 2**32, -(2**31)]),
@@ -67,12 +130,25 @@ numbers = st.one_of(
 )
 scalars = st.one_of(numbers, st.booleans(), st.sampled_from(WORDS), st.text(string.printable, max_size=6))
 values = st.one_of(scalars, st.lists(scalars, max_size=4), st.lists(st.lists(numbers, max_size=3), max_size=3))
-keys = st.one_of(st.sampled_from(FIELDS), st.sampled_from(["haed", "variants", "label", "seconds", "x.y", ""]),
-                 st.text(string.ascii_lowercase + "_.", min_size=1, max_size=8))
+keys = st.one_of(
+    st.sampled_from(FIELDS),
+    st.sampled_from(["haed", "variants", "label", "seconds", "x.y", ""]),
+    st.text(string.ascii_lowercase + "_.", min_size=1, max_size=8),
+)
 
 # Small, cheap-to-validate bases: the toy XOR task and a one-room robot.
-XOR_BASE = {"task": "xor", "function_set": "xor", "terminals": ["a", "b"], "genes": 1, "combine": "single",
-            "thresholds": 1.0, "activation": "step", "population": 10, "generations": 2, "runs": 1}
+XOR_BASE = {
+    "task": "xor",
+    "function_set": "xor",
+    "terminals": ["a", "b"],
+    "genes": 1,
+    "combine": "single",
+    "thresholds": 1.0,
+    "activation": "step",
+    "population": 10,
+    "generations": 2,
+    "runs": 1,
+}
 ROBOT_BASE = {"rooms": ["env1"], "population": 10, "generations": 2, "runs": 1, "seconds": 2.0}
 # Keep the robot's work small: a huge 'seconds / dt' is a (slow) valid value.
 SMALL_WORK = {"seconds", "dt", "noise_trials", "test_starts"}
@@ -119,10 +195,15 @@ def _near(default, name: str = ""):
 
 FIELD_DEFAULTS = {f.name: f.default for f in dataclasses.fields(config_mod.Config) if f.name in config_mod.field_docs()}
 near_values = st.sampled_from(sorted(FIELD_DEFAULTS)).flatmap(
-    lambda k: st.tuples(st.just(k), _near(FIELD_DEFAULTS[k], k)))
+    lambda k: st.tuples(st.just(k), _near(FIELD_DEFAULTS[k], k))
+)
 config_dicts = st.builds(
-    lambda base, near, extra, variants: {**base, **dict(near), **extra,
-                                         **({"variants": variants} if variants is not None else {})},
+    lambda base, near, extra, variants: {
+        **base,
+        **dict(near),
+        **extra,
+        **({"variants": variants} if variants is not None else {}),
+    },
     st.sampled_from([XOR_BASE, ROBOT_BASE, ROBOT_BASE, {}]),
     st.lists(near_values, max_size=3),
     st.one_of(st.just({}), st.just({}), st.dictionaries(keys, values, max_size=2)),
@@ -133,8 +214,10 @@ config_dicts = st.builds(
 def _validate(cfg) -> None:
     """Everything a sweep checks before it compiles."""
     variants = config_mod.expand_variants(cfg)
-    if any(v.config.task == "wallfollow" and (v.config.seconds / v.config.dt > 2000 or v.config.noise_trials > 8)
-           for v in variants):
+    if any(
+        v.config.task == "wallfollow" and (v.config.seconds / v.config.dt > 2000 or v.config.noise_trials > 8)
+        for v in variants
+    ):
         return  # valid, but building its arrays is slow: validated elsewhere
     sweep.validate(variants)
 
@@ -154,24 +237,62 @@ def test_random_config_tables_raise_only_user_errors(data):
 
 
 override_values = st.one_of(
-    st.sampled_from(["5", "0", "-1", "1.5", "nan", "inf", "true", "[]", "['ramp', 'linear']", "[1, 1]", "[2, -2]",
-                     "ramp", "'2/L'", "none", "[[1, 2], [3]]", "{a = 1}", "=", "\"", "[", "'env1'", "200"]),
+    st.sampled_from(
+        [
+            "5",
+            "0",
+            "-1",
+            "1.5",
+            "nan",
+            "inf",
+            "true",
+            "[]",
+            "['ramp', 'linear']",
+            "[1, 1]",
+            "[2, -2]",
+            "ramp",
+            "'2/L'",
+            "none",
+            "[[1, 2], [3]]",
+            "{a = 1}",
+            "=",
+            '"',
+            "[",
+            "'env1'",
+            "200",
+        ]
+    ),
     st.text(string.printable, max_size=10),
 )
 override_keys = st.one_of(keys, st.sampled_from(["a.head", "b.runs", "a.ramp_eps", "zz.head", "a.", ".head", " "]))
+
+
 def _literal(v) -> str:
     return sweep._toml_literal(v) if not (isinstance(v, float) and not math.isfinite(v)) else str(v).lower()
 
 
-near_overrides = near_values.map(lambda kv: f"{kv[0]}={_literal(kv[1])}" if not isinstance(kv[1], str)
-                                 else f"{kv[0]}={kv[1]}")
-prefixed = st.tuples(st.sampled_from(["a.", "b.", ""]), near_values).map(lambda t: f"{t[0]}{t[1][0]}={_literal(t[1][1])}")
-overrides = st.lists(st.one_of(near_overrides, near_overrides, prefixed,
-                               st.builds(lambda k, v: f"{k}={v}", override_keys, override_values),
-                               st.text(string.printable, max_size=12)), min_size=1, max_size=3)
+near_overrides = near_values.map(
+    lambda kv: f"{kv[0]}={_literal(kv[1])}" if not isinstance(kv[1], str) else f"{kv[0]}={kv[1]}"
+)
+prefixed = st.tuples(st.sampled_from(["a.", "b.", ""]), near_values).map(
+    lambda t: f"{t[0]}{t[1][0]}={_literal(t[1][1])}"
+)
+overrides = st.lists(
+    st.one_of(
+        near_overrides,
+        near_overrides,
+        prefixed,
+        st.builds(lambda k, v: f"{k}={v}", override_keys, override_values),
+        st.text(string.printable, max_size=12),
+    ),
+    min_size=1,
+    max_size=3,
+)
 BASES = {
     "xor": config_mod.load_config(XOR_BASE),
-    "robot": config_mod.load_config({**ROBOT_BASE, "variants": [{"label": "a"}, {"label": "b", "activation": "linear"}]}),
+    "robot": config_mod.load_config(
+        {**ROBOT_BASE, "variants": [{"label": "a"}, {"label": "b", "activation": "linear"}]}
+    ),
 }
 
 
@@ -247,8 +368,21 @@ def test_random_maps_raise_map_errors_or_give_finite_fitness(text):
             assert reference.in_free_cell(room, x, y), (text, x, y)
 
 
-sim_fields = st.sampled_from(["dt", "wheel_distance", "collision_penalty", "wander_penalty", "stationary_penalty",
-                              "max_wheel_speed", "sensor_noise", "motor_noise", "radius", "nope", "sensor_period"])
+sim_fields = st.sampled_from(
+    [
+        "dt",
+        "wheel_distance",
+        "collision_penalty",
+        "wander_penalty",
+        "stationary_penalty",
+        "max_wheel_speed",
+        "sensor_noise",
+        "motor_noise",
+        "radius",
+        "nope",
+        "sensor_period",
+    ]
+)
 
 
 @_fuzz(200)
@@ -276,8 +410,12 @@ def genes(draw, functions: str, terminals: str, head: int, tail: int, dw: int, d
         return draw(st.text(string.printable, max_size=head + tail + dw + dt + 2))
     part = lambda alphabet, n: draw(st.text(alphabet, min_size=n, max_size=n))  # noqa: E731
     with_dt = dt and draw(st.booleans())
-    text = list(part(functions + terminals, head) + part(terminals, tail) + part("0123456789", dw)
-                + (part("0123456789", dt) if with_dt else ""))
+    text = list(
+        part(functions + terminals, head)
+        + part(terminals, tail)
+        + part("0123456789", dw)
+        + (part("0123456789", dt) if with_dt else "")
+    )
     for _ in range(draw(st.sampled_from([0, 0, 0, 1, 2]))):  # damage: a symbol, a deletion, an insertion
         i = draw(st.integers(0, max(0, len(text) - 1)))
         how = draw(st.sampled_from(["swap", "drop", "add"]))
@@ -313,8 +451,11 @@ WEIGHTS = [0.5, -1.0, 1.5, 2.0, -0.25]
 
 
 @_fuzz(150)
-@given(st.one_of(genes("+*Q", "ab", 3, 4, 0).map(lambda g: (g, False)),
-                 genes("DT", "ab", 3, 7, 9, 3).map(lambda g: (g, True))))
+@given(
+    st.one_of(
+        genes("+*Q", "ab", 3, 4, 0).map(lambda g: (g, False)), genes("DT", "ab", 3, 7, 9, 3).map(lambda g: (g, True))
+    )
+)
 def test_random_karva_strings_evaluate_or_raise_user_errors(case):
     text, neural = case
     try:

@@ -15,9 +15,16 @@ from gepjax.experiments.config import ConfigError
 XOR = pathlib.Path(__file__).resolve().parents[2] / "configs" / "xor.toml"
 
 
-@pytest.mark.parametrize("override, field", [("population=1000000000", "population"), ("runs=100000000", "runs"),
-                                             ("weight_array_size=1000000000", "weight_array_size"),
-                                             ("generations=2000000000", "generations"), ("chunk=2000000000", "chunk")])
+@pytest.mark.parametrize(
+    "override, field",
+    [
+        ("population=1000000000", "population"),
+        ("runs=100000000", "runs"),
+        ("weight_array_size=1000000000", "weight_array_size"),
+        ("generations=2000000000", "generations"),
+        ("chunk=2000000000", "chunk"),
+    ],
+)
 def test_a_sweep_beyond_the_memory_is_refused_by_plan(override, field):
     with pytest.raises(ConfigError) as e:
         sweeps.plan(XOR, [override])
@@ -31,8 +38,15 @@ def test_memory_is_the_devices_or_the_machines():
     assert limits.device_memory(jax.devices()[0]) > 0
 
 
-@pytest.mark.parametrize("bad, field", [(dict(unroll=0), "unroll"), (dict(unroll=-3), "unroll"),
-                                        (dict(unroll=1.5), "unroll"), (dict(devices=["cpu:0"]), "devices")])
+@pytest.mark.parametrize(
+    "bad, field",
+    [
+        (dict(unroll=0), "unroll"),
+        (dict(unroll=-3), "unroll"),
+        (dict(unroll=1.5), "unroll"),
+        (dict(devices=["cpu:0"]), "devices"),
+    ],
+)
 def test_plan_refuses_bad_arguments(bad, field):
     with pytest.raises(UserError) as e:
         sweeps.plan(XOR, **bad)
@@ -49,6 +63,7 @@ def test_the_estimate_is_a_lower_bound_of_xlas_memory():
     compiled, _ = _compiled_chunk(prog.static, p.mesh, chunk_fn, states, _to_global(prog.batch.params, p.mesh, P(AXIS)))
     m = compiled.memory_analysis()
     xla = m.argument_size_in_bytes + m.output_size_in_bytes + m.temp_size_in_bytes - m.alias_size_in_bytes
-    need = limits.sweep_bytes(p.variants[0].config, len(prog.batch.key_data), p.mesh.devices.size,
-                              prog.static.shard, prog.static.block)
+    need = limits.sweep_bytes(
+        p.variants[0].config, len(prog.batch.key_data), p.mesh.devices.size, prog.static.shard, prog.static.block
+    )
     assert 0 < need.device * p.mesh.devices.size <= xla

@@ -63,8 +63,9 @@ def test_notebooks_run_top_to_bottom(tmp_path_factory, monkeypatch):
     for name in NOTEBOOKS:
         nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
         t0 = time.perf_counter()
-        client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
-                                         resources={"metadata": {"path": str(ROOT / "notebooks")}})
+        client = nbclient.NotebookClient(
+            nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}
+        )
         client.execute()  # raises CellExecutionError on the first failing cell
         times[name] = time.perf_counter() - t0
         outs = _outputs_text(nb)

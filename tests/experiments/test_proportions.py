@@ -14,14 +14,17 @@ from gepjax.errors import UserError
 from gepjax.experiments import proportions as pr
 
 
-@pytest.mark.parametrize("k, n, low, high", [
-    # Newcombe, "Two-sided confidence intervals for the single proportion"
-    # (1998), Table I, method 3 (the Wilson score interval)
-    (81, 263, 0.2553, 0.3662),
-    (15, 148, 0.0624, 0.1605),
-    (0, 20, 0.0000, 0.1611),
-    (1, 29, 0.0061, 0.1718),
-])
+@pytest.mark.parametrize(
+    "k, n, low, high",
+    [
+        # Newcombe, "Two-sided confidence intervals for the single proportion"
+        # (1998), Table I, method 3 (the Wilson score interval)
+        (81, 263, 0.2553, 0.3662),
+        (15, 148, 0.0624, 0.1605),
+        (0, 20, 0.0000, 0.1611),
+        (1, 29, 0.0061, 0.1718),
+    ],
+)
 def test_wilson_matches_newcombe(k, n, low, high):
     lo, hi = pr.wilson(k, n)
     assert (round(lo, 4), round(hi, 4)) == (low, high)
@@ -106,8 +109,15 @@ def test_fidelity_report_table(tmp_path):
     family = [(f"{s} {a} {room}", k, n, pk, 20) for s, a, room, k, n, pk in rows]
     comps = pr.compare(family)
     for (s, a, room, k, n, pk), c in zip(rows, comps):
-        assert k == wins[(next(lab for lab in labels if variants[lab].activation == a and lab.startswith(s)),
-                          ["env1", "env2"].index(room))]
+        assert (
+            k
+            == wins[
+                (
+                    next(lab for lab in labels if variants[lab].activation == a and lab.startswith(s)),
+                    ["env1", "env2"].index(room),
+                )
+            ]
+        )
         assert pk == paper.PAPER_SUCCESSES[(a, room)]
         assert f"| {s} | {a} | {room} | {k}/{n} ({100 * k / n:.0f} %) |" in text
         assert pr.format_p(c.p_holm) in text

@@ -53,8 +53,17 @@ def test_friedman_with_ties_matches_scipy():
 @pytest.mark.parametrize(
     "k, q05, q10",
     # Demšar (2006), table 5(a): critical values of the two-tailed Nemenyi test.
-    [(2, 1.960, 1.645), (3, 2.343, 2.052), (4, 2.569, 2.291), (5, 2.728, 2.459), (6, 2.850, 2.589),
-     (7, 2.949, 2.693), (8, 3.031, 2.780), (9, 3.102, 2.855), (10, 3.164, 2.920)],
+    [
+        (2, 1.960, 1.645),
+        (3, 2.343, 2.052),
+        (4, 2.569, 2.291),
+        (5, 2.728, 2.459),
+        (6, 2.850, 2.589),
+        (7, 2.949, 2.693),
+        (8, 3.031, 2.780),
+        (9, 3.102, 2.855),
+        (10, 3.164, 2.920),
+    ],
 )
 def test_nemenyi_q_matches_demsar_table(k, q05, q10):
     # The table prints three decimals, not always rounded (k=3: 2.343 for
@@ -132,8 +141,14 @@ def _synthetic(V=3, R=2, N=5, G=8, seed=0, flat=False):
     if flat:
         best = np.full((V, R, N, G), 10.0)
         mean = np.full((V, R, N, G), -5.0)
-    return SweepResult.from_history([f"v{i}" for i in range(V)], ["env1", "env2", "env3"][:R], best, mean, maxima,
-                                    meta={"wall_time_s": 1.0, "name": "synthetic"})
+    return SweepResult.from_history(
+        [f"v{i}" for i in range(V)],
+        ["env1", "env2", "env3"][:R],
+        best,
+        mean,
+        maxima,
+        meta={"wall_time_s": 1.0, "name": "synthetic"},
+    )
 
 
 def test_report_writes_every_file(tmp_path):
@@ -148,8 +163,18 @@ def test_report_writes_every_file(tmp_path):
         return [p]
 
     written = {p.name for p in report(tmp_path, extra=[trajectories])}
-    expected = {"success.md", "success.csv", "fitness_best.png", "fitness_mean.png", "stats.md", "stats.json",
-                "cd_best.png", "cd_mean.png", "report.md", "trajectory_env1.png"}
+    expected = {
+        "success.md",
+        "success.csv",
+        "fitness_best.png",
+        "fitness_mean.png",
+        "stats.md",
+        "stats.json",
+        "cd_best.png",
+        "cd_mean.png",
+        "report.md",
+        "trajectory_env1.png",
+    }
     assert written == expected and calls == [res.variants]
     for name in expected:
         assert (tmp_path / name).stat().st_size > 0, name

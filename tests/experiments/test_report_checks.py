@@ -33,9 +33,14 @@ def _skewed(V=3, R=2, N=10, G=8, seed=0) -> SweepResult:
         best[:, r][low] = rng.uniform(0.0, 10.0, (int(low.sum()), G))
     best = np.maximum.accumulate(best, axis=-1)
     mean = best - rng.uniform(0, 500, best.shape) ** 1.5
-    return SweepResult.from_history([f"v{i}" for i in range(V)], ["env1", "env2"][:R], best, mean, MAXIMA[:R],
-                                    meta={"wall_time_s": 12.5, "machine": "host-xyz", "date": "2031-01-02 03:04",
-                                          "device": "cpu x2"})
+    return SweepResult.from_history(
+        [f"v{i}" for i in range(V)],
+        ["env1", "env2"][:R],
+        best,
+        mean,
+        MAXIMA[:R],
+        meta={"wall_time_s": 12.5, "machine": "host-xyz", "date": "2031-01-02 03:04", "device": "cpu x2"},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -167,10 +172,11 @@ def test_a_line_hidden_under_another_is_named_and_marked():
     markers = [ln for ln in ax.get_lines() if ln.get_linestyle() == "None"]
     assert len(markers) == 3 and len({ln.get_marker() for ln in markers}) == 3
     # the hidden line's markers fall between the other's and are drawn above every line
-    first, second = (set(np.arange(12)[ln.get_markevery()[0]::ln.get_markevery()[1]]) for ln in markers[:2])
+    first, second = (set(np.arange(12)[ln.get_markevery()[0] :: ln.get_markevery()[1]]) for ln in markers[:2])
     assert first and not first <= second
-    assert min(ln.get_zorder() for ln in markers) > max(ln.get_zorder() for ln in ax.get_lines()
-                                                        if ln.get_linestyle() != "None")
+    assert min(ln.get_zorder() for ln in markers) > max(
+        ln.get_zorder() for ln in ax.get_lines() if ln.get_linestyle() != "None"
+    )
 
 
 def test_the_report_says_what_it_draws_unless_quiet(folder, tmp_path, capsys):
@@ -178,8 +184,10 @@ def test_the_report_says_what_it_draws_unless_quiet(folder, tmp_path, capsys):
     capsys.readouterr()
     rep.report(d, extra=[lambda result, directory: rep.status("drawing the hook's figures ...") or []])
     err = capsys.readouterr().err.splitlines()
-    assert err[0] == f"gepjax: writing the report of {d}: 4 figures (fitness over generations, critical differences) " \
-                     "and the statistics ..."
+    assert (
+        err[0] == f"gepjax: writing the report of {d}: 4 figures (fitness over generations, critical differences) "
+        "and the statistics ..."
+    )
     assert err[1:] == ["gepjax: drawing the hook's figures ..."]
     rep.report(d, extra=[lambda result, directory: rep.status("drawing ...") or []], progress=False)
     assert capsys.readouterr().err == ""
@@ -204,7 +212,7 @@ def _pairs_table(md: str) -> list[dict[str, str]]:
     start = next(i for i, x in enumerate(lines) if x.startswith("| pair"))
     header = [h.strip() for h in lines[start].strip("|").split("|")]
     rows = []
-    for x in lines[start + 1:]:
+    for x in lines[start + 1 :]:
         if " vs " not in x:
             break
         rows.append(dict(zip(header, (c.strip() for c in x.strip("|").split("|")))))
@@ -283,18 +291,21 @@ def _edit_summary(d, **kw):
     (d / "summary.json").write_text(json.dumps(s))
 
 
-@pytest.mark.parametrize("damage, names", [
-    ("truncate_rows", ("history.csv", "240 of the 480 rows", "first missing")),
-    ("truncate_mid_row", ("history.csv", "row ", "columns")),
-    ("no_history", ("history.csv", "missing")),
-    ("generations_up", ("history.csv", "480 of the 540 rows", "9 generations")),
-    ("generations_down", ("history.csv", "generation 6", "generations = 6")),
-    ("runs_down", ("history.csv", "run 9", "runs = 9")),
-    ("rooms_dropped", ("history.csv", "room 'env2'")),
-    ("variant_renamed", ("history.csv", "variant 'v2'")),
-    ("not_json", ("summary.json", "not valid JSON")),
-    ("no_summary", ("summary.json", "not a results folder")),
-])
+@pytest.mark.parametrize(
+    "damage, names",
+    [
+        ("truncate_rows", ("history.csv", "240 of the 480 rows", "first missing")),
+        ("truncate_mid_row", ("history.csv", "row ", "columns")),
+        ("no_history", ("history.csv", "missing")),
+        ("generations_up", ("history.csv", "480 of the 540 rows", "9 generations")),
+        ("generations_down", ("history.csv", "generation 6", "generations = 6")),
+        ("runs_down", ("history.csv", "run 9", "runs = 9")),
+        ("rooms_dropped", ("history.csv", "room 'env2'")),
+        ("variant_renamed", ("history.csv", "variant 'v2'")),
+        ("not_json", ("summary.json", "not valid JSON")),
+        ("no_summary", ("summary.json", "not a results folder")),
+    ],
+)
 def test_a_damaged_folder_is_refused_naming_file_and_row(folder, tmp_path, damage, names):
     d = _copy(folder, tmp_path)
     hist = (d / "history.csv").read_text()
@@ -329,7 +340,7 @@ def test_a_damaged_folder_is_refused_naming_file_and_row(folder, tmp_path, damag
         s["results"]["w2"] = s["results"].pop("v2")
         (d / "summary.json").write_text(json.dumps(s))
     elif damage == "not_json":
-        (d / "summary.json").write_text("{\"variants\": ")
+        (d / "summary.json").write_text('{"variants": ')
     elif damage == "no_summary":
         (d / "summary.json").unlink()
     before = sorted(p.name for p in d.iterdir())

@@ -22,24 +22,33 @@ def _result(V=3, R=2, N=4, G=6, seed=0, **kw):
     expr = [[[f"left = D[ramp](0.5*F - 1.0)\nright = {v}{r}{n}" for n in range(N)] for r in range(R)] for v in range(V)]
     rooms = ["env1", "env2", "env3"][:R]
     return SweepResult.from_history(
-        [f"var-{v}" for v in range(V)], rooms, best, mean, [72.0, 76.0, 50.0][:R],
-        best_karva=karva, best_expression=expr, config_toml=Config().to_toml(),
+        [f"var-{v}" for v in range(V)],
+        rooms,
+        best,
+        mean,
+        [72.0, 76.0, 50.0][:R],
+        best_karva=karva,
+        best_expression=expr,
+        config_toml=Config().to_toml(),
         meta={"wall_time_s": 12.5, "machine": "test box", "devices": ["cpu:0"], "bad": float("nan"), **kw},
     )
 
 
 def test_success_against_hand_made_history():
     # V=2 variants, R=2 rooms (maxima 72, 76), 3 runs, 5 generations.
-    best = np.array([
-        [  # variant 0
-            [[10, 40, 72, 72, 72], [10, 20, 30, 40, 71], [72, 72, 72, 72, 72]],  # env1
-            [[10, 40, 72, 75, 76], [76, 76, 76, 76, 76], [0, 0, 0, 0, 0]],  # env2
+    best = np.array(
+        [
+            [  # variant 0
+                [[10, 40, 72, 72, 72], [10, 20, 30, 40, 71], [72, 72, 72, 72, 72]],  # env1
+                [[10, 40, 72, 75, 76], [76, 76, 76, 76, 76], [0, 0, 0, 0, 0]],  # env2
+            ],
+            [  # variant 1: no elitism, success at a middle generation still counts
+                [[0, 72, 5, 5, 5], [np.nan] * 5, [71.9999999, 0, 0, 0, 0]],
+                [[0, 0, 0, 0, 80], [0, 0, 0, 0, 0], [0, 0, 0, 0, 0]],
+            ],
         ],
-        [  # variant 1: no elitism, success at a middle generation still counts
-            [[0, 72, 5, 5, 5], [np.nan] * 5, [71.9999999, 0, 0, 0, 0]],
-            [[0, 0, 0, 0, 80], [0, 0, 0, 0, 0], [0, 0, 0, 0, 0]],
-        ],
-    ], dtype=np.float64)
+        dtype=np.float64,
+    )
     success, first = success_from_history(best, np.array([72.0, 76.0]))
     assert success.tolist() == [[[True, False, True], [True, True, False]], [[True, False, True], [True, False, False]]]
     assert first.tolist() == [[[2, -1, 0], [4, 0, -1]], [[1, -1, 0], [4, -1, -1]]]
@@ -55,8 +64,17 @@ def test_save_writes_every_file_with_exact_columns(tmp_path):
     res = _result()
     written = res.save(tmp_path)
     names = {p.name for p in written}
-    assert names == {"config.toml", "history.csv", "summary.json", "success.md", "success.csv",
-                     "best_chromosomes.md", "best_chromosomes.json", "run.json", "manifest.json"}
+    assert names == {
+        "config.toml",
+        "history.csv",
+        "summary.json",
+        "success.md",
+        "success.csv",
+        "best_chromosomes.md",
+        "best_chromosomes.json",
+        "run.json",
+        "manifest.json",
+    }
     with open(tmp_path / "history.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == HISTORY_COLUMNS == ("variant", "room", "run", "generation", "best_fitness", "mean_fitness")
@@ -98,14 +116,22 @@ def test_history_csv_is_what_a_csv_writer_writes_row_by_row():
     # The reference: one csv.writer row per (variant, room, run, generation),
     # labels that need quoting (a comma, a quote, a line break) included.
     res = _result(V=2, R=2, N=3, G=4, seed=5)
-    res.variants, res.rooms = ['a,b', 'say "x"'], ["env1", "r\nx"]
+    res.variants, res.rooms = ["a,b", 'say "x"'], ["env1", "r\nx"]
     res.best_fitness[0, 0, 0, 0], res.mean_fitness[1, 1, 2, 3] = np.nan, -np.inf
     ref = io.StringIO()
     w = csv.writer(ref, lineterminator="\n")
     w.writerow(HISTORY_COLUMNS)
     for v, r, n, g in np.ndindex(res.best_fitness.shape):
-        w.writerow((res.variants[v], res.rooms[r], n, g, repr(float(res.best_fitness[v, r, n, g])),
-                    repr(float(res.mean_fitness[v, r, n, g]))))
+        w.writerow(
+            (
+                res.variants[v],
+                res.rooms[r],
+                n,
+                g,
+                repr(float(res.best_fitness[v, r, n, g])),
+                repr(float(res.mean_fitness[v, r, n, g])),
+            )
+        )
     assert res.history_csv() == ref.getvalue()
 
 

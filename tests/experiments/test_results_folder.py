@@ -25,8 +25,16 @@ from gepjax.experiments.results import SweepResult
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 MAP = ROOT / "sims" / "wallfollow" / "maps" / "env1.txt"
-SAME_BYTES = ["config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.json",
-              "best_chromosomes.md", "manifest.json"]
+SAME_BYTES = [
+    "config.toml",
+    "history.csv",
+    "summary.json",
+    "success.md",
+    "success.csv",
+    "best_chromosomes.json",
+    "best_chromosomes.md",
+    "manifest.json",
+]
 
 
 @pytest.fixture(scope="module")
@@ -36,9 +44,10 @@ def xor():
 
 @pytest.fixture(scope="module")
 def map_cfg():
-    return sweeps.resolve(ROOT / "configs" / "gepnn-ramp.toml",
-                          ["population=6", "runs=1", "generations=2", "chunk=2", "seconds=1.0",
-                           f"rooms=[{json.dumps(str(MAP))}]"])
+    return sweeps.resolve(
+        ROOT / "configs" / "gepnn-ramp.toml",
+        ["population=6", "runs=1", "generations=2", "chunk=2", "seconds=1.0", f"rooms=[{json.dumps(str(MAP))}]"],
+    )
 
 
 @pytest.fixture(scope="module")

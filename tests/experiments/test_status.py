@@ -109,8 +109,11 @@ def test_the_bar_and_the_compile_line_name_every_variant_of_a_program(monkeypatc
 
     monkeypatch.setattr(sweep, "run_program", fake_run)
     monkeypatch.setattr(sweep, "_programs", lambda *a: None)
-    p = sweep.plan(ROOT / "configs" / "gepnn-ramp.toml", ["runs=2", "rooms=['env1']"],
-                   activation=["linear", "ramp", "logistic", "hyperbolic"])
+    p = sweep.plan(
+        ROOT / "configs" / "gepnn-ramp.toml",
+        ["runs=2", "rooms=['env1']"],
+        activation=["linear", "ramp", "logistic", "hyperbolic"],
+    )
     with pytest.raises(StopIteration):
         sweep._run(p, True)
     desc, compiling = seen[0]
@@ -123,15 +126,28 @@ def test_bench_says_what_it_times(fast, monkeypatch, tmp_path):
 
     def slow(*a, **k):
         time.sleep(0.12)
-        return {"share": {}, "memory_bytes": {}, "compile_init_s": 0.0, "compile_chunk_s": 0.0, "generation_s": 0.0,
-                "robot_steps_per_s": 1.0, "reference_robot_steps_per_s": 1.0, "speedup_vs_reference": 1.0,
-                "peak_rss_mb": 0.0, "config": a[0], "room": a[1]}
+        return {
+            "share": {},
+            "memory_bytes": {},
+            "compile_init_s": 0.0,
+            "compile_chunk_s": 0.0,
+            "generation_s": 0.0,
+            "robot_steps_per_s": 1.0,
+            "reference_robot_steps_per_s": 1.0,
+            "speedup_vs_reference": 1.0,
+            "peak_rss_mb": 0.0,
+            "config": a[0],
+            "room": a[1],
+        }
 
     monkeypatch.setattr(bench, "bench_one", slow)
     monkeypatch.setattr(bench, "sweep_throughput", lambda *a: time.sleep(0.12) or 1.0)
-    monkeypatch.setattr(bench, "big_batch_memory", lambda: time.sleep(0.12) or {"robots": 1, "steps": 1,
-                                                                                 "memory": {"total": 1}})
-    monkeypatch.setattr(bench, "machine", lambda: dict.fromkeys(("node", "devices", "device_kind", "platform", "jax"), "x"))
+    monkeypatch.setattr(
+        bench, "big_batch_memory", lambda: time.sleep(0.12) or {"robots": 1, "steps": 1, "memory": {"total": 1}}
+    )
+    monkeypatch.setattr(
+        bench, "machine", lambda: dict.fromkeys(("node", "devices", "device_kind", "platform", "jax"), "x")
+    )
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         lines = _stderr(cli.main, ["bench", "--json", str(tmp_path / "b.json")])
@@ -167,8 +183,14 @@ def test_the_gif_says_which_frame_it_draws(fast, monkeypatch, tmp_path):
     monkeypatch.setattr(render, "save_room_figure", lambda *a, **k: None)
     room = load_room("env1")
     traj = np.zeros((1, 1, 1, 41, 3))
-    ro = types.SimpleNamespace(trajectory=traj, rooms=[room], room_names=["env1"], fitness=np.zeros((1, 1, 1)),
-                               covered=np.zeros((1, 1, 1)), collisions=np.zeros((1, 1, 1)))
+    ro = types.SimpleNamespace(
+        trajectory=traj,
+        rooms=[room],
+        room_names=["env1"],
+        fitness=np.zeros((1, 1, 1)),
+        covered=np.zeros((1, 1, 1)),
+        collisions=np.zeros((1, 1, 1)),
+    )
     lines = _stderr(controllers.pictures, ro, tmp_path, ["c"])
     assert lines[0].startswith("gepjax: drawing the GIF trajectory_c_env1.gif: 5 frames")
     assert any("frame 5 of 5" in x for x in lines[1:]), lines
@@ -202,8 +224,19 @@ def test_a_small_sweep_prints_a_line_at_least_every_5_s(tmp_path):
 
 
 def test_quiet_sweep_prints_no_status(tmp_path):
-    cmd = [sys.executable, "-m", "gepjax.experiments.cli", "sweep", XOR, "--set", "generations=2", "--no-report",
-           "--quiet", "--out", str(tmp_path / "q")]
+    cmd = [
+        sys.executable,
+        "-m",
+        "gepjax.experiments.cli",
+        "sweep",
+        XOR,
+        "--set",
+        "generations=2",
+        "--no-report",
+        "--quiet",
+        "--out",
+        str(tmp_path / "q"),
+    ]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == "", r.stderr
 
@@ -215,11 +248,19 @@ def _slow_refusal(*a, **k):
     raise UserError("stub", "stops here")
 
 
-@pytest.mark.parametrize("argv, module, name, expect", [
-    (["export", "x"], "gepjax.experiments.export.command", "export_document", "gepjax: reading x and checking"),
-    (["evaluate", "c.json"], "gepjax.experiments.evaluate", "evaluate", "gepjax: evaluating 1 controller(s)"),
-    (["demo", "--runs", "2"], "gepjax.problems.boolean", "evolve_setup", "gepjax: compiling and running the 2 runs"),
-])
+@pytest.mark.parametrize(
+    "argv, module, name, expect",
+    [
+        (["export", "x"], "gepjax.experiments.export.command", "export_document", "gepjax: reading x and checking"),
+        (["evaluate", "c.json"], "gepjax.experiments.evaluate", "evaluate", "gepjax: evaluating 1 controller(s)"),
+        (
+            ["demo", "--runs", "2"],
+            "gepjax.problems.boolean",
+            "evolve_setup",
+            "gepjax: compiling and running the 2 runs",
+        ),
+    ],
+)
 def test_export_evaluate_and_demo_say_what_they_wait_for(fast, monkeypatch, argv, module, name, expect):
     import importlib
 

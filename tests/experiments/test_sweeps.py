@@ -8,8 +8,8 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import pathlib
+import shutil
 import socket
 import subprocess
 import sys
@@ -28,8 +28,16 @@ CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
 # One tiny shape for every shipped config, so configs with the same genome
 # layout share one compiled program (the lru_cache in programs._programs).
 TINY = ["population=6", "runs=2", "generations=2", "chunk=2", "seconds=0.5"]
-FILES = ["config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.md",
-         "best_chromosomes.json", "run.json"]
+FILES = [
+    "config.toml",
+    "history.csv",
+    "summary.json",
+    "success.md",
+    "success.csv",
+    "best_chromosomes.md",
+    "best_chromosomes.json",
+    "run.json",
+]
 
 
 def _tiny(cfg):
@@ -68,8 +76,9 @@ def test_shipped_config_runs_and_writes_results(path, tmp_path):
 
 @pytest.fixture(scope="module")
 def small_ramp():
-    return sweeps.resolve(ROOT / "configs" / "gepnn-ramp.toml", ["population=8", "runs=2", "generations=3",
-                                                                  "chunk=2", "seconds=1.0"])
+    return sweeps.resolve(
+        ROOT / "configs" / "gepnn-ramp.toml", ["population=8", "runs=2", "generations=3", "chunk=2", "seconds=1.0"]
+    )
 
 
 def test_activation_sweep_is_one_program_and_slices_equal_single_runs(small_ramp):
@@ -199,11 +208,33 @@ def _two_processes(over: list[str], outs, extra=(), ok=True) -> list[str]:
     ``outs``); their output, after checking they succeed (``ok``)."""
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONPATH=str(ROOT))
     port = _free_port()
-    cmd = [sys.executable, "-m", "gepjax.experiments.cli", "sweep", str(ROOT / "configs" / "xor.toml"),
-           *[a for o in over for a in ("--set", o)], "--quiet", "--no-report", "--cpu-devices", "1",
-           "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2", *extra]
-    procs = [subprocess.Popen(cmd + ["--process-id", str(i), "--out", str(outs[i])], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for i in range(2)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "gepjax.experiments.cli",
+        "sweep",
+        str(ROOT / "configs" / "xor.toml"),
+        *[a for o in over for a in ("--set", o)],
+        "--quiet",
+        "--no-report",
+        "--cpu-devices",
+        "1",
+        "--coordinator",
+        f"127.0.0.1:{port}",
+        "--num-processes",
+        "2",
+        *extra,
+    ]
+    procs = [
+        subprocess.Popen(
+            cmd + ["--process-id", str(i), "--out", str(outs[i])],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for i in range(2)
+    ]
     logs = [p.communicate(timeout=300)[0] for p in procs]
     for p, o in zip(procs, logs):
         assert (p.returncode == 0) == ok, o[-3000:]
@@ -215,8 +246,9 @@ def test_two_processes_on_localhost_equal_one(tmp_path):
     device each, each taking half of the batch (XOR, 4 runs)."""
     over = ["runs=4", "generations=4", "chunk=2", "population=10"]
     _two_processes(over, [tmp_path / "multi0", tmp_path / "multi1"])
-    single = sweeps.sweep(load_config(ROOT / "configs" / "xor.toml"), overrides=over, progress=False,
-                          out=tmp_path / "single")
+    single = sweeps.sweep(
+        load_config(ROOT / "configs" / "xor.toml"), overrides=over, progress=False, out=tmp_path / "single"
+    )
     multi = (tmp_path / "multi0" / "history.csv").read_text()
     assert multi == (tmp_path / "single" / "history.csv").read_text()
     assert not (tmp_path / "multi1").exists(), "only process 0 writes results"
@@ -236,8 +268,14 @@ def test_two_processes_checkpoint_their_shards_and_resume_in_one_or_two(tmp_path
     longer = [o.replace("generations=2", "generations=4") for o in over]
     xor = load_config(ROOT / "configs" / "xor.toml")
     sweeps.sweep(xor, overrides=longer, progress=False, out=tmp_path / "single", devices=jax.devices()[:1])
-    one = sweeps.sweep(xor, overrides=longer, progress=False, checkpoint_dir=tmp_path / "copy", out=tmp_path / "one",
-                       devices=jax.devices()[:1])
+    one = sweeps.sweep(
+        xor,
+        overrides=longer,
+        progress=False,
+        checkpoint_dir=tmp_path / "copy",
+        out=tmp_path / "one",
+        devices=jax.devices()[:1],
+    )
     assert one.meta["resumed_from"] == [2]
     _two_processes(longer, [tmp_path / "two", tmp_path / "two1"], ["--checkpoint-dir", str(ck)])
     assert json.loads((tmp_path / "two" / "run.json").read_text())["resumed_from"] == [2]
@@ -246,7 +284,8 @@ def test_two_processes_checkpoint_their_shards_and_resume_in_one_or_two(tmp_path
 
 
 def test_two_processes_refuse_different_checkpoint_folders(tmp_path):
-    logs = _two_processes(["runs=2", "generations=2", "population=10", "checkpoint_every=2"],
-                          [tmp_path / "a", tmp_path / "b"], ok=False)  # <out>/checkpoints: one folder each
+    logs = _two_processes(
+        ["runs=2", "generations=2", "population=10", "checkpoint_every=2"], [tmp_path / "a", tmp_path / "b"], ok=False
+    )  # <out>/checkpoints: one folder each
     for log in logs:
         assert "gepjax: checkpoint_dir: the processes of this sweep name different checkpoint folders" in log, log

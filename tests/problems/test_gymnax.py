@@ -24,14 +24,17 @@ from gepjax.program import decode  # noqa: E402
 
 
 def _cfg(**kw):
-    base = dict(task="gymnax", function_set="neural", head=3, genes=1, combine="single", weight_array_size=10,
-                population=6)
+    base = dict(
+        task="gymnax", function_set="neural", head=3, genes=1, combine="single", weight_array_size=10, population=6
+    )
     return Config(**{**base, **kw})
 
 
 def test_listing_problems_imports_no_gymnax():
-    code = ("import json, sys, gepjax; gepjax.problem_names(); import gepjax.experiments.config; "
-            "print(json.dumps(sorted(sys.modules)))")
+    code = (
+        "import json, sys, gepjax; gepjax.problem_names(); import gepjax.experiments.config; "
+        "print(json.dumps(sorted(sys.modules)))"
+    )
     mods = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
     assert not [m for m in mods if m.split(".")[0] in ("gymnax", "flax", "evosax")]
 
@@ -52,16 +55,19 @@ def test_inputs_and_outputs_come_from_the_environment():
     assert build.instances(ac)[0].max_fitness == -100.0
 
 
-@pytest.mark.parametrize("kw, key", [
-    (dict(env="NoSuchEnv-v0"), "env"),
-    (dict(env="Breakout-MinAtar"), "env"),          # an image observation
-    (dict(env="FrozenLake-misc"), "env"),           # a Discrete observation
-    (dict(env="Acrobot-v1", discrete_output="sign"), "discrete_output"),
-    (dict(env="Acrobot-v1"), "genes"),              # three actions, one output
-    (dict(env="Pendulum-v1"), "success_return"),    # no documented solved return
-    (dict(env="CartPole-v1", terminals=["x", "omega"]), "terminals"),
-    (dict(env="CartPole-v1", episodes=0), "episodes"),
-])
+@pytest.mark.parametrize(
+    "kw, key",
+    [
+        (dict(env="NoSuchEnv-v0"), "env"),
+        (dict(env="Breakout-MinAtar"), "env"),  # an image observation
+        (dict(env="FrozenLake-misc"), "env"),  # a Discrete observation
+        (dict(env="Acrobot-v1", discrete_output="sign"), "discrete_output"),
+        (dict(env="Acrobot-v1"), "genes"),  # three actions, one output
+        (dict(env="Pendulum-v1"), "success_return"),  # no documented solved return
+        (dict(env="CartPole-v1", terminals=["x", "omega"]), "terminals"),
+        (dict(env="CartPole-v1", episodes=0), "episodes"),
+    ],
+)
 def test_what_it_cannot_read_is_a_one_line_error(kw, key):
     with pytest.raises(ConfigError) as e:
         _cfg(**kw)
@@ -105,8 +111,9 @@ def test_fitness_is_the_mean_return_of_gymnax_episodes():
             obs, state = env.reset_env(jax.random.fold_in(k, 0), params)
             ret, t = 0.0, 0
             while True:
-                obs, state, r, term, _ = step(jax.random.fold_in(jax.random.fold_in(k, 1), t), state,
-                                              policy(prog, obs), params)
+                obs, state, r, term, _ = step(
+                    jax.random.fold_in(jax.random.fold_in(k, 1), t), state, policy(prog, obs), params
+                )
                 ret, t = ret + float(r), t + 1
                 if bool(term) or t >= 500:
                     break

@@ -14,8 +14,8 @@ from gepjax.errors import UserError
 from gepjax.experiments import build
 from gepjax.experiments import sweep as sweeps
 from gepjax.experiments.config import ConfigError, load_config
-from gepjax.task import SUCCESS_TOL, succeeded
 from gepjax.problems.wallfollow import task as wt
+from gepjax.task import SUCCESS_TOL, succeeded
 
 BASE = {"seconds": 0.5, "population": 6}
 
@@ -32,10 +32,13 @@ def test_entries_of_rooms_and_sets(tmp_path):
     assert _entries(rooms=["env1", "env2"]) == [("env1", ["env1"], False), ("env2", ["env2"], False)]
     assert _entries(rooms=["generated:0-2"]) == [(f"generated:{s}", [f"generated:{s}"], False) for s in range(3)]
     assert _entries(rooms=["generated:0-2"], train_on="all") == [
-        ("generated:0-2", ["generated:0", "generated:1", "generated:2"], True)]
+        ("generated:0-2", ["generated:0", "generated:1", "generated:2"], True)
+    ]
     assert _entries(rooms=["env1", "env2"], train_on="all") == [("env1+env2", ["env1", "env2"], True)]
-    assert _entries(rooms=["env2", "env1+generated:1"]) == [("env2", ["env2"], False),
-                                                           ("env1+generated:1", ["env1", "generated:1"], True)]
+    assert _entries(rooms=["env2", "env1+generated:1"]) == [
+        ("env2", ["env2"], False),
+        ("env1+generated:1", ["env1", "generated:1"], True),
+    ]
     from sims.wallfollow import generate_room
 
     for s in (5, 6):
@@ -51,13 +54,16 @@ def test_entries_of_rooms_and_sets(tmp_path):
     assert load_room(names[0]).max_fitness == wt.room_entries(_cfg(rooms=[str(tmp_path)]))[0].rooms[0].max_fitness
 
 
-@pytest.mark.parametrize("rooms, words", [
-    (["env1", "env1"], ["repeat"]),
-    (["env1", "generated:0-1", "generated:1"], ["generated:1", "more than once"]),
-    (["env1+env1"], ["more than once"]),
-    (["env1+"], ["empty"]),
-    (["no-such-room"], ["no-such-room"]),
-])
+@pytest.mark.parametrize(
+    "rooms, words",
+    [
+        (["env1", "env1"], ["repeat"]),
+        (["env1", "generated:0-1", "generated:1"], ["generated:1", "more than once"]),
+        (["env1+env1"], ["more than once"]),
+        (["env1+"], ["empty"]),
+        (["no-such-room"], ["no-such-room"]),
+    ],
+)
 def test_bad_room_lists_name_the_field(rooms, words):
     with pytest.raises((ConfigError, UserError)) as e:
         build.instances(_cfg(rooms=rooms))
@@ -143,8 +149,16 @@ def test_simulator_errors_become_one_line_user_errors(tmp_path):
     import types
 
     cfg = _cfg()
-    keys = ("dt", "wheel_distance", "collision_penalty", "wander_penalty", "stationary_penalty", "max_wheel_speed",
-            "sensor_noise", "motor_noise")
+    keys = (
+        "dt",
+        "wheel_distance",
+        "collision_penalty",
+        "wander_penalty",
+        "stationary_penalty",
+        "max_wheel_speed",
+        "sensor_noise",
+        "motor_noise",
+    )
     bad = types.SimpleNamespace(**{**{k: getattr(cfg, k) for k in keys}, "wheel_distance": -1.0})
     with pytest.raises(UserError) as err:
         wt.sim_params_of(bad)

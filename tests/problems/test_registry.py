@@ -110,8 +110,12 @@ def test_registration_refuses_to_replace_a_builtin_silently():
 def test_config_import_loads_no_simulator_and_no_toy_problem():
     code = "import json, sys, gepjax.experiments.config; print(json.dumps(sorted(sys.modules)))"
     mods = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
-    bad = [m for m in mods if m == "sims" or m.startswith(("sims.", "gepjax.problems.boolean", "gepjax.problems.parity",
-                                                            "gepjax.problems.regression"))]
+    bad = [
+        m
+        for m in mods
+        if m == "sims"
+        or m.startswith(("sims.", "gepjax.problems.boolean", "gepjax.problems.parity", "gepjax.problems.regression"))
+    ]
     assert not bad, f"importing the config loaded {bad}"
 
 

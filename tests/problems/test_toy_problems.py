@@ -12,12 +12,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gepjax import evolve, karva
-from gepjax import program
-from gepjax.problems import boolean as tasks
-from gepjax.problems import regression
+from gepjax import evolve, karva, program
 from gepjax.activations import eval_params
 from gepjax.genome import GenomeSpec, Population, function_set
+from gepjax.problems import boolean as tasks
+from gepjax.problems import regression
 from gepjax.task import succeeded
 
 
@@ -59,8 +58,13 @@ def test_ferreira_xor_network_scores_four():
     """docs/design.md: ``DDDabab`` with Dw ``752393`` and Ferreira's
     weight array computes XOR with step units (threshold 1)."""
     spec = GenomeSpec(
-        head=3, n_genes=1, functions=function_set("xor"), terminals=("a", "b"), neural=True,
-        weight_array_size=10, combine="single",
+        head=3,
+        n_genes=1,
+        functions=function_set("xor"),
+        terminals=("a", "b"),
+        neural=True,
+        weight_array_size=10,
+        combine="single",
     )
     genes = karva.parse_chromosome(spec, ["DDDabab752393"])
     w = jnp.array([[-1.978, 0.514, -0.465, 1.22, -1.686, -1.797, 0.197, 1.606, 0, 1.753]], jnp.float32)
@@ -109,7 +113,9 @@ def xor_result():
 
 def test_xor_solved_end_to_end(xor_result):
     states, m, ok, secs = xor_result
-    print(f"XOR: {ok.sum()}/{XOR_RUNS} runs solved in 50 generations of 30 (first at {_first_success(XOR, m)}), {secs:.1f}s incl. compile")
+    print(
+        f"XOR: {ok.sum()}/{XOR_RUNS} runs solved in 50 generations of 30 (first at {_first_success(XOR, m)}), {secs:.1f}s incl. compile"  # noqa: E501
+    )
     assert ok.sum() >= XOR_RUNS // 2  # Ferreira reports 77% with this setting; we measure about 2/3
     r = int(np.argmax(ok))
     best = Population(states.best_genes[r], states.best_weights[r])
@@ -121,7 +127,10 @@ def test_xor_solved_end_to_end(xor_result):
     weights = [float(v) for v in np.asarray(best.weights[0])]
     arity = {"D": 2, "T": 3, "Q": 4}
     for (a, b), want in zip([(0, 0), (0, 1), (1, 0), (1, 1)], [0, 1, 1, 0]):
-        assert karva.evaluate(gene, head=4, arity=arity, inputs={"a": a, "b": b}, weights=weights, activation="step") == want
+        assert (
+            karva.evaluate(gene, head=4, arity=arity, inputs={"a": a, "b": b}, weights=weights, activation="step")
+            == want
+        )
 
 
 def test_xor_runs_do_not_recompile(xor_result):
@@ -146,7 +155,9 @@ SYMREG = regression.symbolic_regression()  # x^4 + x^3 + x^2 + x, 3 genes of hea
 def test_symbolic_regression_recovers_the_polynomial():
     states, m, ok, secs = _solve(SYMREG, seed=0, n_runs=10)
     mse = np.asarray(regression.mse_of(m.best_so_far[:, -1]))
-    print(f"symreg: {ok.sum()}/10 runs with MSE < 1e-4 (first at {_first_success(SYMREG, m)}), {secs:.1f}s incl. compile")
+    print(
+        f"symreg: {ok.sum()}/10 runs with MSE < 1e-4 (first at {_first_success(SYMREG, m)}), {secs:.1f}s incl. compile"
+    )
     assert ok.sum() >= 9 and (mse[ok] < 1e-4).all()
     # a recovered program is the polynomial itself: it generalises outside the samples
     r = int(np.argmax(ok))

@@ -16,9 +16,9 @@ from gepjax.experiments import build
 from gepjax.experiments import sweep as sweeps
 from gepjax.experiments.config import ConfigError, loads_config
 from gepjax.genome import Population
-from gepjax.program import decode
 from gepjax.problems.wallfollow import reports
 from gepjax.problems.wallfollow import task as wt
+from gepjax.program import decode
 
 SMALL = 'seconds = 1.0\npopulation = 8\nrooms = ["env2"]\n'
 POP = 12
@@ -64,12 +64,21 @@ def test_sensor_period_gets_one_line_naming_both_new_fields():
         assert "sensor_hz" in msg and "sensor_schedule" in msg
 
 
-@pytest.mark.parametrize("text, key", [
-    ('sensor_hz = "fast"', "sensor_hz"), ("sensor_hz = 0", "sensor_hz"), ('collision = "bounce"', "collision"),
-    ('sensor_schedule = "odd"', "sensor_schedule"), ("sensor_noise = -0.1", "sensor_noise"),
-    ("noise_trials = 0", "noise_trials"), ('train_on = "some"', "train_on"), ('room_fitness = "max"', "room_fitness"),
-    ("test_rooms = [3]", "test_rooms"), ("test_starts = -1", "test_starts"),
-])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ('sensor_hz = "fast"', "sensor_hz"),
+        ("sensor_hz = 0", "sensor_hz"),
+        ('collision = "bounce"', "collision"),
+        ('sensor_schedule = "odd"', "sensor_schedule"),
+        ("sensor_noise = -0.1", "sensor_noise"),
+        ("noise_trials = 0", "noise_trials"),
+        ('train_on = "some"', "train_on"),
+        ('room_fitness = "max"', "room_fitness"),
+        ("test_rooms = [3]", "test_rooms"),
+        ("test_starts = -1", "test_starts"),
+    ],
+)
 def test_bad_option_values_name_the_field(text, key):
     with pytest.raises(ConfigError) as e:
         loads_config(text + "\n")
@@ -78,8 +87,13 @@ def test_bad_option_values_name_the_field(text, key):
 
 def test_defaults_are_the_noise_free_task_of_before():
     cfg = loads_config(SMALL)
-    assert (cfg.sensor_hz, cfg.collision, cfg.sensor_noise, cfg.motor_noise, cfg.train_on) == \
-        ("every_step", "swept", 0.0, 0.0, "each")
+    assert (cfg.sensor_hz, cfg.collision, cfg.sensor_noise, cfg.motor_noise, cfg.train_on) == (
+        "every_step",
+        "swept",
+        0.0,
+        0.0,
+        "each",
+    )
     # the same cached Task object (hence program) as the plain noise-free task
     assert build.build_task(cfg) is wt.wallfollow_task(cfg.spec(), wt.n_steps(cfg), 1, "swept", False, 1, None, None)
     assert build.instances(cfg)[0].params.room_valid is None
@@ -101,7 +115,8 @@ def test_noise_keys_fold_individual_then_trial():
     got = _task_fitness(cfg, pop, key)
     trials = [
         _direct(cfg, pop, jax.vmap(lambda i: jax.random.fold_in(jax.random.fold_in(key, i), t))(jnp.arange(POP)))  # noqa: B023
-        for t in range(2)]
+        for t in range(2)
+    ]
     np.testing.assert_allclose(got, (trials[0] + trials[1]) / 2, rtol=1e-6)
     assert np.any(trials[0] != trials[1]), "two trials drew the same noise"
     other = _task_fitness(cfg, pop, jax.random.key(8))
@@ -111,8 +126,10 @@ def test_noise_keys_fold_individual_then_trial():
 
 @pytest.fixture(scope="module")
 def noisy_sweep(tmp_path_factory):
-    cfg = loads_config('seconds = 0.5\npopulation = 6\nruns = 2\ngenerations = 2\nchunk = 2\nrooms = ["env1"]\n'
-                       "sensor_noise = 0.05\nmotor_noise = 0.05\n")
+    cfg = loads_config(
+        'seconds = 0.5\npopulation = 6\nruns = 2\ngenerations = 2\nchunk = 2\nrooms = ["env1"]\n'
+        "sensor_noise = 0.05\nmotor_noise = 0.05\n"
+    )
     out = tmp_path_factory.mktemp("noisy")
     two = sweeps.sweep(cfg, progress=False, out=out, devices=jax.devices()[:2])
     return cfg, out, two
@@ -140,11 +157,18 @@ def test_robustness_trials_come_from_their_own_stream(noisy_sweep):
     from sims.wallfollow import load_room, rollout, sim_params
 
     spec = cfg.spec()
-    prog = decode(spec, Population(jnp.asarray(arr["genes"][0, 1]), jnp.asarray(arr["weights"][0, 1])),
-                  build.eval_params_of(cfg))
+    prog = decode(
+        spec, Population(jnp.asarray(arr["genes"][0, 1]), jnp.asarray(arr["weights"][0, 1])), build.eval_params_of(cfg)
+    )
     k = jax.random.fold_in(jax.random.fold_in(reports.robustness_key(cfg.seed, 0), 1), 2)
-    want = rollout(wt.controller_for(spec), prog, load_room("env1").arrays(None),
-                   sim_params(sensor_noise=0.05, motor_noise=0.05), wt.n_steps(cfg), key=k).fitness
+    want = rollout(
+        wt.controller_for(spec),
+        prog,
+        load_room("env1").arrays(None),
+        sim_params(sensor_noise=0.05, motor_noise=0.05),
+        wt.n_steps(cfg),
+        key=k,
+    ).fitness
     assert float(fit[2, 1]) == float(want)
 
 
@@ -153,8 +177,11 @@ def test_generalisation_of_every_run_through_the_evaluation(noisy_sweep):
     before = {f: (out / f).read_bytes() for f in ("summary.json", "success.md")}
     text = (out / "config.toml").read_text()
     assert "\ntest_rooms = []\n" in text and "\ntest_starts = 10\n" in text
-    (out / "config.toml").write_text(text.replace("\ntest_rooms = []\n", '\ntest_rooms = ["env2"]\n')
-                                     .replace("\ntest_starts = 10\n", "\ntest_starts = 1\n"))
+    (out / "config.toml").write_text(
+        text.replace("\ntest_rooms = []\n", '\ntest_rooms = ["env2"]\n').replace(
+            "\ntest_starts = 10\n", "\ntest_starts = 1\n"
+        )
+    )
     try:
         paths = reports.generalisation(res, out)
     finally:

@@ -116,6 +116,7 @@ def batched_sense():
 @functools.lru_cache(maxsize=None)
 def batched_step():
     """jit(vmap(step_robot)) over poses and wheel speeds."""
+
     def one(room, params, pose, wheels):
         return step_robot(room, params, pose[0], pose[1], pose[2], wheels[0], wheels[1])
 

@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sims.wallfollow import cull, geometry, load_room, load_rooms, room_from_map, rollout_batch, sim_params, stack_rooms
+from sims.wallfollow import cull, geometry, load_room, load_rooms, rollout_batch, room_from_map, sim_params, stack_rooms
 from sims.wallfollow.generate import draw_candidate
 from sims.wallfollow.geometry import readings_from_distances, sincos
 
@@ -62,8 +62,9 @@ def _poses(rooms, n, seed):
 def _check_sensing(rooms, n, seed):
     stacked = cull.with_cells(stack_rooms(rooms, None, GRID), REACH)
     brute, culled = sensing_fn()(stacked, *_poses(rooms, n, seed))
-    np.testing.assert_array_equal(_bits(readings_from_distances(culled, 0.3, 1.5)),
-                                  _bits(readings_from_distances(brute, 0.3, 1.5)))
+    np.testing.assert_array_equal(
+        _bits(readings_from_distances(culled, 0.3, 1.5)), _bits(readings_from_distances(brute, 0.3, 1.5))
+    )
     near = np.asarray(brute) <= REACH
     np.testing.assert_array_equal(_bits(culled)[near], _bits(brute)[near])
     assert np.all(np.asarray(culled) >= np.asarray(brute))
@@ -92,8 +93,9 @@ def test_sensing_with_a_room_per_robot():
         return geometry.ray_distances(x, y, cos_t, sin_t, room.walls), cull.cell_ray_distances(x, y, cos_t, sin_t, room)
 
     brute, culled = jax.jit(jax.vmap(one))(stacked, x, y, theta)
-    np.testing.assert_array_equal(_bits(readings_from_distances(culled, 0.3, 1.5)),
-                                  _bits(readings_from_distances(brute, 0.3, 1.5)))
+    np.testing.assert_array_equal(
+        _bits(readings_from_distances(culled, 0.3, 1.5)), _bits(readings_from_distances(brute, 0.3, 1.5))
+    )
 
 
 @functools.lru_cache(maxsize=None)
@@ -149,8 +151,11 @@ def test_slot_padding_keeps_collisions(monkeypatch):
     x1, y1 = x0 + dx, y0 + dy
 
     def hits():
-        swept = jax.vmap(lambda a, b, c, d: geometry.swept_disc_hits(
-            a, b, c, d, *geometry.chord_terms(a, b, c, d), arrays.walls, arrays.corners, 0.3))(x0, y0, x1, y1)
+        swept = jax.vmap(
+            lambda a, b, c, d: geometry.swept_disc_hits(
+                a, b, c, d, *geometry.chord_terms(a, b, c, d), arrays.walls, arrays.corners, 0.3
+            )
+        )(x0, y0, x1, y1)
         disc = jax.vmap(lambda c, d: geometry.disc_hits(c, d, arrays.walls, 0.3))(x1, y1)
         return np.asarray(swept), np.asarray(disc)
 

@@ -20,8 +20,16 @@ from gepjax.genome import GenomeSpec, function_set, random_population  # noqa: E
 from sims.wallfollow import SENSOR_NAMES, WallFollowEnv, make_env, rollout  # noqa: E402
 from sims.wallfollow.follower import default_gains, wall_follower  # noqa: E402
 
-SPEC = GenomeSpec(head=4, n_genes=2, functions=function_set("neural"), terminals=SENSOR_NAMES, neural=True,
-                  has_dt=True, weight_array_size=100, combine="multi")
+SPEC = GenomeSpec(
+    head=4,
+    n_genes=2,
+    functions=function_set("neural"),
+    terminals=SENSOR_NAMES,
+    neural=True,
+    has_dt=True,
+    weight_array_size=100,
+    combine="multi",
+)
 
 
 def follower(gains, readings):
@@ -55,8 +63,16 @@ def env_returns(env, controller, ctrl_states, params, keys, steps):
 @functools.partial(jax.jit, static_argnames=("controller", "steps", "noisy"))
 def rollout_fitness(controller, ctrl_states, params, keys, steps, noisy):
     def one(ctrl, key):
-        return rollout(controller, ctrl, params.room, params.sim, steps, sensor_mask=params.sensor_mask,
-                       key=key if noisy else None, collision=params.collision).fitness
+        return rollout(
+            controller,
+            ctrl,
+            params.room,
+            params.sim,
+            steps,
+            sensor_mask=params.sensor_mask,
+            key=key if noisy else None,
+            collision=params.collision,
+        ).fitness
 
     return jax.vmap(one)(ctrl_states, keys)
 
@@ -88,8 +104,17 @@ def test_make_env_is_a_gymnax_environment():
     assert not params.noisy and make_env("env1", motor_noise=0.1)[1].noisy
 
 
-@pytest.mark.parametrize("bad", [dict(collision="bogus"), dict(steps=0), dict(max_wheel_speed=-1.0),
-                                 dict(room="no-such-room"), dict(sensor_hz=-3), dict(sensor_mask=np.ones(7, bool))])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(collision="bogus"),
+        dict(steps=0),
+        dict(max_wheel_speed=-1.0),
+        dict(room="no-such-room"),
+        dict(sensor_hz=-3),
+        dict(sensor_mask=np.ones(7, bool)),
+    ],
+)
 def test_bad_settings_raise(bad):
     with pytest.raises((ValueError, OSError)):
         make_env(**{"room": "env1", "steps": 10, **bad})
@@ -122,8 +147,9 @@ def test_random_gepnn_returns_are_the_rollout_fitness(programs):
 def test_noisy_returns_are_the_rollout_fitness_with_the_same_keys(programs):
     """Noise keyed by the reset key, in a generated room, with the
     predicted-disc collision rule and a wheel-speed clip."""
-    env, params = make_env("generated:3", steps=200, sensor_noise=0.05, motor_noise=0.1, collision="predicted",
-                           max_wheel_speed=1.0)
+    env, params = make_env(
+        "generated:3", steps=200, sensor_noise=0.05, motor_noise=0.1, collision="predicted", max_wheel_speed=1.0
+    )
     ret, fit = returns_and_fitness(env, params, gepnn, programs, seed=2)
     np.testing.assert_array_equal(ret, fit)
     ret2, _ = returns_and_fitness(env, params, gepnn, programs, seed=3)
@@ -143,7 +169,8 @@ def test_thousand_environments_in_one_jitted_scan():
             ka, ks = jax.random.split(k)
             action = jax.random.uniform(ka, (n, 2), minval=-2.0, maxval=2.0)
             obs, state, r, term, trunc, info = jax.vmap(env.step, in_axes=(0, 0, 0, None))(
-                jax.random.split(ks, n), state, action, params)
+                jax.random.split(ks, n), state, action, params
+            )
             return (obs, state, ret + r), (trunc, term, info["fitness"])
 
         (obs, state, ret), (trunc, term, f) = jax.lax.scan(body, (obs, state, jnp.zeros(n)), jax.random.split(key, 12))

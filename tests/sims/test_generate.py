@@ -57,7 +57,7 @@ def test_rooms_are_closed_connected_and_start_along_a_wall(generated):
         assert set(np.unique(grid)) <= set("#.>^<v")
         free = grid != "#"
         assert not free[0].any() and not free[-1].any() and not free[:, 0].any() and not free[:, -1].any()
-        (sr, sc), = np.argwhere(np.isin(grid, list(HEADINGS)))
+        ((sr, sc),) = np.argwhere(np.isin(grid, list(HEADINGS)))
         assert len(flood(free, (sr, sc))) == free.sum()
         room = room_from_map(g.text)  # validates closed and connected too
         assert room.wall_adjacent[sr, sc]

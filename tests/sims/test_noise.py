@@ -24,6 +24,7 @@ ARR = ROOM.arrays(**LAYOUT)
 @functools.lru_cache(maxsize=None)
 def run_fn(n_steps, with_key, with_mask=False):
     """jit(rollout) of the follower, optionally with a key and a mask."""
+
     def one(g, room, p, key, mask):
         return rollout(
             follower, g, room, p, n_steps, True, key=key if with_key else None, sensor_mask=mask if with_mask else None

@@ -30,11 +30,15 @@ def test_follower_speeds_within_two_and_numpy_twin():
     room = builtin("env2")
     readings = np.array([reference.sense(room, p) for p in random_valid_poses(room, 300, np.random.default_rng(4))])
     readings = np.concatenate([readings, np.zeros((1, 8)), np.full((1, 8), 1.5)])
-    got = np.asarray(jax.jit(jax.vmap(wall_follower, in_axes=(None, 0)))(default_gains(), jnp.asarray(readings, jnp.float32)))
+    got = np.asarray(
+        jax.jit(jax.vmap(wall_follower, in_axes=(None, 0)))(default_gains(), jnp.asarray(readings, jnp.float32))
+    )
     assert np.abs(got).max() <= 2.0 + 1e-6
     want = np.array([wall_follower_numpy()(r) for r in readings])
     np.testing.assert_allclose(got, want, atol=1e-5)
-    slow = np.asarray(jax.vmap(wall_follower, in_axes=(None, 0))(default_gains(1.0), jnp.asarray(readings, jnp.float32)))
+    slow = np.asarray(
+        jax.vmap(wall_follower, in_axes=(None, 0))(default_gains(1.0), jnp.asarray(readings, jnp.float32))
+    )
     assert np.abs(slow).max() <= 1.0 + 1e-6
 
 

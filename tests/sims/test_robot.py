@@ -11,19 +11,12 @@ import pytest
 from sims.wallfollow import SimParamsError, drive, reference, sim_params
 from sims.wallfollow.geometry import sincos
 
-from ._helpers import (
-    RANDOM_GRID,
-    RANDOM_MAX_SEGMENTS,
-    batched_step,
-    builtin,
-    random_rooms,
-    random_valid_poses,
-)
+from ._helpers import RANDOM_GRID, RANDOM_MAX_SEGMENTS, batched_step, builtin, random_rooms, random_valid_poses
 
 DT, L = 0.05, 0.3
 
 
-def simbad_drive(x, y, theta, vl, vr, dt=DT, l=L):
+def simbad_drive(x, y, theta, vl, vr, dt=DT, l=L):  # noqa: E741
     """simbad's own (unstable) form: R = l (vl+vr) / (2 (vr-vl))."""
     if abs(vl - vr) < 1e-3:
         dx, dy, dth = vl * dt, 0.0, 0.0
@@ -31,7 +24,11 @@ def simbad_drive(x, y, theta, vl, vr, dt=DT, l=L):
         omega = (vr - vl) / l
         rad = l * (vl + vr) / (2 * (vr - vl))
         dx, dy, dth = rad * math.sin(omega * dt), rad * (1 - math.cos(omega * dt)), omega * dt
-    return (x + dx * math.cos(theta) - dy * math.sin(theta), y + dx * math.sin(theta) + dy * math.cos(theta), theta + dth)
+    return (
+        x + dx * math.cos(theta) - dy * math.sin(theta),
+        y + dx * math.sin(theta) + dy * math.cos(theta),
+        theta + dth,
+    )
 
 
 jdrive = jax.jit(drive)
@@ -71,7 +68,9 @@ def test_wheel_distance_is_a_parameter():
 
 def step(room, poses, wheels, params=None, arrays=None):
     arrays = room.arrays(RANDOM_MAX_SEGMENTS, grid_shape=(21, 21)) if arrays is None else arrays
-    out = batched_step()(arrays, params or sim_params(), jnp.asarray(poses, jnp.float32), jnp.asarray(wheels, jnp.float32))
+    out = batched_step()(
+        arrays, params or sim_params(), jnp.asarray(poses, jnp.float32), jnp.asarray(wheels, jnp.float32)
+    )
     return np.stack([np.asarray(o) for o in out[:3]], axis=1), np.asarray(out[3])
 
 
@@ -89,7 +88,7 @@ def test_1000_m_per_s_never_passes_a_wall():
         wheels = speed * rng.uniform(0.5, 1.0, size=(len(poses), 2)) * rng.choice([-1, 1], size=(len(poses), 1))
         new, blocked = step(env2, poses, wheels)
         assert (~blocked).any()
-        for (x, y, _), b in zip(new, blocked):
+        for x, y, _ in new:
             assert reference.disc_clear(env2, x, y, 0.3 - 1e-4)
             assert env2.free[env2.cell_of(x, y)]
 

@@ -9,14 +9,7 @@ import pytest
 from sims.wallfollow import reference, rollout, rollout_batch, room_from_map, sim_params, stack_rooms
 from sims.wallfollow.follower import DEFAULT_GAINS, wall_follower_numpy
 
-from ._helpers import (
-    batched_rollout,
-    builtin,
-    constant,
-    follower,
-    tanh_linear,
-    tanh_linear_numpy,
-)
+from ._helpers import batched_rollout, builtin, constant, follower, tanh_linear, tanh_linear_numpy
 
 # One array layout for every room here, so each controller compiles once.
 LAYOUT = dict(max_segments=16, grid_shape=(21, 21))
@@ -39,7 +32,10 @@ def follower_runs():
     for name in ROOMS:
         room = builtin(name)
         jax_out = run(jnp.asarray([DEFAULT_GAINS], jnp.float32), arrays(room), sim_params())
-        out[name] = (jax.tree.map(lambda a: np.asarray(a[0]), jax_out), reference.run(room, wall_follower_numpy(), 1000))
+        out[name] = (
+            jax.tree.map(lambda a: np.asarray(a[0]), jax_out),
+            reference.run(room, wall_follower_numpy(), 1000),
+        )
     return out
 
 
@@ -119,7 +115,9 @@ def test_penalties_are_parameters(constant_run):
     v = jnp.asarray([[0.0, 0.0], [1.0, 1.0], [0.8, 1.0]], jnp.float32)
     got = constant_run(v, arrays(room), p)
     for i in range(3):
-        want = int(got.covered[i]) - 2 * int(got.collisions[i]) - 10 * int(got.wandering[i]) - 3 * bool(got.stationary[i])
+        want = (
+            int(got.covered[i]) - 2 * int(got.collisions[i]) - 10 * int(got.wandering[i]) - 3 * bool(got.stationary[i])
+        )
         assert float(got.fitness[i]) == want
     assert float(got.fitness[0]) == 1 - 3
     # Driving east along the south wall into the east wall: covered cells,

@@ -56,8 +56,9 @@ def test_flood_fill_is_4_connected():
 def test_a_hand_built_room_is_checked_when_loaded():
     room = room_from_map(TWO_CELLS)
     # Only the start cell is free: the other one turned to wall.
-    walled = dataclasses.replace(room, free=room.free & (np.arange(4) != 2), wall_adjacent=room.wall_adjacent
-                                 & (np.arange(4) != 2))
+    walled = dataclasses.replace(
+        room, free=room.free & (np.arange(4) != 2), wall_adjacent=room.wall_adjacent & (np.arange(4) != 2)
+    )
     with pytest.raises(MapError, match="cannot leave its start cell at row 1, column 1"):
         load_rooms([walled])
     # A start off the cell centre, 0.1 m from the west wall: the disc does not fit.
@@ -78,9 +79,14 @@ def test_clearance_is_the_distance_to_the_nearest_wall_cell():
     assert roomcheck._clearance(free, 1.2, 1.5) == pytest.approx(0.2)
 
 
-@pytest.mark.parametrize("rows, cols, fragment", [(10000, 3, "at most 1024 cells a side"),
-                                                  (3, 2000, "at most 1024 cells a side"),
-                                                  (300, 300, "at most 65536 cells")])
+@pytest.mark.parametrize(
+    "rows, cols, fragment",
+    [
+        (10000, 3, "at most 1024 cells a side"),
+        (3, 2000, "at most 1024 cells a side"),
+        (300, 300, "at most 65536 cells"),
+    ],
+)
 def test_maps_beyond_the_limits_are_refused_before_parsing(rows, cols, fragment):
     lines = ["#" * cols] + ["#" + "." * (cols - 2) + "#"] * (rows - 2) + ["#" * cols]
     lines[1] = "#>" + lines[1][2:]
@@ -97,9 +103,15 @@ def test_map_paths_that_are_not_regular_files(tmp_path):
     (tmp_path / "broken.txt").symlink_to(tmp_path / "nowhere.txt")
     big = tmp_path / "big.txt"
     big.write_bytes(b"#" * (roomcheck.MAX_MAP_BYTES + 1))
-    cases = [(fifo, "is a FIFO"), ("/dev/zero", "is a character device"), (tmp_path / "a.txt", "symbolic link loop"),
-             (tmp_path / "broken.txt", "broken symbolic link"), (big, "bytes"), (tmp_path, "is a folder"),
-             (tmp_path / "missing.txt", "no such file")]
+    cases = [
+        (fifo, "is a FIFO"),
+        ("/dev/zero", "is a character device"),
+        (tmp_path / "a.txt", "symbolic link loop"),
+        (tmp_path / "broken.txt", "broken symbolic link"),
+        (big, "bytes"),
+        (tmp_path, "is a folder"),
+        (tmp_path / "missing.txt", "no such file"),
+    ]
     for path, fragment in cases:
         with pytest.raises(MapError, match=fragment):
             load_room(str(path))
@@ -116,19 +128,22 @@ def test_a_folder_reports_its_bad_map_by_name(tmp_path):
         load_rooms(str(tmp_path))
 
 
-@pytest.mark.parametrize("spec, fragment", [
-    ("generated:99999999999999999999", f"seeds are 0 to {MAX_SEED}"),
-    (f"generated:{MAX_SEED + 1}", f"seeds are 0 to {MAX_SEED}"),
-    ("generated:0-99999999999", "out of range"),
-    ("generated:0-4000000000", "more than 10000"),
-    ("generated:0-20000", "more than 10000"),
-    ("generated:03", "leading zeros"),
-    ("generated:+3", "decimal digits"),
-    ("generated:\u0663", "decimal digits"),
-    ("generated:1_0", "decimal digits"),
-    ("generated:5-2", "runs backwards"),
-    ("generated:1-2-3", "generated:A-B"),
-])
+@pytest.mark.parametrize(
+    "spec, fragment",
+    [
+        ("generated:99999999999999999999", f"seeds are 0 to {MAX_SEED}"),
+        (f"generated:{MAX_SEED + 1}", f"seeds are 0 to {MAX_SEED}"),
+        ("generated:0-99999999999", "out of range"),
+        ("generated:0-4000000000", "more than 10000"),
+        ("generated:0-20000", "more than 10000"),
+        ("generated:03", "leading zeros"),
+        ("generated:+3", "decimal digits"),
+        ("generated:\u0663", "decimal digits"),
+        ("generated:1_0", "decimal digits"),
+        ("generated:5-2", "runs backwards"),
+        ("generated:1-2-3", "generated:A-B"),
+    ],
+)
 def test_generated_seeds_out_of_range_or_not_canonical(spec, fragment):
     with pytest.raises(MapError, match=fragment):
         parse_generated(spec)
@@ -140,8 +155,13 @@ def test_generated_seeds_at_the_limits_are_accepted():
 
 
 def test_selectors_of_the_wrong_type_and_nul_in_a_path():
-    for spec, fragment in ((5, "sequence"), (None, "sequence"), (b"env1", "sequence"), ([5], "got 5"),
-                           (["a\0b"], "NUL")):
+    for spec, fragment in (
+        (5, "sequence"),
+        (None, "sequence"),
+        (b"env1", "sequence"),
+        ([5], "got 5"),
+        (["a\0b"], "NUL"),
+    ):
         with pytest.raises(MapError, match=fragment):
             load_rooms(spec)
 

@@ -5,15 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from sims.wallfollow import (
-    CELL_FREE,
-    CELL_WALL,
-    CELL_WALL_ADJACENT,
-    MapError,
-    load_room,
-    room_from_map,
-    stack_rooms,
-)
+from sims.wallfollow import CELL_FREE, CELL_WALL, CELL_WALL_ADJACENT, MapError, load_room, room_from_map, stack_rooms
 
 from ._helpers import builtin, random_rooms
 
@@ -131,7 +123,10 @@ def test_arrays_padding_and_errors():
     # Cell classes are stored bottom-up: row i = floor(y).
     np.testing.assert_array_equal(np.asarray(a.cell_class)[::-1], env2.cell_class)
     # Bit sets hold exactly the wall-adjacent and the other free cells.
-    popcount = lambda words: sum(bin(int(w)).count("1") for w in np.asarray(words))
+
+    def popcount(words):
+        return sum(bin(int(w)).count("1") for w in np.asarray(words))
+
     assert popcount(a.adjacent_bits) == 76
     assert popcount(a.free_bits) == env2.free.sum() - 76
 
@@ -193,8 +188,13 @@ def test_load_rooms_named_and_room_objects(tmp_path):
     tiny = room_from_map(SMALL, name="tiny")
     got = load_rooms(["env1", str(tmp_path), tiny, str(tmp_path / "a.txt")], named=True)
     assert all(isinstance(g, NamedRoom) for g in got)
-    assert [g.name for g in got] == ["env1", str(tmp_path / "a.txt"), str(tmp_path / "b.txt"), "tiny",
-                                     str(tmp_path / "a.txt")]
+    assert [g.name for g in got] == [
+        "env1",
+        str(tmp_path / "a.txt"),
+        str(tmp_path / "b.txt"),
+        "tiny",
+        str(tmp_path / "a.txt"),
+    ]
     assert got[3].room is tiny
     # every name loads its room again, and named=False gives the bare rooms
     assert [load_room(g.name).name for g in got if g.room is not tiny] == ["env1", "a", "b", "a"]

@@ -10,14 +10,7 @@ import pytest
 
 from sims.wallfollow import SENSOR_NAMES, reference, room_from_map, sense, sim_params
 
-from ._helpers import (
-    RANDOM_GRID,
-    RANDOM_MAX_SEGMENTS,
-    batched_sense,
-    builtin,
-    random_rooms,
-    random_valid_poses,
-)
+from ._helpers import RANDOM_GRID, RANDOM_MAX_SEGMENTS, batched_sense, builtin, random_rooms, random_valid_poses
 
 R, RANGE = 0.3, 1.5
 BOX = "\n".join(["#" * 12] + ["#" + "." * 10 + "#"] * 9 + ["#" + ">" + "." * 9 + "#", "#" * 12])  # free x, y in [1, 11]

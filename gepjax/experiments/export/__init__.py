@@ -30,6 +30,25 @@ from .evaluator import Controller, check_test_vectors, load_controller, run_netw
 from .format import FORMAT, FORMAT_VERSION, FORMATS, SUFFIX, check_document
 from .pysource import to_python
 
-__all__ = ["Controller", "FORMAT", "FORMATS", "FORMAT_VERSION", "ResultsFolder", "SUFFIX", "add_cli", "check_document",
-           "check_test_vectors", "controller_document", "example_document", "export_document", "load_controller",
-           "networks", "run_document", "run_network", "spec_of", "to_c", "to_python", "write"]
+__all__ = [
+    "Controller",
+    "FORMAT",
+    "FORMATS",
+    "FORMAT_VERSION",
+    "ResultsFolder",
+    "SUFFIX",
+    "add_cli",
+    "check_document",
+    "check_test_vectors",
+    "controller_document",
+    "example_document",
+    "export_document",
+    "load_controller",
+    "networks",
+    "run_document",
+    "run_network",
+    "spec_of",
+    "to_c",
+    "to_python",
+    "write",
+]

@@ -16,24 +16,46 @@ from gepjax.errors import UserError
 
 from .csource import to_c
 from .evaluator import check_test_vectors, run_network
-from .format import (FORMAT, FORMAT_VERSION, FORMATS, MARGIN, N_TEST_VECTORS, PROTECTED_DIV_EPS, RTOL, SATURATION,
-                     check_document)
+from .format import (
+    FORMAT,
+    FORMAT_VERSION,
+    FORMATS,
+    MARGIN,
+    N_TEST_VECTORS,
+    PROTECTED_DIV_EPS,
+    RTOL,
+    SATURATION,
+    check_document,
+)
 from .pysource import to_python
 
 
 def _genome_dict(spec) -> dict:
     return {
-        "head": spec.head, "tail": spec.tail, "n_genes": spec.n_genes, "gene_len": spec.gene_len,
-        "layout": {"head": [0, spec.head], "tail": [spec.head, spec.expr_len],
-                   "dw": [spec.dw_start, spec.dw_start + spec.dw_len],
-                   "dt": [spec.dt_start, spec.dt_start + spec.dt_len]},
-        "functions": [{"name": f.name, "arity": f.arity, "op": f.op, "activation": f.activation} for f in spec.functions],
-        "terminals": list(spec.terminals), "neural": spec.neural, "has_dt": spec.has_dt,
-        "weight_array_size": spec.weight_array_size, "weight_range": [float(v) for v in spec.weight_range],
-        "combine": spec.combine, "linker": spec.linker, "weight_order": spec.weight_order,
+        "head": spec.head,
+        "tail": spec.tail,
+        "n_genes": spec.n_genes,
+        "gene_len": spec.gene_len,
+        "layout": {
+            "head": [0, spec.head],
+            "tail": [spec.head, spec.expr_len],
+            "dw": [spec.dw_start, spec.dw_start + spec.dw_len],
+            "dt": [spec.dt_start, spec.dt_start + spec.dt_len],
+        },
+        "functions": [
+            {"name": f.name, "arity": f.arity, "op": f.op, "activation": f.activation} for f in spec.functions
+        ],
+        "terminals": list(spec.terminals),
+        "neural": spec.neural,
+        "has_dt": spec.has_dt,
+        "weight_array_size": spec.weight_array_size,
+        "weight_range": [float(v) for v in spec.weight_range],
+        "combine": spec.combine,
+        "linker": spec.linker,
+        "weight_order": spec.weight_order,
         "fixed_threshold": float(spec.fixed_threshold),
         "symbols": "0..F-1 are the functions in order, F..F+T-1 the terminals in order; "
-                   "Dw/Dt hold weight-array indices",
+        "Dw/Dt hold weight-array indices",
     }
 
 
@@ -71,9 +93,14 @@ def networks(spec, individual, params) -> list[dict]:
                 for k, r in enumerate(node["inputs"]):
                     r["weight"] = float(prog.child_w[g, p, k])
                     r["weight_index"] = int(prog.child_widx[g, p, k])
-                node.update(activation=ACTS[int(prog.activation[g, p])], threshold=float(prog.theta[g, p]),
-                            threshold_index=int(prog.theta_idx[g, p]), scaled=bool(prog.scaled[g, p]),
-                            gain=float(prog.gain[g, p]), offset=float(prog.offset[g, p]))
+                node.update(
+                    activation=ACTS[int(prog.activation[g, p])],
+                    threshold=float(prog.theta[g, p]),
+                    threshold_index=int(prog.theta_idx[g, p]),
+                    scaled=bool(prog.scaled[g, p]),
+                    gain=float(prog.gain[g, p]),
+                    offset=float(prog.offset[g, p]),
+                )
             nodes.append(node)
         out.append({"root": ref(0), "nodes": nodes})
     return out
@@ -114,8 +141,11 @@ def _check_raw_gene(spec, raw: dict, at: str, n_weights: int) -> None:
     gene, weights = raw["gene"], raw["weights"]
     if len(gene) != spec.gene_len:
         raise UserError(f"{at}.gene", f"must have genome.gene_len = {spec.gene_len} symbols, got {len(gene)}")
-    regions = [(0, spec.head, 0, F + T, "a function or terminal"), (spec.head, spec.expr_len, F, F + T, "a terminal"),
-               (spec.expr_len, spec.gene_len, 0, A, "a weight-array index")]
+    regions = [
+        (0, spec.head, 0, F + T, "a function or terminal"),
+        (spec.head, spec.expr_len, F, F + T, "a terminal"),
+        (spec.expr_len, spec.gene_len, 0, A, "a weight-array index"),
+    ]
     for start, stop, low, high, what in regions:
         for i in range(start, stop):
             if not low <= gene[i] < high:
@@ -155,11 +185,15 @@ def check_raw(doc: dict, source: str = "controller") -> None:
         layout = _genome_dict(spec)
         for key, want in layout.items():
             if key != "symbols" and key in doc["genome"] and _first_difference(want, doc["genome"][key], []):
-                raise UserError(f"genome.{key}", f"{doc['genome'][key]!r:.60} is not the layout that the genome's "
-                                f"other fields build ({want!r:.60})")
+                raise UserError(
+                    f"genome.{key}",
+                    f"{doc['genome'][key]!r:.60} is not the layout that the genome's other fields build ({want!r:.60})",
+                )
         if len(doc["genes"]) != spec.n_genes or len(doc["outputs"]) != spec.n_genes:
-            raise UserError("genes", f"{len(doc['genes'])} gene(s) and {len(doc['outputs'])} output(s), "
-                            f"genome.n_genes is {spec.n_genes}")
+            raise UserError(
+                "genes",
+                f"{len(doc['genes'])} gene(s) and {len(doc['outputs'])} output(s), genome.n_genes is {spec.n_genes}",
+            )
         missing = [t for t in spec.terminals if t not in doc["inputs"]]
         if missing:
             raise UserError("genome.terminals", f"{missing} are not among the inputs {doc['inputs']}")
@@ -167,14 +201,17 @@ def check_raw(doc: dict, source: str = "controller") -> None:
         for key, n in (("inputs", len(doc["inputs"])), ("outputs", spec.n_genes)):
             bad = [i for i, row in enumerate(tv[key]) if len(row) != n]
             if bad or len(tv[key]) != len(tv["inputs"]):
-                raise UserError(f"test_vectors.{key}" + (f"[{bad[0]}]" if bad else ""),
-                                f"must be {len(tv['inputs'])} vector(s) of {n} value(s) ({key} of the controller)")
+                raise UserError(
+                    f"test_vectors.{key}" + (f"[{bad[0]}]" if bad else ""),
+                    f"must be {len(tv['inputs'])} vector(s) of {n} value(s) ({key} of the controller)",
+                )
         n_weights = spec.weight_array_size if spec.neural else len(doc["genes"][0]["raw"]["weights"])
         for g, gene in enumerate(doc["genes"]):
             _check_raw_gene(spec, gene["raw"], f"genes[{g}].raw", n_weights)
         ev = doc["evaluation"]
-        params = eval_params(ev["activation"], ev["scaled"], ev["ramp_lambda"], ev["ramp_eps"],
-                             tuple(ev["scale_range"]), spec=spec)
+        params = eval_params(
+            ev["activation"], ev["scaled"], ev["ramp_lambda"], ev["ramp_eps"], tuple(ev["scale_range"]), spec=spec
+        )
     except UserError as e:
         raise UserError(source, str(e)) from None
     genes = np.array([g["raw"]["gene"] for g in doc["genes"]], np.int32)
@@ -187,8 +224,10 @@ def check_raw(doc: dict, source: str = "controller") -> None:
         if d is not None:
             path, w, got = d
             got = "missing" if got is _MISSING else f"{got!r:.60}"
-            raise UserError(source, f"{json_path(['genes', g, *path])}: {got} does not match genes[{g}].raw, "
-                            f"which decodes to {w!r:.60}")
+            raise UserError(
+                source,
+                f"{json_path(['genes', g, *path])}: {got} does not match genes[{g}].raw, which decodes to {w!r:.60}",
+            )
 
 
 def _candidates(n_inputs: int, low: float, high: float, n: int = 256) -> np.ndarray:
@@ -199,9 +238,20 @@ def _candidates(n_inputs: int, low: float, high: float, n: int = 256) -> np.ndar
     return x
 
 
-def controller_document(spec, individual, params, *, task: str, inputs: Sequence[str], outputs: Sequence[str],
-                        input_range=(0.0, 1.5), simulator: dict | None = None, provenance: dict | None = None,
-                        eval_fields: dict | None = None, expression: Sequence[str] | None = None) -> dict:
+def controller_document(
+    spec,
+    individual,
+    params,
+    *,
+    task: str,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    input_range=(0.0, 1.5),
+    simulator: dict | None = None,
+    provenance: dict | None = None,
+    eval_fields: dict | None = None,
+    expression: Sequence[str] | None = None,
+) -> dict:
     """The JSON document of one evolved chromosome.
 
     Args:
@@ -228,11 +278,14 @@ def controller_document(spec, individual, params, *, task: str, inputs: Sequence
     from gepjax.program import evaluate_population
 
     if spec.combine != "multi":
-        raise UserError("combine", f"only controllers with one output per gene (combine = 'multi') can be exported, "
-                        f"got {spec.combine!r}")
+        raise UserError(
+            "combine",
+            f"only controllers with one output per gene (combine = 'multi') can be exported, got {spec.combine!r}",
+        )
     if len(outputs) != spec.n_genes:
-        raise UserError("genes", f"the problem has {len(outputs)} outputs ({', '.join(outputs)}), "
-                        f"the genome {spec.n_genes} genes")
+        raise UserError(
+            "genes", f"the problem has {len(outputs)} outputs ({', '.join(outputs)}), the genome {spec.n_genes} genes"
+        )
     missing = [t for t in spec.terminals if t not in inputs]
     if missing:
         raise UserError("terminals", f"{missing} are not inputs of the problem ({', '.join(inputs)})")
@@ -241,24 +294,37 @@ def controller_document(spec, individual, params, *, task: str, inputs: Sequence
     ind = Population(genes, weights)
     ev = dict(eval_fields or {})
     evaluation = {
-        "activation": ev.get("activation", "linear"), "scaled": bool(ev.get("scaled", False)),
+        "activation": ev.get("activation", "linear"),
+        "scaled": bool(ev.get("scaled", False)),
         "scale_range": [float(v) for v in ev.get("scale_range", (-2.0, 2.0))],
-        "ramp_lambda": float(ev.get("ramp_lambda", 2.0)), "ramp_eps": float(ev.get("ramp_eps", 1.5)),
-        "saturation": SATURATION, "protected_div_eps": PROTECTED_DIV_EPS,
+        "ramp_lambda": float(ev.get("ramp_lambda", 2.0)),
+        "ramp_eps": float(ev.get("ramp_eps", 1.5)),
+        "saturation": SATURATION,
+        "protected_div_eps": PROTECTED_DIV_EPS,
         "dtype": "float32",
         "neuron": "v = gain * f(sum_k w_k v_k - theta) + offset, f of equations (4)-(7) or the step; "
-                  "gain 1 and offset 0 unless scaled (equation 9)",
+        "gain 1 and offset 0 unless scaled (equation 9)",
     }
     karvas = karva.to_karva(spec, ind)
     exprs = list(expression) if expression is not None else karva.to_expression(spec, ind, params)
     nets = networks(spec, ind, params)
     doc: dict[str, Any] = {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "task": task,
-        "inputs": list(inputs), "input_range": [float(input_range[0]), float(input_range[1])],
-        "outputs": list(outputs), "genome": _genome_dict(spec), "evaluation": evaluation,
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "task": task,
+        "inputs": list(inputs),
+        "input_range": [float(input_range[0]), float(input_range[1])],
+        "outputs": list(outputs),
+        "genome": _genome_dict(spec),
+        "evaluation": evaluation,
         "genes": [
-            {"output": outputs[g], "karva": karvas[g], "expression": exprs[g],
-             "raw": {"gene": genes[g].tolist(), "weights": [float(w) for w in weights[g]]}, **nets[g]}
+            {
+                "output": outputs[g],
+                "karva": karvas[g],
+                "expression": exprs[g],
+                "raw": {"gene": genes[g].tolist(), "weights": [float(w) for w in weights[g]]},
+                **nets[g],
+            }
             for g in range(spec.n_genes)
         ],
         "simulator": dict(simulator or {}),
@@ -274,7 +340,8 @@ def controller_document(spec, individual, params, *, task: str, inputs: Sequence
     order += sorted(set(range(len(cand))) - set(order), key=lambda i: -margin[i])
     keep = sorted(order[:N_TEST_VECTORS])
     doc["test_vectors"] = {
-        "inputs": cand[keep].astype(np.float64).tolist(), "outputs": engine[keep].astype(np.float64).tolist(),
+        "inputs": cand[keep].astype(np.float64).tolist(),
+        "outputs": engine[keep].astype(np.float64).tolist(),
         "tolerance": f"|a - b| <= {RTOL:g} * max(1, |b|)",
     }
     check_test_vectors(doc, "export")
@@ -289,15 +356,29 @@ def example_document() -> dict:
     from gepjax.genome import GenomeSpec, Population, function_set
 
     sensors = ("F", "FL", "L", "BL", "B", "BR", "R", "FR")
-    spec = GenomeSpec(head=1, n_genes=2, functions=function_set("xor"), terminals=sensors, neural=True, has_dt=True,
-                      weight_array_size=3)
+    spec = GenomeSpec(
+        head=1,
+        n_genes=2,
+        functions=function_set("xor"),
+        terminals=sensors,
+        neural=True,
+        has_dt=True,
+        weight_array_size=3,
+    )
     t = {name: 1 + i for i, name in enumerate(sensors)}  # terminal symbols follow the one function
     genes = np.array([[0, t["F"], t["R"], 0, 1, 2], [0, t["R"], t["L"], 0, 1, 2]], np.int32)
     weights = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 1.2]], np.float32)
-    return controller_document(spec, Population(genes, weights), eval_params("ramp", spec=spec), task="wallfollow",
-                               inputs=sensors, outputs=("v_left", "v_right"), input_range=(0.0, 1.5),
-                               provenance={"variant": "example", "room": "env1", "train_rooms": ["env1"], "run": 0},
-                               eval_fields={"activation": "ramp"})
+    return controller_document(
+        spec,
+        Population(genes, weights),
+        eval_params("ramp", spec=spec),
+        task="wallfollow",
+        inputs=sensors,
+        outputs=("v_left", "v_right"),
+        input_range=(0.0, 1.5),
+        provenance={"variant": "example", "room": "env1", "train_rooms": ["env1"], "run": 0},
+        eval_fields={"activation": "ramp"},
+    )
 
 
 def run_document(folder, v: int, r: int, k: int, arrays: dict | None = None) -> dict:
@@ -321,25 +402,41 @@ def run_document(folder, v: int, r: int, k: int, arrays: dict | None = None) -> 
     seed = cfg.seed
     fields = hook(cfg, room)
     prov = {
-        "config": folder.config.name, "variant": label, "room": room,
-        "train_rooms": list(fields.get("train_rooms", [room])), "run": k,
-        "seed": seed, "run_stream": f"run {k} uses the stream of (seed {seed}, run {k})",
-        "fitness": best, "max_fitness": float(res.max_fitness[r]),
-        "first_best_generation": first, "generations": res.n_generations,
-        "gepjax_version": gepjax.__version__, "results_dir": folder.dir.name,
+        "config": folder.config.name,
+        "variant": label,
+        "room": room,
+        "train_rooms": list(fields.get("train_rooms", [room])),
+        "run": k,
+        "seed": seed,
+        "run_stream": f"run {k} uses the stream of (seed {seed}, run {k})",
+        "fitness": best,
+        "max_fitness": float(res.max_fitness[r]),
+        "first_best_generation": first,
+        "generations": res.n_generations,
+        "gepjax_version": gepjax.__version__,
+        "results_dir": folder.dir.name,
     }
     ind = Population(arrs["genes"][r, k], arrs["weights"][r, k])
     return controller_document(
-        cfg.spec(), ind, eval_params_of(cfg), task=folder.problem.name, inputs=fields["inputs"],
-        outputs=fields["outputs"], input_range=fields.get("input_range", (0.0, 1.0)),
-        simulator=fields.get("simulator"), provenance=prov, eval_fields=cfg.eval_kwargs() if cfg.neural else None,
+        cfg.spec(),
+        ind,
+        eval_params_of(cfg),
+        task=folder.problem.name,
+        inputs=fields["inputs"],
+        outputs=fields["outputs"],
+        input_range=fields.get("input_range", (0.0, 1.0)),
+        simulator=fields.get("simulator"),
+        provenance=prov,
+        eval_fields=cfg.eval_kwargs() if cfg.neural else None,
     )
 
 
 # How export_document picks what was not given (the command's help and the
 # document's provenance state it).
-SELECTION_RULE = ("the highest best fitness over the room's maximum; ties go to the first in the config's order "
-                  "of variants, then rooms, then runs")
+SELECTION_RULE = (
+    "the highest best fitness over the room's maximum; ties go to the first in the config's order "
+    "of variants, then rooms, then runs"
+)
 
 
 def export_document(results_dir, variant: str | None = None, room: str | None = None, run: int | None = None) -> dict:
@@ -359,8 +456,11 @@ def export_document(results_dir, variant: str | None = None, room: str | None = 
     folder = ResultsFolder(results_dir, need_export=True)
     doc = run_document(folder, *folder.select(variant, room, run))
     given = [f"{k} {v!r}" for k, v in (("variant", variant), ("room", room), ("run", run)) if v is not None]
-    doc["provenance"]["selection"] = (f"{', '.join(given) or 'nothing'} given; the rest chosen by {SELECTION_RULE}"
-                                      if len(given) < 3 else "variant, room and run given")
+    doc["provenance"]["selection"] = (
+        f"{', '.join(given) or 'nothing'} given; the rest chosen by {SELECTION_RULE}"
+        if len(given) < 3
+        else "variant, room and run given"
+    )
     return doc
 
 
@@ -389,5 +489,12 @@ def write(doc: dict, path, format: str = "json") -> list[pathlib.Path]:
     return [p, header]
 
 
-__all__ = ["check_raw", "controller_document", "example_document", "export_document", "networks", "run_document",
-           "write"]
+__all__ = [
+    "check_raw",
+    "controller_document",
+    "example_document",
+    "export_document",
+    "networks",
+    "run_document",
+    "write",
+]

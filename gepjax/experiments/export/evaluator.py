@@ -68,8 +68,10 @@ def run_network(doc: dict, x, dtype=np.float32, margins: bool = False):
     single = arr.ndim == 1
     arr = np.atleast_2d(arr)
     if arr.shape[-1] != len(doc["inputs"]):
-        raise UserError("readings", f"expected {len(doc['inputs'])} values ({', '.join(doc['inputs'])}) per vector, "
-                        f"got shape {np.shape(x)}")
+        raise UserError(
+            "readings",
+            f"expected {len(doc['inputs'])} values ({', '.join(doc['inputs'])}) per vector, got shape {np.shape(x)}",
+        )
     arr = np.clip(arr, -S, S)
     col = {name: i for i, name in enumerate(doc["inputs"])}
     margin = np.full(arr.shape[0], np.inf)
@@ -78,7 +80,7 @@ def run_network(doc: dict, x, dtype=np.float32, margins: bool = False):
         vals: dict[int, np.ndarray] = {}
 
         def ref(r):
-            return arr[:, col[r["terminal"]]] if "terminal" in r else vals[r["node"]]
+            return arr[:, col[r["terminal"]]] if "terminal" in r else vals[r["node"]]  # noqa: B023
 
         for node in sorted(gene["nodes"], key=lambda n: -n["position"]):
             args = [ref(r) for r in node["inputs"]]
@@ -219,8 +221,14 @@ class Controller:
         from gepjax.activations import eval_params
 
         ev = self.document["evaluation"]
-        return eval_params(ev["activation"], ev["scaled"], ev["ramp_lambda"], ev["ramp_eps"],
-                           tuple(ev["scale_range"]), spec=self.spec())
+        return eval_params(
+            ev["activation"],
+            ev["scaled"],
+            ev["ramp_lambda"],
+            ev["ramp_eps"],
+            tuple(ev["scale_range"]),
+            spec=self.spec(),
+        )
 
     def save(self, path, format: str = "json") -> list[pathlib.Path]:
         """Write the controller as ``format``
@@ -238,11 +246,19 @@ def spec_of(genome: dict):
     from gepjax.genome import Function, GenomeSpec
 
     return GenomeSpec(
-        head=int(genome["head"]), n_genes=int(genome["n_genes"]),
-        functions=tuple(Function(f["name"], int(f["arity"]), f["op"], f.get("activation")) for f in genome["functions"]),
-        terminals=tuple(genome["terminals"]), neural=bool(genome["neural"]), has_dt=bool(genome["has_dt"]),
-        weight_array_size=int(genome["weight_array_size"]), weight_range=tuple(genome["weight_range"]),
-        combine=genome["combine"], linker=genome.get("linker"), weight_order=genome["weight_order"],
+        head=int(genome["head"]),
+        n_genes=int(genome["n_genes"]),
+        functions=tuple(
+            Function(f["name"], int(f["arity"]), f["op"], f.get("activation")) for f in genome["functions"]
+        ),
+        terminals=tuple(genome["terminals"]),
+        neural=bool(genome["neural"]),
+        has_dt=bool(genome["has_dt"]),
+        weight_array_size=int(genome["weight_array_size"]),
+        weight_range=tuple(genome["weight_range"]),
+        combine=genome["combine"],
+        linker=genome.get("linker"),
+        weight_order=genome["weight_order"],
         fixed_threshold=float(genome["fixed_threshold"]),
     )
 
@@ -262,8 +278,11 @@ def check_test_vectors(doc: dict, source: str = "controller") -> None:
     ok = _close(got, want)
     if not ok.all():
         i = int(np.argwhere(~ok.all(axis=-1))[0, 0])
-        raise UserError(source, f"test vector {i}: the network gives {got[i].tolist()}, the file records "
-                        f"{want[i].tolist()} (tolerance {RTOL:g} relative): the file is damaged or was edited")
+        raise UserError(
+            source,
+            f"test vector {i}: the network gives {got[i].tolist()}, the file records "
+            f"{want[i].tolist()} (tolerance {RTOL:g} relative): the file is damaged or was edited",
+        )
 
 
 def load_controller(path) -> Controller:

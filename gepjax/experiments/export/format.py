@@ -53,8 +53,9 @@ def check_document(doc, source: str = "controller") -> None:
         raise UserError(source, f"not a gepjax controller (format must be {FORMAT!r}, got {got!r})")
     version = doc.get("format_version")
     if version != FORMAT_VERSION:
-        raise UserError(source, f"format_version {version!r} is not supported; "
-                        f"this gepjax reads version {FORMAT_VERSION}")
+        raise UserError(
+            source, f"format_version {version!r} is not supported; this gepjax reads version {FORMAT_VERSION}"
+        )
     from .schema import validate
 
     validate(doc, source)
@@ -67,10 +68,12 @@ def describe(doc: dict) -> list[str]:
     sim = doc.get("simulator", {})
     lines = [f"gepjax controller (format {FORMAT} version {FORMAT_VERSION}), task {doc['task']!r}"]
     if p:
-        lines.append(f"config {p.get('config')!r}, variant {p.get('variant')!r}, room {p.get('room')!r}, "
-                     f"run {p.get('run')}, seed {p.get('seed')}, fitness {p.get('fitness')} of {p.get('max_fitness')}, "
-                     f"best first reached in generation {p.get('first_best_generation')}, "
-                     f"gepjax {p.get('gepjax_version')}")
+        lines.append(
+            f"config {p.get('config')!r}, variant {p.get('variant')!r}, room {p.get('room')!r}, "
+            f"run {p.get('run')}, seed {p.get('seed')}, fitness {p.get('fitness')} of {p.get('max_fitness')}, "
+            f"best first reached in generation {p.get('first_best_generation')}, "
+            f"gepjax {p.get('gepjax_version')}"
+        )
     lines.append(f"inputs, in order: {', '.join(doc['inputs'])}")
     lines.append(f"outputs: {', '.join(doc['outputs'])} (raw values)")
     if "max_wheel_speed" in sim:
@@ -82,5 +85,18 @@ def describe(doc: dict) -> list[str]:
     return lines
 
 
-__all__ = ["ACTIVATIONS", "FORMAT", "FORMATS", "FORMAT_VERSION", "MARGIN", "N_TEST_VECTORS", "OPS", "PROTECTED_DIV_EPS",
-           "RTOL", "SATURATION", "SUFFIX", "check_document", "describe"]
+__all__ = [
+    "ACTIVATIONS",
+    "FORMAT",
+    "FORMATS",
+    "FORMAT_VERSION",
+    "MARGIN",
+    "N_TEST_VECTORS",
+    "OPS",
+    "PROTECTED_DIV_EPS",
+    "RTOL",
+    "SATURATION",
+    "SUFFIX",
+    "check_document",
+    "describe",
+]

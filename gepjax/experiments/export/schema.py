@@ -24,74 +24,170 @@ _NUM = {"type": "number"}
 _STR = {"type": "string"}
 _PAIR = {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2}
 _NAMES = {"type": "array", "items": _STR, "minItems": 1, "maxItems": MAX_NAMES}
-_REF = {"type": "object", "properties": {"terminal": _STR, "node": {"type": "integer", "minimum": 0},
-                                         "weight": _NUM, "weight_index": {"type": "integer", "minimum": 0}},
-        "anyOf": [{"required": ["terminal"]}, {"required": ["node"]}]}
+_REF = {
+    "type": "object",
+    "properties": {
+        "terminal": _STR,
+        "node": {"type": "integer", "minimum": 0},
+        "weight": _NUM,
+        "weight_index": {"type": "integer", "minimum": 0},
+    },
+    "anyOf": [{"required": ["terminal"]}, {"required": ["node"]}],
+}
 _NODE = {
-    "type": "object", "required": ["position", "op", "inputs"],
-    "properties": {"position": {"type": "integer", "minimum": 0, "maximum": MAX_HEAD - 1}, "symbol": _STR,
-                   "op": {"enum": list(OPS)}, "inputs": {"type": "array", "items": _REF, "minItems": 1, "maxItems": 4},
-                   "activation": {"enum": list(ACTIVATIONS)}, "threshold": _NUM, "scaled": {"type": "boolean"},
-                   "gain": _NUM, "offset": _NUM},
+    "type": "object",
+    "required": ["position", "op", "inputs"],
+    "properties": {
+        "position": {"type": "integer", "minimum": 0, "maximum": MAX_HEAD - 1},
+        "symbol": _STR,
+        "op": {"enum": list(OPS)},
+        "inputs": {"type": "array", "items": _REF, "minItems": 1, "maxItems": 4},
+        "activation": {"enum": list(ACTIVATIONS)},
+        "threshold": _NUM,
+        "scaled": {"type": "boolean"},
+        "gain": _NUM,
+        "offset": _NUM,
+    },
     "if": {"properties": {"op": {"const": "neuron"}}},
     "then": {"required": ["activation", "threshold", "scaled", "gain", "offset"]},
 }
 _GENE = {
-    "type": "object", "required": ["output", "raw", "root", "nodes"],
+    "type": "object",
+    "required": ["output", "raw", "root", "nodes"],
     "properties": {
-        "output": _STR, "karva": _STR, "expression": _STR, "root": _REF,
-        "raw": {"type": "object", "required": ["gene", "weights"],
-                "properties": {"gene": {"type": "array", "items": _INT, "minItems": 1, "maxItems": 8 * MAX_HEAD},
-                               "weights": {"type": "array", "items": _NUM, "maxItems": MAX_WEIGHTS}}},
+        "output": _STR,
+        "karva": _STR,
+        "expression": _STR,
+        "root": _REF,
+        "raw": {
+            "type": "object",
+            "required": ["gene", "weights"],
+            "properties": {
+                "gene": {"type": "array", "items": _INT, "minItems": 1, "maxItems": 8 * MAX_HEAD},
+                "weights": {"type": "array", "items": _NUM, "maxItems": MAX_WEIGHTS},
+            },
+        },
         "nodes": {"type": "array", "items": _NODE, "maxItems": MAX_HEAD},
     },
 }
-_FUNCTION = {"type": "object", "required": ["name", "arity", "op"],
-             "properties": {"name": _STR, "arity": {"type": "integer", "minimum": 1, "maximum": 4},
-                            "op": {"enum": list(OPS)}, "activation": {"enum": [None, *ACTIVATIONS]}}}
+_FUNCTION = {
+    "type": "object",
+    "required": ["name", "arity", "op"],
+    "properties": {
+        "name": _STR,
+        "arity": {"type": "integer", "minimum": 1, "maximum": 4},
+        "op": {"enum": list(OPS)},
+        "activation": {"enum": [None, *ACTIVATIONS]},
+    },
+}
 _GENOME = {
     "type": "object",
-    "required": ["head", "n_genes", "functions", "terminals", "neural", "has_dt", "weight_array_size",
-                 "weight_range", "combine", "weight_order", "fixed_threshold"],
+    "required": [
+        "head",
+        "n_genes",
+        "functions",
+        "terminals",
+        "neural",
+        "has_dt",
+        "weight_array_size",
+        "weight_range",
+        "combine",
+        "weight_order",
+        "fixed_threshold",
+    ],
     "properties": {
         "head": {"type": "integer", "minimum": 1, "maximum": MAX_HEAD},
-        "tail": {"type": "integer", "minimum": 1}, "gene_len": {"type": "integer", "minimum": 1},
+        "tail": {"type": "integer", "minimum": 1},
+        "gene_len": {"type": "integer", "minimum": 1},
         "n_genes": {"type": "integer", "minimum": 1, "maximum": MAX_GENES},
         "functions": {"type": "array", "items": _FUNCTION, "minItems": 1, "maxItems": MAX_NAMES},
-        "terminals": _NAMES, "neural": {"type": "boolean"}, "has_dt": {"type": "boolean"},
+        "terminals": _NAMES,
+        "neural": {"type": "boolean"},
+        "has_dt": {"type": "boolean"},
         "weight_array_size": {"type": "integer", "minimum": 1, "maximum": MAX_WEIGHTS},
-        "weight_range": _PAIR, "combine": _STR, "linker": {"type": ["string", "null"]}, "weight_order": _STR,
+        "weight_range": _PAIR,
+        "combine": _STR,
+        "linker": {"type": ["string", "null"]},
+        "weight_order": _STR,
         "fixed_threshold": _NUM,
     },
 }
-_EVALUATION = {"type": "object", "required": ["activation", "scaled", "scale_range", "ramp_lambda", "ramp_eps"],
-               "properties": {"activation": {"enum": list(ACTIVATIONS)}, "scaled": {"type": "boolean"},
-                              "scale_range": _PAIR, "ramp_lambda": _NUM, "ramp_eps": _NUM}}
-_VECTORS = {"type": "array", "minItems": 1, "maxItems": MAX_TEST_VECTORS,
-            "items": {"type": "array", "items": _NUM, "minItems": 1, "maxItems": MAX_NAMES}}
+_EVALUATION = {
+    "type": "object",
+    "required": ["activation", "scaled", "scale_range", "ramp_lambda", "ramp_eps"],
+    "properties": {
+        "activation": {"enum": list(ACTIVATIONS)},
+        "scaled": {"type": "boolean"},
+        "scale_range": _PAIR,
+        "ramp_lambda": _NUM,
+        "ramp_eps": _NUM,
+    },
+}
+_VECTORS = {
+    "type": "array",
+    "minItems": 1,
+    "maxItems": MAX_TEST_VECTORS,
+    "items": {"type": "array", "items": _NUM, "minItems": 1, "maxItems": MAX_NAMES},
+}
 SCHEMA = {
     "$schema": "https://json-schema.org/draft/2020-12/schema",
     "type": "object",
-    "required": ["format", "format_version", "task", "inputs", "outputs", "genome", "evaluation", "genes",
-                 "test_vectors"],
+    "required": [
+        "format",
+        "format_version",
+        "task",
+        "inputs",
+        "outputs",
+        "genome",
+        "evaluation",
+        "genes",
+        "test_vectors",
+    ],
     "properties": {
-        "task": _STR, "inputs": _NAMES, "outputs": _NAMES, "input_range": _PAIR, "genome": _GENOME,
-        "evaluation": _EVALUATION, "genes": {"type": "array", "items": _GENE, "minItems": 1, "maxItems": MAX_GENES},
-        "simulator": {"type": "object", "properties": {
-            "n_steps": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_STEPS},
-            "seconds": {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_STEPS},
-            "dt": {"type": "number", "exclusiveMinimum": 0}, "max_wheel_speed": {"type": ["number", "null"]},
-            "sensor_noise": {"type": "number", "minimum": 0}, "motor_noise": {"type": "number", "minimum": 0}}},
-        "provenance": {"type": "object", "properties": {
-            "variant": _STR, "room": _STR, "run": {"type": "integer", "minimum": 0},
-            "train_rooms": {"type": "array", "items": _STR, "maxItems": 4096}}},
-        "test_vectors": {"type": "object", "required": ["inputs", "outputs"],
-                         "properties": {"inputs": _VECTORS, "outputs": _VECTORS}},
+        "task": _STR,
+        "inputs": _NAMES,
+        "outputs": _NAMES,
+        "input_range": _PAIR,
+        "genome": _GENOME,
+        "evaluation": _EVALUATION,
+        "genes": {"type": "array", "items": _GENE, "minItems": 1, "maxItems": MAX_GENES},
+        "simulator": {
+            "type": "object",
+            "properties": {
+                "n_steps": {"type": ["integer", "null"], "minimum": 1, "maximum": MAX_STEPS},
+                "seconds": {"type": "number", "exclusiveMinimum": 0, "maximum": MAX_STEPS},
+                "dt": {"type": "number", "exclusiveMinimum": 0},
+                "max_wheel_speed": {"type": ["number", "null"]},
+                "sensor_noise": {"type": "number", "minimum": 0},
+                "motor_noise": {"type": "number", "minimum": 0},
+            },
+        },
+        "provenance": {
+            "type": "object",
+            "properties": {
+                "variant": _STR,
+                "room": _STR,
+                "run": {"type": "integer", "minimum": 0},
+                "train_rooms": {"type": "array", "items": _STR, "maxItems": 4096},
+            },
+        },
+        "test_vectors": {
+            "type": "object",
+            "required": ["inputs", "outputs"],
+            "properties": {"inputs": _VECTORS, "outputs": _VECTORS},
+        },
     },
 }
 
-_TYPE_NAMES = {"object": "an object", "array": "a list", "string": "a string", "integer": "an integer",
-               "number": "a number", "boolean": "true or false", "null": "null"}
+_TYPE_NAMES = {
+    "object": "an object",
+    "array": "a list",
+    "string": "a string",
+    "integer": "an integer",
+    "number": "a number",
+    "boolean": "true or false",
+    "null": "null",
+}
 
 
 def json_path(parts) -> str:
@@ -103,8 +199,15 @@ def json_path(parts) -> str:
 
 
 def _json_type(v) -> str:
-    return {dict: "an object", list: "a list", str: "a string", bool: "true or false", type(None): "null",
-            int: "an integer", float: "a number"}.get(type(v), type(v).__name__)
+    return {
+        dict: "an object",
+        list: "a list",
+        str: "a string",
+        bool: "true or false",
+        type(None): "null",
+        int: "an integer",
+        float: "a number",
+    }.get(type(v), type(v).__name__)
 
 
 def _message(e) -> str:

@@ -35,5 +35,14 @@ keeps ``meta`` in ``summary.json``; the reader takes either.
 from .reader import ResultsFolder, ResultsFolderError, check_results_folder, read_results
 from .record import HISTORY_COLUMNS, TABLE_I_MAX, SweepResult, run_best, success_from_history
 
-__all__ = ["HISTORY_COLUMNS", "TABLE_I_MAX", "ResultsFolder", "ResultsFolderError", "SweepResult",
-           "check_results_folder", "read_results", "run_best", "success_from_history"]
+__all__ = [
+    "HISTORY_COLUMNS",
+    "TABLE_I_MAX",
+    "ResultsFolder",
+    "ResultsFolderError",
+    "SweepResult",
+    "check_results_folder",
+    "read_results",
+    "run_best",
+    "success_from_history",
+]

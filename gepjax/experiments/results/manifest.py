@@ -33,8 +33,15 @@ from gepjax.errors import UserError
 MANIFEST_NAME = "manifest.json"
 FORMAT = 1
 # Written by a sweep; listed in the manifest when present.
-RESULT_FILES = ("config.toml", "history.csv", "summary.json", "success.md", "success.csv", "best_chromosomes.json",
-                "best_chromosomes.md")
+RESULT_FILES = (
+    "config.toml",
+    "history.csv",
+    "summary.json",
+    "success.md",
+    "success.csv",
+    "best_chromosomes.json",
+    "best_chromosomes.md",
+)
 
 
 def sha256(data: bytes) -> str:
@@ -79,10 +86,16 @@ def read_manifest(d: Path) -> dict | None:
     except OSError as e:
         raise UserError(str(p), f"cannot be read ({e.strerror or e})") from None
     files = m.get("files") if isinstance(m, dict) else None
-    if (not isinstance(files, dict) or m.get("format") != FORMAT
-            or not all(isinstance(k, str) and isinstance(v, str) and len(v) == 64 for k, v in files.items())):
-        raise UserError(str(p), f"must hold {{'format': {FORMAT}, 'fingerprint', 'files': {{name: SHA-256}}}}; "
-                        "the manifest is damaged or from another gepjax: rerun the sweep")
+    if (
+        not isinstance(files, dict)
+        or m.get("format") != FORMAT
+        or not all(isinstance(k, str) and isinstance(v, str) and len(v) == 64 for k, v in files.items())
+    ):
+        raise UserError(
+            str(p),
+            f"must hold {{'format': {FORMAT}, 'fingerprint', 'files': {{name: SHA-256}}}}; "
+            "the manifest is damaged or from another gepjax: rerun the sweep",
+        )
     if m.get("fingerprint") != files.get("config.toml"):
         raise UserError(str(p), "its fingerprint is not the SHA-256 of config.toml it lists; the manifest was edited")
     return m
@@ -107,18 +120,27 @@ def verify(d: Path, manifest: dict, expected: set[str]) -> None:
         try:
             data = p.read_bytes()
         except FileNotFoundError:
-            raise UserError(str(p), f"missing, but {MANIFEST_NAME} lists it: the folder is incomplete (a file was "
-                            "deleted, or a save was interrupted); rerun the sweep") from None
+            raise UserError(
+                str(p),
+                f"missing, but {MANIFEST_NAME} lists it: the folder is incomplete (a file was "
+                "deleted, or a save was interrupted); rerun the sweep",
+            ) from None
         except OSError as e:
             raise UserError(str(p), f"cannot be read ({e.strerror or e})") from None
         if sha256(data) != files[name]:
-            raise UserError(str(p), f"does not belong to this results folder: its SHA-256 differs from the one in "
-                            f"{MANIFEST_NAME} (the file was edited, copied from another run, or a save was "
-                            "interrupted); rerun the sweep")
+            raise UserError(
+                str(p),
+                f"does not belong to this results folder: its SHA-256 differs from the one in "
+                f"{MANIFEST_NAME} (the file was edited, copied from another run, or a save was "
+                "interrupted); rerun the sweep",
+            )
     for name in sorted(expected - set(files)):
         if (d / name).exists():
-            raise UserError(str(d / name), f"is not listed in {MANIFEST_NAME}: it was not written by the sweep "
-                            "that wrote this folder (copied from another run?); remove it or rerun the sweep")
+            raise UserError(
+                str(d / name),
+                f"is not listed in {MANIFEST_NAME}: it was not written by the sweep "
+                "that wrote this folder (copied from another run?); remove it or rerun the sweep",
+            )
 
 
 def add_manifest(directory: str | os.PathLike) -> Path:
@@ -154,8 +176,11 @@ def main(argv=None) -> int:
     """``python -m gepjax.experiments.results.manifest DIR ...``."""
     argv = sys.argv[1:] if argv is None else argv
     if not argv or any(a.startswith("-") for a in argv):
-        print("usage: python -m gepjax.experiments.results.manifest RESULTS_DIR ...  (adds manifest.json to results "
-              "folders written before it existed)", file=sys.stderr)
+        print(
+            "usage: python -m gepjax.experiments.results.manifest RESULTS_DIR ...  (adds manifest.json to results "
+            "folders written before it existed)",
+            file=sys.stderr,
+        )
         return 2
     for a in argv:
         try:
@@ -166,8 +191,16 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["MANIFEST_NAME", "RESULT_FILES", "add_manifest", "covered", "manifest_bytes", "read_manifest", "sha256",
-           "verify"]
+__all__ = [
+    "MANIFEST_NAME",
+    "RESULT_FILES",
+    "add_manifest",
+    "covered",
+    "manifest_bytes",
+    "read_manifest",
+    "sha256",
+    "verify",
+]
 
 if __name__ == "__main__":
     sys.exit(main())

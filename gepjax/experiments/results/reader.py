@@ -59,8 +59,9 @@ def _check_summary(path: Path) -> dict:
         if not _is_int(s[key]) or s[key] < 1:
             raise ResultsFolderError(str(path), f"{key} must be an integer >= 1, got {s[key]!r}")
     mf = s["max_fitness"]
-    if not isinstance(mf, dict) or any(not isinstance(mf.get(r), (int, float)) or isinstance(mf.get(r), bool)
-                                       for r in s["rooms"]):
+    if not isinstance(mf, dict) or any(
+        not isinstance(mf.get(r), (int, float)) or isinstance(mf.get(r), bool) for r in s["rooms"]
+    ):
         raise ResultsFolderError(str(path), f"max_fitness must give a number for every room {s['rooms']}")
     res = s["results"]
     N, G = s["runs"], s["generations"]
@@ -70,12 +71,16 @@ def _check_summary(path: Path) -> dict:
             cell = cell.get(r) if isinstance(cell, dict) else None
             first = cell.get("first_success") if isinstance(cell, dict) else None
             if not isinstance(first, list) or len(first) != N:
-                raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].first_success must list {N} runs "
-                                         f"(runs = {N}), got {first!r}")
+                raise ResultsFolderError(
+                    str(path), f"results[{v!r}][{r!r}].first_success must list {N} runs (runs = {N}), got {first!r}"
+                )
             bad = [g for g in first if not _is_int(g) or not -1 <= g < G]
             if bad:
-                raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].first_success holds {bad[0]!r}, "
-                                         f"not a generation in [0, {G}) or -1 (generations = {G})")
+                raise ResultsFolderError(
+                    str(path),
+                    f"results[{v!r}][{r!r}].first_success holds {bad[0]!r}, "
+                    f"not a generation in [0, {G}) or -1 (generations = {G})",
+                )
     return s
 
 
@@ -88,8 +93,11 @@ def _check_success(path: Path, cell: dict, v: str, r: str, first: list) -> None:
     for key, value in want.items():
         got = cell.get(key, value)
         if isinstance(got, bool) or not isinstance(got, (int, float)) or abs(got - value) > 1e-9 * max(1.0, value):
-            raise ResultsFolderError(str(path), f"results[{v!r}][{r!r}].{key} is {got!r}, but first_success "
-                                     f"gives {value!r} ({n} of {len(first)} runs succeeded): an edited summary.json")
+            raise ResultsFolderError(
+                str(path),
+                f"results[{v!r}][{r!r}].{key} is {got!r}, but first_success "
+                f"gives {value!r} ({n} of {len(first)} runs succeeded): an edited summary.json",
+            )
 
 
 def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -104,8 +112,11 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
     try:
         fh = open(path, newline="", encoding="utf-8")
     except FileNotFoundError:
-        raise ResultsFolderError(where, "missing: the results folder is incomplete (the sweep was interrupted "
-                                 "before saving, or the file was deleted); rerun the sweep") from None
+        raise ResultsFolderError(
+            where,
+            "missing: the results folder is incomplete (the sweep was interrupted "
+            "before saving, or the file was deleted); rerun the sweep",
+        ) from None
     except OSError as e:
         raise ResultsFolderError(where, f"cannot be read ({e.strerror or e})") from None
     try:
@@ -113,13 +124,17 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
             reader = csv.reader(fh)
             header = tuple(next(reader, ()))
             if header != HISTORY_COLUMNS:
-                raise ResultsFolderError(where, f"row 1 (the header) must be {','.join(HISTORY_COLUMNS)}, "
-                                         f"got {','.join(header) or 'an empty file'}")
+                raise ResultsFolderError(
+                    where,
+                    f"row 1 (the header) must be {','.join(HISTORY_COLUMNS)}, "
+                    f"got {','.join(header) or 'an empty file'}",
+                )
             for line, row in enumerate(reader, start=2):
                 at = f"row {line}"
                 if len(row) != len(HISTORY_COLUMNS):
-                    raise ResultsFolderError(where, f"{at} has {len(row)} of {len(HISTORY_COLUMNS)} columns "
-                                             "(a truncated or edited file)")
+                    raise ResultsFolderError(
+                        where, f"{at} has {len(row)} of {len(HISTORY_COLUMNS)} columns (a truncated or edited file)"
+                    )
                 v, r, run, gen, b, m = row
                 if v not in vi:
                     raise ResultsFolderError(where, f"{at}: variant {v!r} is not one of summary.json's {variants}")
@@ -128,13 +143,15 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
                 try:
                     k, g = int(run), int(gen)
                 except ValueError:
-                    raise ResultsFolderError(where, f"{at}: run and generation must be integers, got {run!r}, "
-                                             f"{gen!r}") from None
+                    raise ResultsFolderError(
+                        where, f"{at}: run and generation must be integers, got {run!r}, {gen!r}"
+                    ) from None
                 if not 0 <= k < N:
                     raise ResultsFolderError(where, f"{at}: run {k} is outside summary.json's runs = {N}")
                 if not 0 <= g < G:
-                    raise ResultsFolderError(where, f"{at}: generation {g} is outside summary.json's "
-                                             f"generations = {G} (0 to {G - 1})")
+                    raise ResultsFolderError(
+                        where, f"{at}: generation {g} is outside summary.json's generations = {G} (0 to {G - 1})"
+                    )
                 idx = (vi[v], ri[r], k, g)
                 for i, (name, text) in enumerate((("best_fitness", b), ("mean_fitness", m))):
                     try:
@@ -146,11 +163,13 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
                 bf, mf = values[(0, *idx)], values[(1, *idx)]
                 if not (np.isfinite(bf) and np.isfinite(mf)) and not (bf == -np.inf and np.isnan(mf)):
                     name, text = ("best_fitness", b) if not np.isfinite(bf) else ("mean_fitness", m)
-                    raise ResultsFolderError(where, f"{at}, column {name}: {text!r} is not a finite number (a "
-                                             "sweep writes a non-finite value only as best -inf with mean nan)")
+                    raise ResultsFolderError(
+                        where,
+                        f"{at}, column {name}: {text!r} is not a finite number (a "
+                        "sweep writes a non-finite value only as best -inf with mean nan)",
+                    )
                 if seen[idx]:
-                    raise ResultsFolderError(where, f"{at} repeats variant {v!r}, room {r!r}, run {k}, "
-                                             f"generation {g}")
+                    raise ResultsFolderError(where, f"{at} repeats variant {v!r}, room {r!r}, run {k}, generation {g}")
                 seen[idx] = True
     except UnicodeDecodeError as e:
         raise ResultsFolderError(where, f"is not UTF-8 text (byte {e.start}); the file is damaged") from None
@@ -158,10 +177,13 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
         raise ResultsFolderError(where, f"not a valid CSV file ({e})") from None
     if not seen.all():
         v, r, k, g = (int(x) for x in np.argwhere(~seen)[0])
-        raise ResultsFolderError(where, f"holds {int(seen.sum())} of the {seen.size} rows summary.json announces "
-                                 f"({len(variants)} variants x {len(rooms)} rooms x {N} runs x {G} generations); "
-                                 f"first missing: variant {variants[v]!r}, room {rooms[r]!r}, run {k}, generation "
-                                 f"{g} (a truncated history.csv or an edited summary.json)")
+        raise ResultsFolderError(
+            where,
+            f"holds {int(seen.sum())} of the {seen.size} rows summary.json announces "
+            f"({len(variants)} variants x {len(rooms)} rooms x {N} runs x {G} generations); "
+            f"first missing: variant {variants[v]!r}, room {rooms[r]!r}, run {k}, generation "
+            f"{g} (a truncated history.csv or an edited summary.json)",
+        )
     return values[0], values[1]
 
 
@@ -172,12 +194,21 @@ def _read_chromosomes(path: Path, s: dict) -> list[dict]:
     if not isinstance(runs, list):
         raise ResultsFolderError(str(path), "must hold a JSON object with a list 'runs'")
     for i, rec in enumerate(runs):
-        ok = (isinstance(rec, dict) and rec.get("variant") in s["variants"] and rec.get("room") in s["rooms"]
-              and _is_int(rec.get("run")) and 0 <= rec["run"] < s["runs"]
-              and isinstance(rec.get("karva", ""), str) and isinstance(rec.get("expression", ""), str))
+        ok = (
+            isinstance(rec, dict)
+            and rec.get("variant") in s["variants"]
+            and rec.get("room") in s["rooms"]
+            and _is_int(rec.get("run"))
+            and 0 <= rec["run"] < s["runs"]
+            and isinstance(rec.get("karva", ""), str)
+            and isinstance(rec.get("expression", ""), str)
+        )
         if not ok:
-            raise ResultsFolderError(str(path), f"runs[{i}] must name a variant, room and run of summary.json "
-                                     f"and hold karva and expression strings; got {rec!r:.120}")
+            raise ResultsFolderError(
+                str(path),
+                f"runs[{i}] must name a variant, room and run of summary.json "
+                f"and hold karva and expression strings; got {rec!r:.120}",
+            )
     return runs
 
 
@@ -197,8 +228,11 @@ def _check_npz(path: Path, s: dict, spec=None) -> dict:
     except ResultsFolderError:
         raise
     except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
-        raise ResultsFolderError(str(path), f"not a readable .npz file ({e}); the file is damaged: rerun the "
-                                 "sweep or delete it (the report then skips its figures)") from None
+        raise ResultsFolderError(
+            str(path),
+            f"not a readable .npz file ({e}); the file is damaged: rerun the "
+            "sweep or delete it (the report then skips its figures)",
+        ) from None
     genes, weights = arrays["genes"], arrays["weights"]
     if spec is not None:
         want = {"genes": (R, N, spec.n_genes, spec.gene_len), "weights": (R, N, spec.n_genes, spec.array_size)}
@@ -206,8 +240,11 @@ def _check_npz(path: Path, s: dict, spec=None) -> dict:
         want = {name: (R, N) + a.shape[2:] for name, a in arrays.items()}
     for name, a in arrays.items():
         if a.shape != want[name] or a.ndim != 4:
-            raise ResultsFolderError(str(path), f"{name} must have shape (rooms, runs, genes, length) = "
-                                     f"{want[name] if a.ndim == 4 else (R, N, '...')}, got {a.shape}")
+            raise ResultsFolderError(
+                str(path),
+                f"{name} must have shape (rooms, runs, genes, length) = "
+                f"{want[name] if a.ndim == 4 else (R, N, '...')}, got {a.shape}",
+            )
     if genes.dtype.kind not in "iu":
         raise ResultsFolderError(str(path), f"genes must be integers (symbol and weight indices), got {genes.dtype}")
     if weights.dtype.kind != "f":
@@ -225,17 +262,22 @@ def _check_npz(path: Path, s: dict, spec=None) -> dict:
         at = tuple(int(i) for i in np.argwhere(bad)[0])
         pos = at[-1]
         part = "head" if pos < spec.head else "tail" if pos < spec.expr_len else "Dw/Dt domain"
-        allowed = {"head": f"a symbol in [0, {S})", "tail": f"a terminal in [{F}, {S}) (no function in the tail)",
-                   "Dw/Dt domain": f"a weight index in [0, {A})"}[part]
-        raise ResultsFolderError(str(path), f"genes{list(at)} = {int(genes[at])} at {part} position {pos}: must be "
-                                 f"{allowed}")
+        allowed = {
+            "head": f"a symbol in [0, {S})",
+            "tail": f"a terminal in [{F}, {S}) (no function in the tail)",
+            "Dw/Dt domain": f"a weight index in [0, {A})",
+        }[part]
+        raise ResultsFolderError(
+            str(path), f"genes{list(at)} = {int(genes[at])} at {part} position {pos}: must be {allowed}"
+        )
     if spec.array_size:
         lo, hi = (float(np.float32(x)) for x in spec.weight_range)
         out = (weights < lo) | (weights > hi)
         if out.any():
             at = tuple(int(i) for i in np.argwhere(out)[0])
-            raise ResultsFolderError(str(path), f"weights{list(at)} = {float(weights[at])} is outside weight_range "
-                                     f"[{lo:g}, {hi:g}]")
+            raise ResultsFolderError(
+                str(path), f"weights{list(at)} = {float(weights[at])} is outside weight_range [{lo:g}, {hi:g}]"
+            )
     return arrays
 
 
@@ -251,10 +293,13 @@ def _check_karva(path: Path, arrays: dict, spec, v: int, s: dict, karva: list | 
         for k in range(N):
             written = karva[v][r][k]
             if written and written != " | ".join(texts[r * N + k]):
-                raise ResultsFolderError(str(path.with_name("best_chromosomes.json")), f"the karva of variant "
-                                         f"{s['variants'][v]!r}, room {s['rooms'][r]!r}, run {k} is not the "
-                                         f"chromosome in {path.name}: one of the two files was edited or copied "
-                                         "from another run")
+                raise ResultsFolderError(
+                    str(path.with_name("best_chromosomes.json")),
+                    f"the karva of variant "
+                    f"{s['variants'][v]!r}, room {s['rooms'][r]!r}, run {k} is not the "
+                    f"chromosome in {path.name}: one of the two files was edited or copied "
+                    "from another run",
+                )
 
 
 def _variant_specs(d: Path, s: dict) -> dict | None:
@@ -280,14 +325,22 @@ def _check_lock(d: Path) -> None:
     rec = read_lock(d)
     if rec is not None and not rec.own:
         if rec.live:
-            raise ResultsFolderError(str(rec.path), f"a sweep is writing {d} (pid {rec.pid} on {rec.host}): wait for "
-                                     "it to finish, then read the folder")
+            raise ResultsFolderError(
+                str(rec.path),
+                f"a sweep is writing {d} (pid {rec.pid} on {rec.host}): wait for it to finish, then read the folder",
+            )
         who = f"pid {rec.pid}, no longer running" if rec.pid is not None else "an empty or damaged lock"
-        _warn_once(d, f"{rec.path}: a sweep into this folder stopped without finishing ({who}); reading the "
-                   "results of the last complete save")
+        _warn_once(
+            d,
+            f"{rec.path}: a sweep into this folder stopped without finishing ({who}); reading the "
+            "results of the last complete save",
+        )
     if (d / SWAP_NAME).exists():
-        raise ResultsFolderError(str(d / SWAP_NAME), "a save into this folder stopped while replacing its files: "
-                                 "they are a mix of two runs; rerun the sweep (the same command resumes it)")
+        raise ResultsFolderError(
+            str(d / SWAP_NAME),
+            "a save into this folder stopped while replacing its files: "
+            "they are a mix of two runs; rerun the sweep (the same command resumes it)",
+        )
 
 
 _WARNED: set = set()
@@ -309,8 +362,11 @@ def _check_manifest(d: Path, s: dict) -> None:
 
     m = read_manifest(d)
     if m is None:
-        _warn_once(d, f"{d}: has no {MANIFEST_NAME} (written before gepjax wrote one), so its files are read "
-                   "without checking that they belong together")
+        _warn_once(
+            d,
+            f"{d}: has no {MANIFEST_NAME} (written before gepjax wrote one), so its files are read "
+            "without checking that they belong together",
+        )
         return
     verify(d, m, set(RESULT_FILES) | {f"best_{safe_name(v)}.npz" for v in s["variants"]})
 
@@ -325,13 +381,17 @@ def _read_folder(d: Path) -> tuple[dict, SweepResult]:
     if not d.exists():
         raise ResultsFolderError(str(d), "no such results folder")
     if not d.is_dir():
-        raise ResultsFolderError(str(d), "is a file, not a results folder (give the folder a sweep wrote, "
-                                 "e.g. results/quick)")
+        raise ResultsFolderError(
+            str(d), "is a file, not a results folder (give the folder a sweep wrote, e.g. results/quick)"
+        )
     summary = d / "summary.json"
     if not summary.is_file():
         what = "is empty" if not any(d.iterdir()) else "has no summary.json"
-        raise ResultsFolderError(str(d), f"{what}: not a results folder (a sweep writes summary.json, history.csv "
-                                 "and config.toml there); give the --out folder of a finished sweep")
+        raise ResultsFolderError(
+            str(d),
+            f"{what}: not a results folder (a sweep writes summary.json, history.csv "
+            "and config.toml there); give the --out folder of a finished sweep",
+        )
     _check_lock(d)
     s = _check_summary(summary)
     best, mean = _read_history(d / "history.csv", s)
@@ -362,8 +422,9 @@ def _read_folder(d: Path) -> tuple[dict, SweepResult]:
 def _result(d: Path, s: dict, best, mean, records: list[dict] | None, meta: dict) -> SweepResult:
     variants, rooms, N = s["variants"], s["rooms"], s["runs"]
     V, R = len(variants), len(rooms)
-    first = np.array([[s["results"][v][r]["first_success"] for r in rooms] for v in variants],
-                     np.int64).reshape(V, R, N)
+    first = np.array([[s["results"][v][r]["first_success"] for r in rooms] for v in variants], np.int64).reshape(
+        V, R, N
+    )
     karva = expression = None
     if records is not None:
         vi = {v: i for i, v in enumerate(variants)}
@@ -375,8 +436,19 @@ def _result(d: Path, s: dict, best, mean, records: list[dict] | None, meta: dict
             karva[v][r][n] = rec["karva"]
             expression[v][r][n] = rec["expression"]
     config = d / "config.toml"
-    return SweepResult(variants, rooms, best, mean, [s["max_fitness"][r] for r in rooms], first >= 0, first, karva,
-                       expression, config.read_text(encoding="utf-8") if config.exists() else "", meta)
+    return SweepResult(
+        variants,
+        rooms,
+        best,
+        mean,
+        [s["max_fitness"][r] for r in rooms],
+        first >= 0,
+        first,
+        karva,
+        expression,
+        config.read_text(encoding="utf-8") if config.exists() else "",
+        meta,
+    )
 
 
 def read_results(results_dir: str | os.PathLike) -> SweepResult:
@@ -445,8 +517,11 @@ class ResultsFolder:
             raise UserError(str(d), f"is not a results folder ({what})")
         for name in ("config.toml", "summary.json", "history.csv"):
             if not (d / name).is_file():
-                raise UserError(str(d / name), "missing: not a complete results folder (a sweep writes config.toml, "
-                                "summary.json, history.csv and best_<variant>.npz)")
+                raise UserError(
+                    str(d / name),
+                    "missing: not a complete results folder (a sweep writes config.toml, "
+                    "summary.json, history.csv and best_<variant>.npz)",
+                )
         self.dir = d
         try:
             self.config = load_config(d / "config.toml")
@@ -460,16 +535,22 @@ class ResultsFolder:
         res = self.result
         # Rebuilding controllers needs the config that wrote the arrays (a report's figures do not).
         if need_export and (list(self.variants) != list(res.variants) or self.config.runs != res.n_runs):
-            raise UserError(str(d / "config.toml"), f"does not belong to this results folder: its variants "
-                            f"{list(self.variants)} and runs = {self.config.runs} are not summary.json's "
-                            f"{list(res.variants)} and runs = {res.n_runs} (a config.toml of another run)")
+            raise UserError(
+                str(d / "config.toml"),
+                f"does not belong to this results folder: its variants "
+                f"{list(self.variants)} and runs = {self.config.runs} are not summary.json's "
+                f"{list(res.variants)} and runs = {res.n_runs} (a config.toml of another run)",
+            )
 
     def export_hook(self):
         """The problem's ``export`` hook (:class:`UserError` when it has none)."""
         hook = self.problem.hook("export")
         if hook is None:
-            raise UserError("task", f"task {self.problem.name!r} has no export hook: only controllers of a problem "
-                            "that declares one (wallfollow) can be exported or evaluated")
+            raise UserError(
+                "task",
+                f"task {self.problem.name!r} has no export hook: only controllers of a problem "
+                "that declares one (wallfollow) can be exported or evaluated",
+            )
         return hook
 
     def _arrays_file(self, variant: str) -> Path:
@@ -491,7 +572,9 @@ class ResultsFolder:
         s = {"rooms": res.rooms, "runs": res.n_runs}
         return _check_npz(f, s, self.variants[variant].spec() if variant in self.variants else None)
 
-    def select(self, variant: str | None = None, room: str | None = None, run: int | None = None) -> tuple[int, int, int]:
+    def select(
+        self, variant: str | None = None, room: str | None = None, run: int | None = None
+    ) -> tuple[int, int, int]:
         """``(variant, room, run)`` indices: the given ones, the others chosen
         by the highest best fitness over the room's maximum (ties: the first
         in (variant, room, run) order)."""

@@ -24,7 +24,9 @@ HISTORY_COLUMNS = ("variant", "room", "run", "generation", "best_fitness", "mean
 TABLE_I_MAX = {"env1": 72.0, "env2": 76.0}
 
 
-def success_from_history(best_fitness: np.ndarray, max_fitness: np.ndarray, level=None) -> tuple[np.ndarray, np.ndarray]:
+def success_from_history(
+    best_fitness: np.ndarray, max_fitness: np.ndarray, level=None
+) -> tuple[np.ndarray, np.ndarray]:
     """The success predicate on a history (the one rule of
     :func:`gepjax.task.success_level`).
 
@@ -118,8 +120,9 @@ class SweepResult:
         if self.best_fitness.ndim != 4 or self.best_fitness.shape[:2] != (V, R):
             raise ValueError(f"best_fitness must be (V={V}, R={R}, runs, G), got {self.best_fitness.shape}")
         if self.mean_fitness.shape != self.best_fitness.shape:
-            raise ValueError(f"mean_fitness must match best_fitness {self.best_fitness.shape}, "
-                             f"got {self.mean_fitness.shape}")
+            raise ValueError(
+                f"mean_fitness must match best_fitness {self.best_fitness.shape}, got {self.mean_fitness.shape}"
+            )
         if self.max_fitness.shape != (R,):
             raise ValueError(f"max_fitness must be (R={R},), got {self.max_fitness.shape}")
         shape3 = self.best_fitness.shape[:3]
@@ -150,8 +153,19 @@ class SweepResult:
         """A result with ``success`` and ``first_success`` computed from the
         history (:func:`success_from_history`; ``level`` as there)."""
         success, first = success_from_history(best_fitness, max_fitness, level)
-        return cls(list(variants), list(rooms), best_fitness, mean_fitness, max_fitness, success, first,
-                   best_karva, best_expression, config_toml, dict(meta or {}))
+        return cls(
+            list(variants),
+            list(rooms),
+            best_fitness,
+            mean_fitness,
+            max_fitness,
+            success,
+            first,
+            best_karva,
+            best_expression,
+            config_toml,
+            dict(meta or {}),
+        )
 
     # --- shape -------------------------------------------------------------
     @property
@@ -177,14 +191,16 @@ class SweepResult:
         ``fmt``: ``"md"`` (Markdown) or ``"csv"``."""
         pct = 100.0 * self.success_rates()  # (V, R)
         if fmt == "csv":
-            return csv_text(["room", *self.variants],
-                            ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))]
-                             for r, room in enumerate(self.rooms)))
+            return csv_text(
+                ["room", *self.variants],
+                ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))] for r, room in enumerate(self.rooms)),
+            )
         if fmt != "md":
             raise ValueError(f"fmt must be 'md' or 'csv', got {fmt!r}")
-        table = md_table(["room", *self.variants],
-                         ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))]
-                          for r, room in enumerate(self.rooms)))
+        table = md_table(
+            ["room", *self.variants],
+            ([room, *(f"{pct[v, r]:.1f}" for v in range(len(self.variants)))] for r, room in enumerate(self.rooms)),
+        )
         maxima = ", ".join(f"{r}: {m:g}" for r, m in zip(self.rooms, self.max_fitness))
         note = f"\n% of {self.n_runs} runs reaching the room's maximum fitness ({maxima}).\n"
         return table + note
@@ -231,12 +247,14 @@ class SweepResult:
             if p.rooms != first.rooms or not np.array_equal(p.max_fitness, first.max_fitness):
                 raise ValueError(f"parts must share rooms and max_fitness: {p.rooms} vs {first.rooms}")
             if p.best_fitness.shape[2:] != first.best_fitness.shape[2:]:
-                raise ValueError(f"parts must share (runs, G): {p.best_fitness.shape[2:]} vs "
-                                 f"{first.best_fitness.shape[2:]}")
+                raise ValueError(
+                    f"parts must share (runs, G): {p.best_fitness.shape[2:]} vs {first.best_fitness.shape[2:]}"
+                )
         variants = [v for p in parts for v in p.variants]
         index = list(range(len(variants))) if order is None else [variants.index(v) for v in order]
         if order is not None and sorted(index) != list(range(len(variants))):
             raise ValueError(f"order must be a permutation of {variants}, got {list(order)}")
+
         def cat(name):
             return np.concatenate([getattr(p, name) for p in parts])[index]
 
@@ -248,9 +266,17 @@ class SweepResult:
         for p in parts:
             meta.update(p.meta)
         return cls(
-            [variants[i] for i in index], list(first.rooms), cat("best_fitness"), cat("mean_fitness"),
-            first.max_fitness, cat("success"), cat("first_success"), nested("best_karva"), nested("best_expression"),
-            first.config_toml, meta,
+            [variants[i] for i in index],
+            list(first.rooms),
+            cat("best_fitness"),
+            cat("mean_fitness"),
+            first.max_fitness,
+            cat("success"),
+            cat("first_success"),
+            nested("best_karva"),
+            nested("best_expression"),
+            first.config_toml,
+            meta,
         )
 
     # --- files --------------------------------------------------------------
@@ -281,8 +307,10 @@ class SweepResult:
             "summary.json": json.dumps(self.summary(), indent=2, allow_nan=False) + "\n",
             "success.md": self.success_table("md"),
             "success.csv": self.success_table("csv"),
-            "best_chromosomes.json": json.dumps({"variants": self.variants, "rooms": self.rooms, "runs": records},
-                                                indent=2, allow_nan=False) + "\n",
+            "best_chromosomes.json": json.dumps(
+                {"variants": self.variants, "rooms": self.rooms, "runs": records}, indent=2, allow_nan=False
+            )
+            + "\n",
             "best_chromosomes.md": self._chromosomes_md(records),
             "run.json": json.dumps(jsonable(self.meta), indent=2, allow_nan=False) + "\n",
         }
@@ -312,9 +340,11 @@ class SweepResult:
                 head = io.StringIO()
                 csv.writer(head, lineterminator="\n").writerow((self.variants[v], self.rooms[r], ""))
                 pre = head.getvalue()[:-1]  # "variant,room," as the row writer quotes them
-                parts.extend(f"{pre}{n},{g},{bv!r},{mv!r}\n"
-                             for n, (bn, mn) in enumerate(zip(b[v][r], m[v][r]))
-                             for g, (bv, mv) in enumerate(zip(bn, mn)))
+                parts.extend(
+                    f"{pre}{n},{g},{bv!r},{mv!r}\n"
+                    for n, (bn, mn) in enumerate(zip(b[v][r], m[v][r]))
+                    for g, (bv, mv) in enumerate(zip(bn, mn))
+                )
         return "".join(parts)
 
     def _chromosome_records(self) -> list[dict]:
@@ -323,20 +353,26 @@ class SweepResult:
         for v, var in enumerate(self.variants):
             for r, room in enumerate(self.rooms):
                 for n in range(self.n_runs):
-                    out.append({
-                        "variant": var,
-                        "room": room,
-                        "run": n,
-                        "best_fitness": _finite_or_none(float(best[v, r, n])),
-                        "karva": self.best_karva[v][r][n],
-                        "expression": self.best_expression[v][r][n],
-                    })
+                    out.append(
+                        {
+                            "variant": var,
+                            "room": room,
+                            "run": n,
+                            "best_fitness": _finite_or_none(float(best[v, r, n])),
+                            "karva": self.best_karva[v][r][n],
+                            "expression": self.best_expression[v][r][n],
+                        }
+                    )
         return out
 
     def _chromosomes_md(self, records: list[dict]) -> str:
-        lines = ["# Best chromosome of every run", "",
-                 "Karva notation (genes joined by ` | `) and the decoded network; "
-                 "gene 1 drives the left wheel, gene 2 the right (wallfollow).", ""]
+        lines = [
+            "# Best chromosome of every run",
+            "",
+            "Karva notation (genes joined by ` | `) and the decoded network; "
+            "gene 1 drives the left wheel, gene 2 the right (wallfollow).",
+            "",
+        ]
         key = None
         for rec in records:
             if (rec["variant"], rec["room"]) != key:

@@ -52,18 +52,25 @@ class WallFollow(Problem):
     def check(self, cfg) -> None:
         bad = [t for t in cfg.terminals if t not in SENSOR_NAMES]
         if bad:
-            raise UserError("terminals", f"wallfollow terminals must be sensors {list(SENSOR_NAMES)}, got unknown {bad}")
+            raise UserError(
+                "terminals", f"wallfollow terminals must be sensors {list(SENSOR_NAMES)}, got unknown {bad}"
+            )
         steps = cfg.seconds / cfg.dt
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise UserError("seconds", f"must be a whole number of steps of dt = {cfg.dt}, got {cfg.seconds}")
         if steps > MAX_STEPS:
-            raise UserError("seconds", f"{cfg.seconds} s at dt = {cfg.dt} is {round(steps)} steps per evaluation; at "
-                            f"most {MAX_STEPS} (the paper: 1000)")
+            raise UserError(
+                "seconds",
+                f"{cfg.seconds} s at dt = {cfg.dt} is {round(steps)} steps per evaluation; at "
+                f"most {MAX_STEPS} (the paper: 1000)",
+            )
 
     # Config keys that were renamed, with what a config writes instead.
-    renamed_fields = {"sensor_period": "replaced by sensor_hz (refreshes per second, or 'every_step') and "
-                                       "sensor_schedule ('simbad' | 'even'); sensor_period = P is sensor_hz = 1/(P dt), "
-                                       "sensor_schedule = 'even'"}
+    renamed_fields = {
+        "sensor_period": "replaced by sensor_hz (refreshes per second, or 'every_step') and "
+        "sensor_schedule ('simbad' | 'even'); sensor_period = P is sensor_hz = 1/(P dt), "
+        "sensor_schedule = 'even'"
+    }
 
     def program_key(self, cfg) -> tuple:
         """Noise-free variants compile apart from noisy ones: drawing noise
@@ -81,8 +88,16 @@ class WallFollow(Problem):
         if _task.joint(entries):
             room_fitness = cfg.room_fitness
             level = _task.joint_success_level(entries, room_fitness)
-        return _task.wallfollow_task(cfg.spec(), _task.n_steps(cfg), unroll, cfg.collision, noisy,
-                                     cfg.noise_trials if noisy else 1, room_fitness, level)
+        return _task.wallfollow_task(
+            cfg.spec(),
+            _task.n_steps(cfg),
+            unroll,
+            cfg.collision,
+            noisy,
+            cfg.noise_trials if noisy else 1,
+            room_fitness,
+            level,
+        )
 
     def instances(self, cfg):
         if cfg.test_rooms:  # held-out rooms load (and fail) before anything compiles
@@ -136,4 +151,3 @@ class WallFollow(Problem):
         from . import controllers
 
         return controllers
-

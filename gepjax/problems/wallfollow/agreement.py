@@ -64,19 +64,30 @@ class Replay:
     def line(self) -> str:
         if self.agrees:
             return f"{self.label}: {self.fitness:g} in both"
-        part = ("the trajectories stay within 1e-4 m" if self.parted_step is None
-                else f"the trajectories part by more than 1e-4 m first at step {self.parted_step}")
-        return (f"{self.label}: reference {self.fitness:g}, recorded {self.recorded:g}; {part}; cause: {self.cause} "
-                f"at step {self.cause_step}")
+        part = (
+            "the trajectories stay within 1e-4 m"
+            if self.parted_step is None
+            else f"the trajectories part by more than 1e-4 m first at step {self.parted_step}"
+        )
+        return (
+            f"{self.label}: reference {self.fitness:g}, recorded {self.recorded:g}; {part}; cause: {self.cause} "
+            f"at step {self.cause_step}"
+        )
 
 
 def _reference_params(sim: dict):
     from sims.wallfollow.reference import ReferenceParams
 
-    return ReferenceParams(dt=sim["dt"], radius=sim["radius"], wheel_distance=sim["wheel_distance"],
-                           sensor_range=sim["sensor_range"], collision_penalty=sim["collision_penalty"],
-                           wander_penalty=sim["wander_penalty"], stationary_penalty=sim["stationary_penalty"],
-                           max_wheel_speed=math.inf if sim["max_wheel_speed"] is None else sim["max_wheel_speed"])
+    return ReferenceParams(
+        dt=sim["dt"],
+        radius=sim["radius"],
+        wheel_distance=sim["wheel_distance"],
+        sensor_range=sim["sensor_range"],
+        collision_penalty=sim["collision_penalty"],
+        wander_penalty=sim["wander_penalty"],
+        stationary_penalty=sim["stationary_penalty"],
+        max_wheel_speed=math.inf if sim["max_wheel_speed"] is None else sim["max_wheel_speed"],
+    )
 
 
 def _reading_jumps(room, pose, p) -> bool:
@@ -184,8 +195,10 @@ def replay_folder(results_dir, variants=None) -> list[Replay]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gepjax.problems.wallfollow.agreement",
-                                 description="replay every run's best controller in the float64 reference")
+    ap = argparse.ArgumentParser(
+        prog="python -m gepjax.problems.wallfollow.agreement",
+        description="replay every run's best controller in the float64 reference",
+    )
     ap.add_argument("results_dir")
     ap.add_argument("--variants", nargs="+", default=None, help="variant labels (default: all)")
     args = ap.parse_args(argv)
@@ -197,8 +210,10 @@ def main(argv=None) -> int:
         print(f"gepjax: {e}", file=sys.stderr)
         return 2
     bad = [r for r in replays if not r.agrees]
-    print(f"{len(replays) - len(bad)} of {len(replays)} controllers reproduce their recorded fitness in the float64 "
-          "reference simulator")
+    print(
+        f"{len(replays) - len(bad)} of {len(replays)} controllers reproduce their recorded fitness in the float64 "
+        "reference simulator"
+    )
     for c in CAUSES:
         n = sum(r.cause == c for r in bad)
         if n:

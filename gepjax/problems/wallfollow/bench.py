@@ -56,15 +56,18 @@ def _part_loops(spec, n_steps: int, mesh):
     def sensing(prog, room, sim):
         def body(c, _):
             x, y, t = c
-            d = readings_from_distances(simulate.ray_distances(x, y, jnp.cos(t), jnp.sin(t), room.walls),
-                                        sim.radius, sim.sensor_range)
+            d = readings_from_distances(
+                simulate.ray_distances(x, y, jnp.cos(t), jnp.sin(t), room.walls), sim.radius, sim.sensor_range
+            )
             return (x + 1e-9 * d.sum(), y, t), None
+
         return jax.lax.scan(body, start(room, prog), None, length=n_steps)[0][0]
 
     def control(prog, room, sim):
         def body(r, _):
             out = apply(prog, r)
             return r + 1e-9 * (out[0] + out[1]), None
+
         return jax.lax.scan(body, jnp.full((8,), 0.75, jnp.float32), None, length=n_steps)[0][0]
 
     def motion(prog, room, sim):
@@ -72,10 +75,13 @@ def _part_loops(spec, n_steps: int, mesh):
             x, y, t = c
             x, y, t, _ = simulate.step_robot(room, sim, x, y, t, 1.0 + 1e-3 * x, 1.2)
             return (x, y, t), None
+
         return jax.lax.scan(body, start(room, prog), None, length=n_steps)[0][0]
 
-    return {name: _sharded(jax.vmap(f, in_axes=(0, None, None)), mesh)
-            for name, f in (("full", full), ("sensing", sensing), ("control", control), ("motion", motion))}
+    return {
+        name: _sharded(jax.vmap(f, in_axes=(0, None, None)), mesh)
+        for name, f in (("full", full), ("sensing", sensing), ("control", control), ("motion", motion))
+    }
 
 
 def ablation(cfg, programs, tp, mesh) -> dict:
@@ -89,8 +95,11 @@ def ablation(cfg, programs, tp, mesh) -> dict:
     full = times["full"]
     shares = {p: min(1.0, times[p] / full) for p in ("sensing", "control", "motion")}
     shares["bookkeeping"] = max(0.0, 1.0 - sum(shares.values()))
-    return {"rollout_s": full, "share": {k: round(v, 3) for k, v in shares.items()},
-            "ablated_s": {k: round(v, 4) for k, v in times.items()}}
+    return {
+        "rollout_s": full,
+        "share": {k: round(v, 3) for k, v in shares.items()},
+        "ablated_s": {k: round(v, 4) for k, v in times.items()},
+    }
 
 
 def reference_speed(cfg, genes, weights, room_name: str, n_robots: int, ep) -> float:
@@ -117,10 +126,16 @@ def reference_speed(cfg, genes, weights, room_name: str, n_robots: int, ep) -> f
             inputs = dict(zip(spec.terminals, map(float, readings)))
             return tuple(
                 reference_evaluate(
-                    toks[g], head=spec.head, arity=arity, inputs=inputs,
+                    toks[g],
+                    head=spec.head,
+                    arity=arity,
+                    inputs=inputs,
                     weights=list(map(float, ind.weights[g])) if spec.neural else None,
-                    activation=act_name, threshold=spec.fixed_threshold if not spec.has_dt else None,
-                    ops=ops, activations=acts or None, weight_order=spec.weight_order,
+                    activation=act_name,
+                    threshold=spec.fixed_threshold if not spec.has_dt else None,
+                    ops=ops,
+                    activations=acts or None,
+                    weight_order=spec.weight_order,
                 )
                 for g in range(spec.n_genes)
             )
@@ -128,5 +143,3 @@ def reference_speed(cfg, genes, weights, room_name: str, n_robots: int, ep) -> f
         reference.run(room, controller, _task.n_steps(cfg))
         steps += _task.n_steps(cfg)
     return steps / (time.perf_counter() - t)
-
-

@@ -70,10 +70,15 @@ def export_fields(cfg, room: str | None = None) -> dict:
         sensor_range_from="perimeter",
         units={"length": "m", "time": "s", "angle": "deg", "wheel_speed": "m/s"},
         max_wheel_speed_note="outputs are raw wheel speeds in m/s; the caller clips them to max_wheel_speed "
-                             "(none: no clip, as in the paper)",
+        "(none: no clip, as in the paper)",
     )
-    out = {"inputs": list(SENSOR_NAMES), "input_range": [0.0, float(rng)], "outputs": ["v_left", "v_right"],
-           "output_units": "m/s", "simulator": sim}
+    out = {
+        "inputs": list(SENSOR_NAMES),
+        "input_range": [0.0, float(rng)],
+        "outputs": ["v_left", "v_right"],
+        "output_units": "m/s",
+        "simulator": sim,
+    }
     if room is not None:
         out["train_rooms"] = str(room).split(_task.JOIN) if _task.JOIN in str(room) else [str(room)]
     return out
@@ -158,8 +163,9 @@ def _mask(sim: dict, steps: int) -> np.ndarray:
     from sims.wallfollow.schedule import sensor_schedule
 
     try:
-        mask = sensor_schedule(steps, float(sim.get("dt", 0.05)), sim.get("sensor_hz", "every_step"),
-                               sim.get("sensor_schedule", "simbad"))
+        mask = sensor_schedule(
+            steps, float(sim.get("dt", 0.05)), sim.get("sensor_hz", "every_step"), sim.get("sensor_schedule", "simbad")
+        )
     except ValueError as e:
         raise UserError("sensor_hz", str(e)) from None
     return np.concatenate([mask, [True]]).astype(bool)
@@ -176,8 +182,17 @@ def _batched(spec, n_steps: int, collision: str, trajectory: bool, noisy: bool):
     controller = _task.controller_for(spec)
 
     def one(prog, sim, mask, room, pose, key):
-        res = rollout(controller, prog, room._replace(start=pose), sim, n_steps, trajectory=trajectory,
-                      sensor_mask=mask, key=key if noisy else None, collision=collision)
+        res = rollout(
+            controller,
+            prog,
+            room._replace(start=pose),
+            sim,
+            n_steps,
+            trajectory=trajectory,
+            sensor_mask=mask,
+            key=key if noisy else None,
+            collision=collision,
+        )
         return res.fitness, res.covered, res.collisions, res.wandering, res.trajectory
 
     def per_controller(genes, weights, ep, sim, mask, rooms, poses, keys):
@@ -220,8 +235,16 @@ def _refuse_repeats(named) -> None:
         raise UserError("room", f"the rooms {repeated} are given more than once; list each room once")
 
 
-def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: str = "map", starts: int = 1,
-             seed: int = 0, trajectory: bool = False) -> Rollouts:
+def rollouts(
+    controllers: Sequence,
+    rooms,
+    *,
+    steps: int | None = None,
+    start: str = "map",
+    starts: int = 1,
+    seed: int = 0,
+    trajectory: bool = False,
+) -> Rollouts:
     """Roll every controller out in every room from every start.
 
     Args:
@@ -269,11 +292,16 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
         eps = jax.tree.map(lambda *a: jnp.stack(a), *[controllers[i].eval_params() for i in idx])
         sims = jax.tree.map(lambda *a: jnp.stack(a), *[_sim_params(controllers[i].simulator) for i in idx])
         masks = jnp.asarray(np.stack([_mask(controllers[i].simulator, n) for i in idx]))
-        keys = jax.vmap(lambda c: jax.vmap(lambda r: jax.vmap(lambda k: jax.random.fold_in(
-            jax.random.fold_in(jax.random.fold_in(base, c), r), k))(jnp.arange(K)))(jnp.arange(R)))(
-            jnp.asarray(idx, jnp.int32))
+        keys = jax.vmap(
+            lambda c: jax.vmap(
+                lambda r: jax.vmap(lambda k: jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(base, c), r), k))(
+                    jnp.arange(K)
+                )
+            )(jnp.arange(R))
+        )(jnp.asarray(idx, jnp.int32))
         f, cv, cl, wd, tr = _batched(spec, n, collision, trajectory, noisy)(
-            genes, weights, eps, sims, masks, stacked, jnp.asarray(poses, jnp.float32), keys)
+            genes, weights, eps, sims, masks, stacked, jnp.asarray(poses, jnp.float32), keys
+        )
         fit[idx], cov[idx], col[idx], wan[idx] = np.asarray(f), np.asarray(cv), np.asarray(cl), np.asarray(wd)
         if trajectory:
             for j, i in enumerate(idx):
@@ -284,8 +312,17 @@ def rollouts(controllers: Sequence, rooms, *, steps: int | None = None, start: s
         trajectories = np.full((C, R, K, n_max, 3), np.nan)
         for i, t in traj.items():
             trajectories[i, :, :, : t.shape[-2]] = t
-    return Rollouts(room_objs, names, np.array([r.max_fitness for r in room_objs], np.float64), poses, fit, cov, col,
-                    wan, trajectories)
+    return Rollouts(
+        room_objs,
+        names,
+        np.array([r.max_fitness for r in room_objs], np.float64),
+        poses,
+        fit,
+        cov,
+        col,
+        wan,
+        trajectories,
+    )
 
 
 def _check_size(controllers, rooms, steps, starts: int, trajectory: bool) -> None:
@@ -297,22 +334,32 @@ def _check_size(controllers, rooms, steps, starts: int, trajectory: bool) -> Non
 
     from . import MAX_STEPS
 
-    n = max(int(steps) if steps is not None else int(c.simulator.get("n_steps") or round(
-        c.simulator["seconds"] / c.simulator["dt"])) for c in controllers)
+    n = max(
+        int(steps)
+        if steps is not None
+        else int(c.simulator.get("n_steps") or round(c.simulator["seconds"] / c.simulator["dt"]))
+        for c in controllers
+    )
     if n > MAX_STEPS:
         raise UserError("steps", f"must be <= {MAX_STEPS} per rollout (as a config's seconds / dt), got {n}")
     robots = len(controllers) * len(rooms) * int(starts)
     if robots * n > MAX_ROBOT_STEPS:
-        raise UserError("starts", f"{len(controllers)} controller(s) x {len(rooms)} room(s) x {starts} start(s) x "
-                        f"{n} steps is {robots * n:.3g} robot-steps, more than {MAX_ROBOT_STEPS:.0e}; "
-                        "lower --starts or --steps")
+        raise UserError(
+            "starts",
+            f"{len(controllers)} controller(s) x {len(rooms)} room(s) x {starts} start(s) x "
+            f"{n} steps is {robots * n:.3g} robot-steps, more than {MAX_ROBOT_STEPS:.0e}; "
+            "lower --starts or --steps",
+        )
     cells = max(r.shape[0] * r.shape[1] for r in rooms)
     need = robots * ((n + 1) * 3 * (4 + 8) * trajectory + cells // 8 + 64)
     have = host_memory()
     if have and need > have:
-        raise UserError("starts", f"the rollouts need at least {need / 1e9:.1f} GB ({robots} robots x {n} steps"
-                        f"{', trajectories kept' if trajectory else ''}), more than the {have / 1e9:.1f} GB of "
-                        "this machine's memory; lower --starts or --steps")
+        raise UserError(
+            "starts",
+            f"the rollouts need at least {need / 1e9:.1f} GB ({robots} robots x {n} steps"
+            f"{', trajectories kept' if trajectory else ''}), more than the {have / 1e9:.1f} GB of "
+            "this machine's memory; lower --starts or --steps",
+        )
 
 
 # --- pictures --------------------------------------------------------------------
@@ -350,7 +397,7 @@ def picture_stems(controller_stem: str, room_names: Sequence[str]) -> list[str]:
     for name, r in zip(room_names, rooms):
         stem = f"trajectory_{controller_stem}_{r}" + (f"_{_hash6(str(name))}" if r in shared else "")
         if len(stem.encode()) > MAX_STEM_BYTES:
-            stem = stem.encode()[:MAX_STEM_BYTES - 7].decode(errors="ignore") + "_" + _hash6(stem)
+            stem = stem.encode()[: MAX_STEM_BYTES - 7].decode(errors="ignore") + "_" + _hash6(stem)
         out.append(stem)
     return out
 
@@ -358,12 +405,23 @@ def picture_stems(controller_stem: str, room_names: Sequence[str]) -> list[str]:
 def picture_paths(directory, controller_stem: str, room_names: Sequence[str], gif: bool = True) -> list[pathlib.Path]:
     """The files :func:`pictures` writes, in order."""
     d = pathlib.Path(directory)
-    return [d / f"{s}{ext}" for s in picture_stems(controller_stem, room_names) for ext in ((".png", ".gif") if gif
-                                                                                            else (".png",))]
+    return [
+        d / f"{s}{ext}"
+        for s in picture_stems(controller_stem, room_names)
+        for ext in ((".png", ".gif") if gif else (".png",))
+    ]
 
 
-def pictures(result: Rollouts, directory, labels: Sequence[str], controller_index: int = 0, gif: bool = True,
-             stride: int = 10, stems: Sequence[str] | None = None, overwrite: bool = False) -> list[pathlib.Path]:
+def pictures(
+    result: Rollouts,
+    directory,
+    labels: Sequence[str],
+    controller_index: int = 0,
+    gif: bool = True,
+    stride: int = 10,
+    stems: Sequence[str] | None = None,
+    overwrite: bool = False,
+) -> list[pathlib.Path]:
     """A trajectory PNG (every start's path) and an animated GIF (the first
     start) per room, of controller ``controller_index``: files
     ``trajectory_<stem>_<room>.png`` / ``.gif`` (``stem`` from ``stems``,
@@ -384,28 +442,42 @@ def pictures(result: Rollouts, directory, labels: Sequence[str], controller_inde
     d = pathlib.Path(directory)
     c = controller_index
     label = labels[c]
-    controller_stem = stems[c] if stems else safe_name(label.replace('/', '_'))
+    controller_stem = stems[c] if stems else safe_name(label.replace("/", "_"))
     existing = [p for p in picture_paths(d, controller_stem, result.room_names, gif) if os.path.lexists(p)]
     if existing and not overwrite:
-        raise UserError(str(existing[0]), "exists (an earlier evaluate's output): pass --overwrite to replace it, "
-                        "or another --out")
+        raise UserError(
+            str(existing[0]), "exists (an earlier evaluate's output): pass --overwrite to replace it, or another --out"
+        )
     d.mkdir(parents=True, exist_ok=True)
     out = []
     for r, (room, stem) in enumerate(zip(result.rooms, picture_stems(controller_stem, result.room_names))):
         paths = [t[~np.isnan(t[:, 0])] for t in result.trajectory[c, r]]
         f = result.fitness[c, r]
-        title = (f"{label} in {room.name}\nfitness {np.mean(f):.0f}, covered {np.mean(result.covered[c, r]):.0f}"
-                 f"/{room.wall_adjacent_count}, collisions {np.mean(result.collisions[c, r]):.0f}"
-                 + (f" (mean of {len(f)} starts)" if len(f) > 1 else ""))
+        title = (
+            f"{label} in {room.name}\nfitness {np.mean(f):.0f}, covered {np.mean(result.covered[c, r]):.0f}"
+            f"/{room.wall_adjacent_count}, collisions {np.mean(result.collisions[c, r]):.0f}"
+            + (f" (mean of {len(f)} starts)" if len(f) > 1 else "")
+        )
         png = d / f"{stem}.png"
         save_room_figure(room, png, trajectory=paths[0] if len(paths) == 1 else paths, title=title)
         out.append(png)
         if gif:
             g = d / f"{stem}.gif"
-            frame = [0, -(-len(paths[0]) // stride) + bool((len(paths[0]) - 1) % stride)]  # progress_callback updates it
-            with status.waiting(f"drawing the GIF {g.name}: {frame[1]} frames ...",
-                                repeat=lambda: f"drawing the GIF {g.name}: frame {frame[0] + 1} of {frame[1]}"):
-                animate_rollout(room, paths[0], g, stride=stride, title=f"{label} in {room.name}",
-                                progress=lambda k, n: frame.__setitem__(slice(None), [k, n]))
+            frame = [
+                0,
+                -(-len(paths[0]) // stride) + bool((len(paths[0]) - 1) % stride),
+            ]  # progress_callback updates it
+            with status.waiting(
+                f"drawing the GIF {g.name}: {frame[1]} frames ...",
+                repeat=lambda: f"drawing the GIF {g.name}: frame {frame[0] + 1} of {frame[1]}",  # noqa: B023
+            ):
+                animate_rollout(
+                    room,
+                    paths[0],
+                    g,
+                    stride=stride,
+                    title=f"{label} in {room.name}",
+                    progress=lambda k, n: frame.__setitem__(slice(None), [k, n]),  # noqa: B023
+                )
             out.append(g)
     return out

@@ -14,11 +14,11 @@ import pathlib
 import jax
 import numpy as np
 
+from gepjax.experiments.names import safe_name
+from gepjax.genome import Population
 from gepjax.program import decode
 
 from . import task as _task
-from gepjax.genome import Population
-from gepjax.experiments.names import safe_name
 
 
 def eval_params_of(cfg):
@@ -49,17 +49,19 @@ def _replay(spec, n_steps: int, collision: str = "swept"):
     from sims.wallfollow import rollout
 
     controller = _task.controller_for(spec)
-    return jax.jit(lambda prog, room, sim, mask: rollout(controller, prog, room, sim, n_steps, trajectory=True,
-                                                         sensor_mask=mask, collision=collision))
+    return jax.jit(
+        lambda prog, room, sim, mask: rollout(
+            controller, prog, room, sim, n_steps, trajectory=True, sensor_mask=mask, collision=collision
+        )
+    )
 
 
 def trajectory_figures(result, directory) -> list[pathlib.Path]:
     """For every variant and room, the trajectory of the run with the best
     final fitness.  Returns the PNG paths (nothing for toy tasks)."""
-    from sims.wallfollow.render import save_room_figure
-
     from gepjax.experiments.config import expand_variants, load_config
     from gepjax.experiments.report import status
+    from sims.wallfollow.render import save_room_figure
 
     d = pathlib.Path(directory)
     cfg = load_config(d / "config.toml")
@@ -72,15 +74,19 @@ def trajectory_figures(result, directory) -> list[pathlib.Path]:
             continue
         arrs = np.load(f)
         entries = _task.room_entries(variants[label])
-        status(f"drawing the trajectories and networks of {label} (variant {vi + 1} of {len(result.variants)}, "
-               f"{len(result.rooms)} room(s)) ...")
+        status(
+            f"drawing the trajectories and networks of {label} (variant {vi + 1} of {len(result.variants)}, "
+            f"{len(result.rooms)} room(s)) ..."
+        )
         for ri, room in enumerate(result.rooms):
             k = int(np.argmax(final[vi, ri]))
             for j, r in enumerate(entries[ri].rooms):
                 res = best_rollout(variants[label], arrs["genes"][ri, k], arrs["weights"][ri, k], ri, j)
                 where = room if len(entries[ri].rooms) == 1 else f"{r.name} (trained on {room})"
-                title = (f"{label} in {where}, run {k}: fitness {float(res.fitness):.0f}, "
-                         f"covered {int(res.covered)}, collisions {int(res.collisions)}")
+                title = (
+                    f"{label} in {where}, run {k}: fitness {float(res.fitness):.0f}, "
+                    f"covered {int(res.covered)}, collisions {int(res.collisions)}"
+                )
                 stem = room if len(entries[ri].rooms) == 1 else f"{room}_{r.name}"
                 p = d / f"trajectory_{safe_name(label)}_{safe_name(stem)}.png"
                 save_room_figure(r, p, trajectory=np.asarray(res.trajectory), title=title)

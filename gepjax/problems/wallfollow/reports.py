@@ -35,8 +35,17 @@ ROBUSTNESS_TRIALS = 100
 # evolution never takes (its run r uses fold_in(key(seed), r)).
 ROBUSTNESS_STREAM = 2**32 - 1
 
-ROBUSTNESS_COLUMNS = ("variant", "room", "run", "evolved_success", "final_best", "trials", "trials_at_maximum",
-                      "fraction_at_maximum", "mean_trial_fitness")
+ROBUSTNESS_COLUMNS = (
+    "variant",
+    "room",
+    "run",
+    "evolved_success",
+    "final_best",
+    "trials",
+    "trials_at_maximum",
+    "fraction_at_maximum",
+    "mean_trial_fitness",
+)
 
 
 # --- shared helpers ----------------------------------------------------------------
@@ -162,22 +171,52 @@ def robustness(result, directory, trials: int = ROBUSTNESS_TRIALS) -> list[pathl
             level = success_level(task, insts[ri].max_fitness)
             at_max = fit >= level
             for k in range(fit.shape[1]):
-                rows.append((label, room, k, int(result.success[vi, ri, k]), float(result.best_fitness[vi, ri, k, -1]),
-                             trials, int(at_max[:, k].sum()), float(at_max[:, k].mean()), float(fit[:, k].mean())))
+                rows.append(
+                    (
+                        label,
+                        room,
+                        k,
+                        int(result.success[vi, ri, k]),
+                        float(result.best_fitness[vi, ri, k, -1]),
+                        trials,
+                        int(at_max[:, k].sum()),
+                        float(at_max[:, k].mean()),
+                        float(fit[:, k].mean()),
+                    )
+                )
             frac = at_max.mean(axis=0)
-            table.append((label, room, f"{int(result.success[vi, ri].sum())}/{result.n_runs}", f"{100 * frac.mean():.1f}",
-                          f"{100 * np.median(frac):.1f}", f"{int(np.sum(frac == 1.0))}/{result.n_runs}",
-                          f"{float(fit.mean()):.2f}"))
+            table.append(
+                (
+                    label,
+                    room,
+                    f"{int(result.success[vi, ri].sum())}/{result.n_runs}",
+                    f"{100 * frac.mean():.1f}",
+                    f"{100 * np.median(frac):.1f}",
+                    f"{int(np.sum(frac == 1.0))}/{result.n_runs}",
+                    f"{float(fit.mean()):.2f}",
+                )
+            )
     if not rows:
         return []
-    head = ["variant", "room", "evolved successes", "trials at maximum, mean over runs (%)", "median over runs (%)",
-            "runs with every trial at maximum", "mean trial fitness"]
-    md = ["# Robustness under noise", "",
-          f"Each run's final best re-evaluated in {trials} fresh noise trials, drawn from a stream of their own "
-          f"(fold_in(key(seed), {ROBUSTNESS_STREAM}), then room entry, run and trial), not the evolution's keys. "
-          "A trial reaches the maximum when its fitness reaches the success level of the room (every wall-adjacent "
-          "cell, no penalty). Evolved successes: the runs whose best reached it during evolution (success.md).", "",
-          md_table(head, table)]
+    head = [
+        "variant",
+        "room",
+        "evolved successes",
+        "trials at maximum, mean over runs (%)",
+        "median over runs (%)",
+        "runs with every trial at maximum",
+        "mean trial fitness",
+    ]
+    md = [
+        "# Robustness under noise",
+        "",
+        f"Each run's final best re-evaluated in {trials} fresh noise trials, drawn from a stream of their own "
+        f"(fold_in(key(seed), {ROBUSTNESS_STREAM}), then room entry, run and trial), not the evolution's keys. "
+        "A trial reaches the maximum when its fitness reaches the success level of the room (every wall-adjacent "
+        "cell, no penalty). Evolved successes: the runs whose best reached it during evolution (success.md).",
+        "",
+        md_table(head, table),
+    ]
     return [write(d / "robustness.csv", csv_text(ROBUSTNESS_COLUMNS, rows)), write(d / "robustness.md", "\n".join(md))]
 
 
@@ -203,8 +242,18 @@ def test_room_names(test_rooms: Sequence[str]) -> list[tuple[str, str]]:
     return out
 
 
-GENERALISATION_HEAD = ["variant", "trained in", "test set", "starts", "evaluations", "mean coverage",
-                       "Q1", "median", "Q3", "fully covered"]
+GENERALISATION_HEAD = [
+    "variant",
+    "trained in",
+    "test set",
+    "starts",
+    "evaluations",
+    "mean coverage",
+    "Q1",
+    "median",
+    "Q3",
+    "fully covered",
+]
 
 
 def coverage_rows(records, groups: dict[str, str]):
@@ -216,18 +265,24 @@ def coverage_rows(records, groups: dict[str, str]):
     for rec in records:
         kind = "map" if rec["start"] == "map" else "random"
         cov = int(rec["covered"]) / int(rec["wall_adjacent"])
-        acc.setdefault((rec["variant"], rec["train_rooms"], groups.get(rec["test_room"], rec["test_room"]), kind),
-                       []).append(cov)
+        acc.setdefault(
+            (rec["variant"], rec["train_rooms"], groups.get(rec["test_room"], rec["test_room"]), kind), []
+        ).append(cov)
     rows = []
     for (v, t, g, kind), cs in acc.items():
         c = np.asarray(cs)
         q1, med, q3 = np.percentile(c, [25, 50, 75])
-        rows.append((v, t, g, kind, len(c), float(c.mean()), float(q1), float(med), float(q3), float(np.mean(c >= 1.0))))
+        rows.append(
+            (v, t, g, kind, len(c), float(c.mean()), float(q1), float(med), float(q3), float(np.mean(c >= 1.0)))
+        )
     return rows
 
 
 def format_rows(rows):
-    return [(v, t, g, k, n, *(f"{x:.3f}" for x in (m, a, b, c)), f"{100 * f:.1f} %") for v, t, g, k, n, m, a, b, c, f in rows]
+    return [
+        (v, t, g, k, n, *(f"{x:.3f}" for x in (m, a, b, c)), f"{100 * f:.1f} %")
+        for v, t, g, k, n, m, a, b, c, f in rows
+    ]
 
 
 def generalisation(result, directory) -> list[pathlib.Path]:
@@ -269,17 +324,35 @@ def generalisation(result, directory) -> list[pathlib.Path]:
         per = [len(e.records) // len(ctrls) for e in evs]
         for c in range(len(ctrls)):  # controller-major: its map start, then its random starts, room by room
             for e, n in zip(evs, per):
-                records += e.records[c * n:(c + 1) * n]
-    md = ["# Generalisation to held-out rooms", "",
-          "Every run's best controller, evaluated in the test rooms (config `test_rooms`) from the map's start and "
-          "from random wall-adjacent starts with random headings (config `test_starts` per room, drawn from the "
-          "config's seed, the same for every controller). Coverage: wall-adjacent cells visited over the room's "
-          "count (Table I); fully covered: all of them. Quartiles over runs, rooms and starts.", "",
-          md_table(GENERALISATION_HEAD, format_rows(coverage_rows(records, groups)), "---|---|---|---|" + "---:|" * 6)]
-    return [write(d / "generalisation.csv", csv_text(CSV_COLUMNS, records)), write(d / "generalisation.md", "\n".join(md))]
+                records += e.records[c * n : (c + 1) * n]
+    md = [
+        "# Generalisation to held-out rooms",
+        "",
+        "Every run's best controller, evaluated in the test rooms (config `test_rooms`) from the map's start and "
+        "from random wall-adjacent starts with random headings (config `test_starts` per room, drawn from the "
+        "config's seed, the same for every controller). Coverage: wall-adjacent cells visited over the room's "
+        "count (Table I); fully covered: all of them. Quartiles over runs, rooms and starts.",
+        "",
+        md_table(GENERALISATION_HEAD, format_rows(coverage_rows(records, groups)), "---|---|---|---|" + "---:|" * 6),
+    ]
+    return [
+        write(d / "generalisation.csv", csv_text(CSV_COLUMNS, records)),
+        write(d / "generalisation.md", "\n".join(md)),
+    ]
 
 
-
-__all__ = ["GENERALISATION_HEAD", "ROBUSTNESS_COLUMNS", "ROBUSTNESS_STREAM", "ROBUSTNESS_TRIALS", "coverage_rows",
-           "format_rows", "generalisation", "is_wallfollow", "robustness", "robustness_key", "test_room_names",
-           "trial_fitness", "write"]
+__all__ = [
+    "GENERALISATION_HEAD",
+    "ROBUSTNESS_COLUMNS",
+    "ROBUSTNESS_STREAM",
+    "ROBUSTNESS_TRIALS",
+    "coverage_rows",
+    "format_rows",
+    "generalisation",
+    "is_wallfollow",
+    "robustness",
+    "robustness_key",
+    "test_room_names",
+    "trial_fitness",
+    "write",
+]

@@ -41,7 +41,6 @@ from . import task as _task
 from .paper import PAPER_RUNS, PAPER_SUCCESSES
 from .reports import GENERALISATION_HEAD, coverage_rows, folder, format_rows, test_room_names, write
 
-
 # --- the fidelity study --------------------------------------------------------------
 
 
@@ -63,8 +62,16 @@ def fidelity_rows(directory):
         c = variants[label]
         act = c.activation if c.neural else c.function_set
         for ri, room in enumerate(res.rooms):
-            rows.append((_setting_of(label, cfg.variants), act, room, int(res.success[vi, ri].sum()), res.n_runs,
-                         PAPER_SUCCESSES.get((act, room))))
+            rows.append(
+                (
+                    _setting_of(label, cfg.variants),
+                    act,
+                    room,
+                    int(res.success[vi, ri].sum()),
+                    res.n_runs,
+                    PAPER_SUCCESSES.get((act, room)),
+                )
+            )
     return rows, cfg, variants, res
 
 
@@ -109,35 +116,103 @@ def fidelity_report(results_dir, out=None) -> list[pathlib.Path]:
         c = by_label.get(f"{s} {a} {room}")
         paper = "" if pk is None else f"{pk}/{PAPER_RUNS} ({100 * pk / PAPER_RUNS:.0f} %)"
         r = robust.get((s, a, room))
-        table.append((s, a, room, f"{k}/{n} ({100 * k / n:.0f} %)", f"{100 * lo:.0f}-{100 * hi:.0f} %", paper,
-                      "" if c is None else proportions.format_p(c.p), "" if c is None else proportions.format_p(c.p_holm),
-                      "" if r is None else f"{100 * np.mean(r):.0f} %"))
-        csv_rows.append((s, a, room, k, n, lo, hi, "" if pk is None else pk, PAPER_RUNS if pk is not None else "",
-                         "" if c is None else c.p, "" if c is None else c.p_holm, "" if r is None else float(np.mean(r))))
+        table.append(
+            (
+                s,
+                a,
+                room,
+                f"{k}/{n} ({100 * k / n:.0f} %)",
+                f"{100 * lo:.0f}-{100 * hi:.0f} %",
+                paper,
+                "" if c is None else proportions.format_p(c.p),
+                "" if c is None else proportions.format_p(c.p_holm),
+                "" if r is None else f"{100 * np.mean(r):.0f} %",
+            )
+        )
+        csv_rows.append(
+            (
+                s,
+                a,
+                room,
+                k,
+                n,
+                lo,
+                hi,
+                "" if pk is None else pk,
+                PAPER_RUNS if pk is not None else "",
+                "" if c is None else c.p,
+                "" if c is None else c.p_holm,
+                "" if r is None else float(np.mean(r)),
+            )
+        )
     settings = []
     for spec in cfg.variants:
         first = next(v for label, v in variants.items() if _setting_of(label, cfg.variants) == spec.label)
         settings.append(f"- **{spec.label}**: {_setting_text(first)}")
     meta = res.meta
-    lines = ["# Simulator fidelity: success against Table IV of the paper", "",
-             f"{res.n_runs} runs of {res.n_generations} generations per setting, activation and room "
-             f"(config `{cfg.name}`, results `{d.name}`"
-             + (f", {meta['wall_time_s']} s on {meta.get('device', '?')}" if "wall_time_s" in meta else "") + ").", "",
-             "Settings:", "", *settings, "",
-             "Success: a run whose best covers every wall-adjacent cell without a penalty (Table I's maximum). "
-             "Interval: Wilson 95 %. p: two-sided Fisher exact test of our successes and failures against the "
-             f"paper's ({PAPER_RUNS} runs each: ramp 10 and 9, linear 4 and 7 in env1 and env2); "
-             f"Holm: adjusted across all {len(comps)} comparisons of the table. A small p says the setting's rate "
-             "differs from the paper's; a large one says the runs cannot tell them apart, not that they agree.", "",
-             md_table(["setting", "activation", "room", "ours", "95 % interval", "paper (Table IV)", "Fisher p",
-                        "Holm p", "noise trials at max"], table, "---|---|---|" + "---:|" * 6)]
+    lines = [
+        "# Simulator fidelity: success against Table IV of the paper",
+        "",
+        f"{res.n_runs} runs of {res.n_generations} generations per setting, activation and room "
+        f"(config `{cfg.name}`, results `{d.name}`"
+        + (f", {meta['wall_time_s']} s on {meta.get('device', '?')}" if "wall_time_s" in meta else "")
+        + ").",
+        "",
+        "Settings:",
+        "",
+        *settings,
+        "",
+        "Success: a run whose best covers every wall-adjacent cell without a penalty (Table I's maximum). "
+        "Interval: Wilson 95 %. p: two-sided Fisher exact test of our successes and failures against the "
+        f"paper's ({PAPER_RUNS} runs each: ramp 10 and 9, linear 4 and 7 in env1 and env2); "
+        f"Holm: adjusted across all {len(comps)} comparisons of the table. A small p says the setting's rate "
+        "differs from the paper's; a large one says the runs cannot tell them apart, not that they agree.",
+        "",
+        md_table(
+            [
+                "setting",
+                "activation",
+                "room",
+                "ours",
+                "95 % interval",
+                "paper (Table IV)",
+                "Fisher p",
+                "Holm p",
+                "noise trials at max",
+            ],
+            table,
+            "---|---|---|" + "---:|" * 6,
+        ),
+    ]
     if robust:
-        lines += ["", "Noise trials at max: the mean over runs of the fraction of 100 fresh noise trials in which the "
-                  "run's final best reaches the maximum (robustness.md in the results folder)."]
-    return [write(out / "fidelity.md", "\n".join(lines) + "\n"),
-            write(out / "fidelity.csv", csv_text(("setting", "activation", "room", "successes", "runs", "wilson_low",
-                                               "wilson_high", "paper_successes", "paper_runs", "fisher_p", "holm_p",
-                                               "noise_fraction_at_maximum"), csv_rows))]
+        lines += [
+            "",
+            "Noise trials at max: the mean over runs of the fraction of 100 fresh noise trials in which the "
+            "run's final best reaches the maximum (robustness.md in the results folder).",
+        ]
+    return [
+        write(out / "fidelity.md", "\n".join(lines) + "\n"),
+        write(
+            out / "fidelity.csv",
+            csv_text(
+                (
+                    "setting",
+                    "activation",
+                    "room",
+                    "successes",
+                    "runs",
+                    "wilson_low",
+                    "wilson_high",
+                    "paper_successes",
+                    "paper_runs",
+                    "fisher_p",
+                    "holm_p",
+                    "noise_fraction_at_maximum",
+                ),
+                csv_rows,
+            ),
+        ),
+    ]
 
 
 # --- the generalisation study --------------------------------------------------------
@@ -202,11 +277,21 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
     tests = []
     for g in sets:
         for i, a in enumerate(regimes):
-            for b in regimes[i + 1:]:
+            for b in regimes[i + 1 :]:
                 xa = np.array([np.mean(v) for v in per_run.get((a, g), {}).values()])
                 xb = np.array([np.mean(v) for v in per_run.get((b, g), {}).values()])
-                tests.append((g, a, b, len(xa), len(xb), float(np.median(xa)) if len(xa) else float("nan"),
-                              float(np.median(xb)) if len(xb) else float("nan"), _mann_whitney(xa, xb)))
+                tests.append(
+                    (
+                        g,
+                        a,
+                        b,
+                        len(xa),
+                        len(xb),
+                        float(np.median(xa)) if len(xa) else float("nan"),
+                        float(np.median(xb)) if len(xb) else float("nan"),
+                        _mann_whitney(xa, xb),
+                    )
+                )
     adjusted = holm([t[-1] for t in tests]) if tests else []
     fig = Figure(figsize=(1.5 + 0.9 * len(regimes) * len(sets), 4.0), layout="constrained")
     axes = fig.subplots(1, len(sets), squeeze=False, sharey=True)[0]
@@ -223,28 +308,45 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
     out.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=110)
     rows = coverage_rows(records, groups)
-    lines = ["# Generalisation: coverage of held-out rooms per training regime", "",
-             f"Config `{cfg.name}`: every run's best controller of each training regime, evaluated in the test rooms "
-             "from the map's start and from random starts (generalisation.csv). Coverage: wall-adjacent cells "
-             "visited over the room's count.", "",
-             md_table(GENERALISATION_HEAD, format_rows(rows), "---|---|---|---|" + "---:|" * 6), "",
-             f"![coverage distributions]({os.path.relpath(png, out)})", "",
-             "## Tests", "",
-             "Two-sided Mann-Whitney U tests between training regimes on each run's mean coverage of a test set "
-             "(map and random starts together): the regimes' runs are independent replicates; Holm-adjusted "
-             f"across all {len(tests)} tests.", "",
-             md_table(["test set", "regime A", "regime B", "runs A", "runs B", "median A", "median B", "p", "Holm p"],
-                       [(g, name[a], name[b], na, nb, f"{ma:.3f}", f"{mb:.3f}", format_p(p), format_p(float(ph)))
-                        for (g, a, b, na, nb, ma, mb, p), ph in zip(tests, adjusted)],
-                       "---|---|---|" + "---:|" * 6)]
+    lines = [
+        "# Generalisation: coverage of held-out rooms per training regime",
+        "",
+        f"Config `{cfg.name}`: every run's best controller of each training regime, evaluated in the test rooms "
+        "from the map's start and from random starts (generalisation.csv). Coverage: wall-adjacent cells "
+        "visited over the room's count.",
+        "",
+        md_table(GENERALISATION_HEAD, format_rows(rows), "---|---|---|---|" + "---:|" * 6),
+        "",
+        f"![coverage distributions]({os.path.relpath(png, out)})",
+        "",
+        "## Tests",
+        "",
+        "Two-sided Mann-Whitney U tests between training regimes on each run's mean coverage of a test set "
+        "(map and random starts together): the regimes' runs are independent replicates; Holm-adjusted "
+        f"across all {len(tests)} tests.",
+        "",
+        md_table(
+            ["test set", "regime A", "regime B", "runs A", "runs B", "median A", "median B", "p", "Holm p"],
+            [
+                (g, name[a], name[b], na, nb, f"{ma:.3f}", f"{mb:.3f}", format_p(p), format_p(float(ph)))
+                for (g, a, b, na, nb, ma, mb, p), ph in zip(tests, adjusted)
+            ],
+            "---|---|---|" + "---:|" * 6,
+        ),
+    ]
     return [write(out / "generalisation_summary.md", "\n".join(lines) + "\n"), png]
 
 
 # --- the cost of joint training and of noise -------------------------------------------
 
 
-def bench_train_on(rooms: Sequence[str] = ("env1", "env2"), population: int = 100, runs: int = 4,
-                   seconds: float = 50.0, repeat: int = 5) -> dict:
+def bench_train_on(
+    rooms: Sequence[str] = ("env1", "env2"),
+    population: int = 100,
+    runs: int = 4,
+    seconds: float = 50.0,
+    repeat: int = 5,
+) -> dict:
     """Seconds per robot-step of one fitness evaluation of ``runs`` x
     ``population`` individuals: a joint set of ``rooms`` (``train_on =
     "all"``) against the first room alone padded to the same shapes (as a
@@ -265,8 +367,7 @@ def bench_train_on(rooms: Sequence[str] = ("env1", "env2"), population: int = 10
     cfg_noise = load_config({**base, "train_on": "all", "sensor_noise": 0.01})
     inst = build.instances(cfg_all)[0]
     n_rooms = len(_task.room_entries(cfg_all)[0].rooms)
-    single_tp = inst.params._replace(room=jax.tree.map(lambda a: a[:1], inst.params.room),
-                                     room_valid=np.ones(1, bool))
+    single_tp = inst.params._replace(room=jax.tree.map(lambda a: a[:1], inst.params.room), room_valid=np.ones(1, bool))
     spec = cfg_all.spec()
     keys = jax.vmap(lambda k: evolve.run_key(0, k))(jnp.arange(runs))
     pops = jax.vmap(lambda k: evolve._init(k, spec, population).population)(keys)
@@ -281,9 +382,12 @@ def bench_train_on(rooms: Sequence[str] = ("env1", "env2"), population: int = 10
 
     plain_cfg = load_config({**base, "rooms": [rooms[0]]})
     plain_tp = inst.params._replace(room=jax.tree.map(lambda a: a[0], inst.params.room), room_valid=None)
-    fns = {"joint": compiled(cfg_all, inst.params), "single": compiled(cfg_all, single_tp),
-           "plain": compiled(plain_cfg, plain_tp),
-           "noisy": compiled(cfg_noise, single_tp._replace(sim=_task.sim_params_of(cfg_noise)))}
+    fns = {
+        "joint": compiled(cfg_all, inst.params),
+        "single": compiled(cfg_all, single_tp),
+        "plain": compiled(plain_cfg, plain_tp),
+        "noisy": compiled(cfg_noise, single_tp._replace(sim=_task.sim_params_of(cfg_noise))),
+    }
     best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeat):  # interleaved, the best of each: other load on the machine hits all alike
         for name, fn in fns.items():
@@ -291,14 +395,24 @@ def bench_train_on(rooms: Sequence[str] = ("env1", "env2"), population: int = 10
             jax.block_until_ready(fn(pops, keys))
             best[name] = min(best[name], time.perf_counter() - t)
     per = runs * population * steps
-    t_joint, t_single, t_plain, t_noisy = best["joint"] / (per * n_rooms), best["single"] / per, best["plain"] / per, \
-        best["noisy"] / per
-    return {"joint": t_joint, "single": t_single, "plain": t_plain, "noisy": t_noisy, "rooms": n_rooms,
-            "joint_over_single": t_joint / t_single, "joint_over_plain": t_joint / t_plain,
-            "noise_over_none": t_noisy / t_single, "device": jax.devices()[0].device_kind,
-            "robots": runs * population}
-
-
+    t_joint, t_single, t_plain, t_noisy = (
+        best["joint"] / (per * n_rooms),
+        best["single"] / per,
+        best["plain"] / per,
+        best["noisy"] / per,
+    )
+    return {
+        "joint": t_joint,
+        "single": t_single,
+        "plain": t_plain,
+        "noisy": t_noisy,
+        "rooms": n_rooms,
+        "joint_over_single": t_joint / t_single,
+        "joint_over_plain": t_joint / t_plain,
+        "noise_over_none": t_noisy / t_single,
+        "device": jax.devices()[0].device_kind,
+        "robots": runs * population,
+    }
 
 
 # --- command line: gepjax study ---------------------------------------------------------
@@ -320,10 +434,12 @@ def _cmd_generalisation(args) -> int:
 
 def _cmd_bench(args) -> int:
     r = bench_train_on(args.rooms, args.population, args.runs, args.seconds)
-    print(f"{r['device']}, {r['robots']} robots: joint set of {r['rooms']} rooms "
-          f"{1e9 * r['joint']:.1f} ns/robot-step, one room padded alike {1e9 * r['single']:.1f} ns "
-          f"(x{r['joint_over_single']:.2f}; as a plain room {1e9 * r['plain']:.1f} ns, x{r['joint_over_plain']:.2f}); "
-          f"sensor noise {1e9 * r['noisy']:.1f} ns (x{r['noise_over_none']:.2f})")
+    print(
+        f"{r['device']}, {r['robots']} robots: joint set of {r['rooms']} rooms "
+        f"{1e9 * r['joint']:.1f} ns/robot-step, one room padded alike {1e9 * r['single']:.1f} ns "
+        f"(x{r['joint_over_single']:.2f}; as a plain room {1e9 * r['plain']:.1f} ns, x{r['joint_over_plain']:.2f}); "
+        f"sensor noise {1e9 * r['noisy']:.1f} ns (x{r['noise_over_none']:.2f})"
+    )
     print(json.dumps(r))
     return 0
 

@@ -98,8 +98,17 @@ def per_trial_fn(controller, steps: int, unroll: int, collision: str, room_fitne
 
     def over_pop(programs, room, tp, keys):
         def one(prog, key):
-            return rollout(controller, prog, room, tp.sim, steps, unroll=unroll, sensor_mask=tp.sensor_mask,
-                           key=key, collision=collision).fitness
+            return rollout(
+                controller,
+                prog,
+                room,
+                tp.sim,
+                steps,
+                unroll=unroll,
+                sensor_mask=tp.sensor_mask,
+                key=key,
+                collision=collision,
+            ).fitness
 
         if keys is None:
             return jax.vmap(lambda prog: one(prog, None))(programs)
@@ -114,8 +123,9 @@ def per_trial_fn(controller, steps: int, unroll: int, collision: str, room_fitne
         if keys is None:
             fs = jax.vmap(lambda room: over_pop(programs, room, tp, None))(tp.room)
         else:
-            fs = jax.vmap(lambda room, j: over_pop(programs, room, tp, jax.vmap(lambda k: jax.random.fold_in(k, j))(keys)))(
-                tp.room, jnp.arange(n_rooms))
+            fs = jax.vmap(
+                lambda room, j: over_pop(programs, room, tp, jax.vmap(lambda k: jax.random.fold_in(k, j))(keys))
+            )(tp.room, jnp.arange(n_rooms))
         norm = fs / tp.room.max_fitness[:, None]  # (N, pop)
         valid = tp.room_valid[:, None]
         if room_fitness == "mean":
@@ -126,8 +136,16 @@ def per_trial_fn(controller, steps: int, unroll: int, collision: str, room_fitne
 
 
 @functools.lru_cache(maxsize=None)
-def wallfollow_task(spec: GenomeSpec, steps: int, unroll: int = 1, collision: str = "swept", noisy: bool = False,
-                    trials: int = 1, room_fitness: str | None = None, success_level: float | None = None) -> Task:
+def wallfollow_task(
+    spec: GenomeSpec,
+    steps: int,
+    unroll: int = 1,
+    collision: str = "swept",
+    noisy: bool = False,
+    trials: int = 1,
+    room_fitness: str | None = None,
+    success_level: float | None = None,
+) -> Task:
     """The wall-following task for ``spec`` (cached: one Task object, hence
     one compiled program, per static setting).
 
@@ -155,7 +173,9 @@ def wallfollow_task(spec: GenomeSpec, steps: int, unroll: int = 1, collision: st
         The :class:`~gepjax.task.Task`.
     """
     if spec.n_outputs != 2:
-        raise UserError("genes", f"the robot needs two outputs (one gene per wheel, combine='multi'); got {spec.n_outputs}")
+        raise UserError(
+            "genes", f"the robot needs two outputs (one gene per wheel, combine='multi'); got {spec.n_outputs}"
+        )
     if room_fitness not in (None, *ROOM_FITNESS):
         raise UserError("room_fitness", f"must be one of {ROOM_FITNESS}, got {room_fitness!r}")
 
@@ -177,7 +197,8 @@ def trial_fitness(per_trial, programs, key, tp, trials: int):
     n = jax.tree.leaves(programs)[0].shape[0]
     ind_keys = jax.vmap(lambda i: jax.random.fold_in(key, i))(jnp.arange(n))
     return jax.vmap(lambda t: per_trial(programs, jax.vmap(lambda k: jax.random.fold_in(k, t))(ind_keys), tp))(
-        jnp.arange(trials))
+        jnp.arange(trials)
+    )
 
 
 def controller_for(spec: GenomeSpec):
@@ -240,8 +261,11 @@ def named_rooms(selectors, field: str = "rooms") -> list:
         except SimError as e:
             raise UserError(field, f"{selector!r}: {e}") from None
         except OSError as e:
-            raise UserError(field, f"{selector!r} is neither a built-in room {list(BUILTIN_ROOMS)}, a generated set "
-                            f"nor a readable map file or folder ({e.strerror or e})") from None
+            raise UserError(
+                field,
+                f"{selector!r} is neither a built-in room {list(BUILTIN_ROOMS)}, a generated set "
+                f"nor a readable map file or folder ({e.strerror or e})",
+            ) from None
         for name, _ in got:
             # A room's name is a row of history.csv, a cell of success.md and part of file names.
             if any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
@@ -288,8 +312,10 @@ def room_entries(cfg) -> list[Entry]:
     names = [e.name for e in entries]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise UserError("rooms", f"the rooms {dup} appear more than once (train_on = {train_on!r} runs each room "
-                        "once); list each room once")
+        raise UserError(
+            "rooms",
+            f"the rooms {dup} appear more than once (train_on = {train_on!r} runs each room once); list each room once",
+        )
     return entries
 
 
@@ -370,16 +396,21 @@ def instances(cfg, entries=None) -> list[Instance]:
         stacked = auto_cells(stacked, reach) if CELL_WALLS == "auto" else with_cells(stacked, reach)
     mask = sensor_mask_of(cfg)
     if not joint(entries):
-        return [Instance(e.name, WallfollowParams(jax.tree.map(lambda a, i=index[id(e.rooms[0])]: a[i], stacked), sim,
-                                                  mask), float(e.rooms[0].max_fitness))
-                for e in entries]
+        return [
+            Instance(
+                e.name,
+                WallfollowParams(jax.tree.map(lambda a, i=index[id(e.rooms[0])]: a[i], stacked), sim, mask),  # noqa: B008
+                float(e.rooms[0].max_fitness),
+            )
+            for e in entries
+        ]
     n = max(len(e.rooms) for e in entries)
     out = []
     for e in entries:
         idx = [index[id(r)] for r in e.rooms]
         idx += [idx[-1]] * (n - len(idx))
         valid = np.arange(n) < len(e.rooms)
-        room = jax.tree.map(lambda a, ix=np.asarray(idx): a[ix], stacked)
+        room = jax.tree.map(lambda a, ix=np.asarray(idx): a[ix], stacked)  # noqa: B008
         out.append(Instance(e.name, WallfollowParams(room, sim, mask, valid), 1.0))
     return out
 
