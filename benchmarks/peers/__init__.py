@@ -1,0 +1,88 @@
+"""gepjax beside its peers, run side by side in one process on one machine.
+
+- ``geppy``: gepjax's GEP against geppy's (DEAP) on regression problems
+  (:mod:`.geppy_gep`);
+- ``es``: GEP-NN against evosax's Open_ES, CMA_ES and SNES on the robot
+  (:mod:`.es_robot`);
+- ``classic``: GEP-NN against Open_ES on gymnax's CartPole-v1 and
+  Acrobot-v1 (:mod:`.classic_control`).
+
+``python -m benchmarks.peers`` writes ``docs/results/peers/``: a CSV,
+Markdown table and figure per comparison, ``peers.md`` (the summary) and
+``run.json`` (sizes, versions of every package, the machine, seconds).
+``--quick`` runs every comparison at a size that takes about a minute (the
+default test run runs it); ``--only NAME`` runs one.  :data:`FULL` holds the
+committed sizes, :data:`QUICK` the quick ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import pathlib
+import time
+
+from benchmarks.peers import classic_control, common, es_robot, geppy_gep
+
+COMPARISONS = ("geppy", "es", "classic")
+
+FULL = {
+    "geppy": geppy_gep.Sizes(),
+    "es": es_robot.Sizes(generations=100, tune_generations=30, tune_points=9),
+    "classic": classic_control.Sizes(),
+}
+QUICK = {
+    "geppy": geppy_gep.Sizes(runs=4, problems=("quartic",), population=10, generations=4,
+                             sweep_check=False),
+    "es": es_robot.Sizes(population=8, generations=3, runs=2, rooms=("env1",), steps=40, tune_points=0,
+                         archs=("mlp",), strategies=("Open_ES",), test_rooms="generated:100-101", starts=2),
+    "classic": classic_control.Sizes(population=8, generations=3, runs=2, episodes=1, fresh=4, envs=("CartPole-v1",)),
+}
+
+
+def run(out, quick: bool = False, only: str | None = None, log=print) -> dict:
+    """Run the comparisons (all, or ``only``) into ``out``; returns what
+    ``run.json`` holds."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sizes = QUICK if quick else FULL
+    names = COMPARISONS if only is None else (only,)
+    record = {"command": "python -m benchmarks.peers" + (" --quick" if quick else "") + (f" --only {only}" if only else ""),
+              "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+              "versions": common.versions(), "machine": common.machine(), "sizes": {}, "results": {}, "seconds": {}}
+    prev = out / "run.json"
+    if only is not None and prev.is_file():  # one comparison rerun: keep the others' records
+        old = json.loads(prev.read_text(encoding="utf-8"))
+        if old.get("quick") == quick:
+            for k in ("sizes", "results", "seconds"):
+                record[k] = {n: v for n, v in old.get(k, {}).items() if n != only}
+            record["earlier"] = {n: old.get("date") for n in record["results"]}
+    record["quick"] = quick
+    modules = {"geppy": geppy_gep, "es": es_robot, "classic": classic_control}
+    for name in names:
+        t = time.perf_counter()
+        record["sizes"][name] = dataclasses.asdict(sizes[name])
+        record["results"][name] = modules[name].compare(out, sizes[name], log=log)
+        record["seconds"][name] = time.perf_counter() - t
+        log(f"peers {name}: {record['seconds'][name]:.0f} s")
+    common.write_json(out / "run.json", record)
+    from benchmarks.peers import summary
+
+    summary.write(out, record)
+    return record
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.peers", description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="every comparison at a size of about a minute")
+    p.add_argument("--out", default=None, help="results folder (default docs/results/peers; --quick: results/peers-quick)")
+    p.add_argument("--only", choices=COMPARISONS, default=None, help="run one comparison")
+    a = p.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", 2)
+    out = a.out or ("results/peers-quick" if a.quick else "docs/results/peers")
+    run(out, a.quick, a.only)
+    return 0
