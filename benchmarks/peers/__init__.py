@@ -21,12 +21,13 @@ import argparse
 import dataclasses
 import datetime
 import json
+import os
 import pathlib
 import time
 
-from benchmarks.peers import classic_control, common, es_robot, geppy_gep
+from benchmarks.peers import classic_control, common, es_robot, geppy_gep, summary
 
-COMPARISONS = ("geppy", "es", "classic")
+COMPARISONS = ("geppy", "classic", "es")  # the longest last
 
 FULL = {
     "geppy": geppy_gep.Sizes(),
@@ -60,6 +61,7 @@ def run(out, quick: bool = False, only: str | None = None, log=print) -> dict:
                 record[k] = {n: v for n, v in old.get(k, {}).items() if n != only}
             record["earlier"] = {n: old.get("date") for n in record["results"]}
     record["quick"] = quick
+    record["load_average_before"] = os.getloadavg()  # other processes on the machine during the run
     modules = {"geppy": geppy_gep, "es": es_robot, "classic": classic_control}
     for name in names:
         t = time.perf_counter()
@@ -67,10 +69,9 @@ def run(out, quick: bool = False, only: str | None = None, log=print) -> dict:
         record["results"][name] = modules[name].compare(out, sizes[name], log=log)
         record["seconds"][name] = time.perf_counter() - t
         log(f"peers {name}: {record['seconds'][name]:.0f} s")
-    common.write_json(out / "run.json", record)
-    from benchmarks.peers import summary
-
-    summary.write(out, record)
+        record.setdefault("load_average_after", {})[name] = os.getloadavg()
+        common.write_json(out / "run.json", record)  # after each comparison: a later failure keeps the earlier
+        summary.write(out, record)
     return record
 
 
