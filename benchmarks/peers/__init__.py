@@ -31,13 +31,13 @@ COMPARISONS = ("geppy", "classic", "es")  # the longest last
 
 FULL = {
     "geppy": geppy_gep.Sizes(),
-    "es": es_robot.Sizes(generations=100, tune_generations=30, tune_points=9),
+    "es": es_robot.Sizes(generations=25, tune_generations=10, tune_grid=2),
     "classic": classic_control.Sizes(),
 }
 QUICK = {
     "geppy": geppy_gep.Sizes(runs=4, problems=("quartic",), population=10, generations=4,
                              sweep_check=False),
-    "es": es_robot.Sizes(population=8, generations=3, runs=2, rooms=("env1",), steps=40, tune_points=0,
+    "es": es_robot.Sizes(population=8, generations=3, runs=2, rooms=("env1",), steps=40, tune_grid=0,
                          archs=("mlp",), strategies=("Open_ES",), test_rooms="generated:100-101", starts=2),
     "classic": classic_control.Sizes(population=8, generations=3, runs=2, episodes=1, fresh=4, envs=("CartPole-v1",)),
 }

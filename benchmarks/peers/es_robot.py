@@ -25,6 +25,7 @@ of 50 held-out generated rooms (``configs/generalisation.toml``'s
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 import tempfile
 
@@ -41,11 +42,12 @@ SUCCESS_TOL = 1e-3
 # ramp's level lambda = 2 (Table III), so that is the range the ES gets.
 WHEEL_SPEED = 2.0
 
-# (learning rate, noise scale) grids; the first value of each axis is
-# evosax's default where it has one (Open_ES: sgd 1e-3, std 1.0; SNES: sgd
-# 1.0, std_init 1.0; CMA_ES: c_mean 1.0, std_init 1.0).
+# (learning rate, noise scale) grids, an n x n grid takes the first n of
+# each axis.  evosax's defaults: Open_ES sgd 1e-3 (last here: at 1e-3 the
+# mean moves by about 1e-3 / sigma per generation), std 1.0; SNES sgd 1.0,
+# std_init 1.0; CMA_ES c_mean 1.0, std_init 1.0.
 GRIDS = {
-    "Open_ES": ((1e-3, 0.01, 0.05), (1.0, 0.3, 0.1)),
+    "Open_ES": ((0.05, 0.01, 1e-3), (1.0, 0.3, 0.1)),
     "CMA_ES": ((1.0, 0.5, 0.25), (1.0, 0.3, 0.1)),
     "SNES": ((1.0, 0.5, 0.25), (1.0, 0.3, 0.1)),
 }
@@ -60,7 +62,7 @@ class Sizes:
     steps: int = 1000
     tune_seeds: int = 5
     tune_generations: int = 100
-    tune_points: int = 9        # grid points per ES, taken row by row from GRIDS (0: no tuning, the first)
+    tune_grid: int = 3          # an n x n grid per ES from GRIDS (0: no tuning, the first point)
     strategies: tuple[str, ...] = ES_NAMES
     archs: tuple[str, ...] = ("mlp", "linear")
     test_rooms: str = TEST_ROOMS
@@ -255,10 +257,10 @@ def tune(sizes: Sizes, hidden: int, log=print) -> tuple[dict, list]:
 
     chosen, rows = {}, []
     for name in sizes.strategies:
-        if sizes.tune_points == 0:
+        if sizes.tune_grid == 0:
             chosen[name] = (GRIDS[name][0][0], GRIDS[name][1][0])
             continue
-        pts = list(itertools.product(*GRIDS[name]))[: sizes.tune_points]
+        pts = list(itertools.product(*(axis[: sizes.tune_grid] for axis in GRIDS[name])))
         seeds = [1000 + s for _ in pts for s in range(sizes.tune_seeds)]
         lrs = [lr for lr, _ in pts for _ in range(sizes.tune_seeds)]
         sgs = [sg for _, sg in pts for _ in range(sizes.tune_seeds)]
@@ -307,26 +309,33 @@ def _rooms(names):
 def es_evaluate(hidden: int, flats: np.ndarray, room_names, start: str, starts: int, steps: int) -> np.ndarray:
     """``(C, R, K)`` normalised return (over the room's maximum) of flat ES
     policies through ``WallFollowEnv``, from ``gepjax evaluate``'s starts."""
-    import jax
     import jax.numpy as jnp
-    from jax.flatten_util import ravel_pytree
 
     from gepjax.problems.wallfollow.controllers import start_poses
-    from sims.wallfollow import make_env
 
     _, objs, stacked = _rooms(room_names)
     poses = jnp.asarray(np.stack([start_poses(r, start, starts, 0) for r in objs]), jnp.float32)
+    fit = np.asarray(_es_rollouts(hidden, steps)(jnp.asarray(flats, jnp.float32), stacked, poses), np.float64)
+    return fit / np.array([r.max_fitness for r in objs], np.float64)[None, :, None]
+
+
+@functools.lru_cache(maxsize=None)
+def _es_rollouts(hidden: int, steps: int):
+    """The jitted ``(flats (C, D), rooms (R, ...), poses (R, K, 3)) -> (C, R,
+    K)`` returns (one compile per shape)."""
+    import jax
+    from jax.flatten_util import ravel_pytree
+
+    from sims.wallfollow import make_env
+
     env, base = make_env("env1", steps=steps)
     unravel = ravel_pytree(template(hidden))[1]
-    vmax = WHEEL_SPEED
 
     def one(flat, room, pose):
         p = base.replace(room=room._replace(start=pose))
-        return episode(env, p, steps, lambda o: act(unravel(flat), o, vmax))
+        return episode(env, p, steps, lambda o: act(unravel(flat), o, WHEEL_SPEED))
 
-    f = jax.jit(jax.vmap(jax.vmap(jax.vmap(one, (None, None, 0)), (None, 0, 0)), (0, None, None)))
-    fit = np.asarray(f(jnp.asarray(flats, jnp.float32), stacked, poses), np.float64)
-    return fit / np.array([r.max_fitness for r in objs], np.float64)[None, :, None]
+    return jax.jit(jax.vmap(jax.vmap(jax.vmap(one, (None, None, 0)), (None, 0, 0)), (0, None, None)))
 
 
 def gepnn_evaluate(folder: pathlib.Path, room_names, start: str, starts: int) -> np.ndarray:
