@@ -31,10 +31,11 @@ def _geppy(res: dict) -> tuple[str, str]:
 
 def _es(res: dict) -> tuple[str, str]:
     rows = res["table"]["rows"]
-    out = [[r[0], r[1], f"{r[3]}/{r[2]}", f"{fmt(r[5], 2)}-{fmt(r[6], 2)}", fmt(r[7]), fmt(r[9]), fmt(r[10]),
-            fmt(r[13]), fmt(r[15]), fmt(r[16])] for r in rows]
-    t = Table(["room", "side", "successes", "95% Wilson", "Fisher p vs gepnn-ramp", "median final best",
-               "best from 10 starts (norm.)", "50 held-out rooms (norm.)", "robot-steps/s", "wall s"], out)
+    out = [[r[0], r[1], f"{r[3]}/{r[2]}", f"{fmt(r[5], 2)}-{fmt(r[6], 2)}", fmt(r[7]), fmt(r[8]), fmt(r[9]),
+            fmt(r[11]), fmt(r[14]), fmt(r[15]), fmt(r[16])] for r in rows]
+    t = Table(["room", "side", "successes", "95% Wilson", "Fisher p vs gepnn-ramp", "median first success gen",
+               "median final best", "best from 10 starts: share at max", "50 held-out rooms: share at max",
+               "robot-steps/s", "wall s"], out)
     best = {}
     for r in rows:
         best.setdefault(r[0], []).append((r[3], r[1]))
