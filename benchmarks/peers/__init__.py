@@ -35,10 +35,19 @@ FULL = {
     "classic": classic_control.Sizes(),
 }
 QUICK = {
-    "geppy": geppy_gep.Sizes(runs=4, problems=("quartic",), population=10, generations=4,
-                             sweep_check=False),
-    "es": es_robot.Sizes(population=8, generations=3, runs=2, rooms=("env1",), steps=40, tune_grid=0,
-                         archs=("mlp",), strategies=("Open_ES",), test_rooms="generated:100-101", starts=2),
+    "geppy": geppy_gep.Sizes(runs=4, problems=("quartic",), population=10, generations=4, sweep_check=False),
+    "es": es_robot.Sizes(
+        population=8,
+        generations=3,
+        runs=2,
+        rooms=("env1",),
+        steps=40,
+        tune_grid=0,
+        archs=("mlp",),
+        strategies=("Open_ES",),
+        test_rooms="generated:100-101",
+        starts=2,
+    ),
     "classic": classic_control.Sizes(population=8, generations=3, runs=2, episodes=1, fresh=4, envs=("CartPole-v1",)),
 }
 
@@ -50,9 +59,15 @@ def run(out, quick: bool = False, only: str | None = None, log=print) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     sizes = QUICK if quick else FULL
     names = COMPARISONS if only is None else (only,)
-    record = {"command": "python -m benchmarks.peers" + (" --quick" if quick else "") + (f" --only {only}" if only else ""),
-              "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-              "versions": common.versions(), "machine": common.machine(), "sizes": {}, "results": {}, "seconds": {}}
+    record = {
+        "command": "python -m benchmarks.peers" + (" --quick" if quick else "") + (f" --only {only}" if only else ""),
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "versions": common.versions(),
+        "machine": common.machine(),
+        "sizes": {},
+        "results": {},
+        "seconds": {},
+    }
     prev = out / "run.json"
     if only is not None and prev.is_file():  # one comparison rerun: keep the others' records
         old = json.loads(prev.read_text(encoding="utf-8"))
@@ -78,7 +93,9 @@ def run(out, quick: bool = False, only: str | None = None, log=print) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.peers", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help="every comparison at a size of about a minute")
-    p.add_argument("--out", default=None, help="results folder (default docs/results/peers; --quick: results/peers-quick)")
+    p.add_argument(
+        "--out", default=None, help="results folder (default docs/results/peers; --quick: results/peers-quick)"
+    )
     p.add_argument("--only", choices=COMPARISONS, default=None, help="run one comparison")
     a = p.parse_args(argv)
     import jax

@@ -16,9 +16,9 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import tempfile
-import tomllib
 
 import numpy as np
+import tomllib
 
 from benchmarks.peers.common import Table, Timer, figure, first_success, success_curve
 
@@ -51,8 +51,9 @@ def mean_returns(env, env_params, max_steps: int, act, pop_params, key, episodes
 
     ep_keys = jax.vmap(lambda e: jax.random.fold_in(key, e))(jnp.arange(episodes))
     pop = jax.tree.leaves(pop_params)[0].shape[0]
-    reset = jax.vmap(jax.vmap(lambda k: env.reset_env(jax.random.fold_in(k, 0), env_params)), in_axes=None,
-                     axis_size=pop)
+    reset = jax.vmap(
+        jax.vmap(lambda k: env.reset_env(jax.random.fold_in(k, 0), env_params)), in_axes=None, axis_size=pop
+    )
     obs, state = reset(ep_keys)
 
     def step(p, k, o, s, t):
@@ -74,8 +75,12 @@ def mean_returns(env, env_params, max_steps: int, act, pop_params, key, episodes
 def _mlp(n_obs: int, n_act: int):
     import jax.numpy as jnp
 
-    tpl = {"w1": jnp.zeros((n_obs, HIDDEN)), "b1": jnp.zeros(HIDDEN), "w2": jnp.zeros((HIDDEN, n_act)),
-           "b2": jnp.zeros(n_act)}
+    tpl = {
+        "w1": jnp.zeros((n_obs, HIDDEN)),
+        "b1": jnp.zeros(HIDDEN),
+        "w2": jnp.zeros((HIDDEN, n_act)),
+        "b2": jnp.zeros(n_act),
+    }
 
     def act(p, o):
         return jnp.argmax(jnp.tanh(o @ p["w1"] + p["b1"]) @ p["w2"] + p["b2"]).astype(jnp.int32)
@@ -113,8 +118,9 @@ def run_open_es(env_id: str, sizes: Sizes, lr: float, sigma: float):
 
         state, (best, mean) = jax.lax.scan(gen, state, jax.random.split(k_loop, sizes.generations))
         best_p = jax.tree.map(lambda x: x[None], unravel(state.best_solution))
-        fresh = jax.vmap(lambda e: mean_returns(env, params, info.max_steps, act, best_p, jax.random.fold_in(k_fresh, e),
-                                                1)[0])(jnp.arange(sizes.fresh))
+        fresh = jax.vmap(
+            lambda e: mean_returns(env, params, info.max_steps, act, best_p, jax.random.fold_in(k_fresh, e), 1)[0]
+        )(jnp.arange(sizes.fresh))
         return jax.lax.cummax(best), mean, fresh
 
     keys = jax.vmap(lambda r: jax.random.fold_in(jax.random.key(7), r))(jnp.arange(sizes.runs))
@@ -173,8 +179,10 @@ def compare(out: pathlib.Path, sizes: Sizes, lr: float = LR, sigma: float = SIGM
         with tempfile.TemporaryDirectory(prefix="peers-classic-") as tmp:
             res, fresh_g, sec_g = run_gepnn(env_id, sizes, pathlib.Path(tmp))
         best_e, mean_e, fresh_e, sec_e = run_open_es(env_id, sizes, lr, sigma)
-        sides = [(label, res.best_fitness[v, 0], res.mean_fitness[v, 0], fresh_g[v], sec_g / len(res.variants))
-                 for v, label in enumerate(res.variants)]
+        sides = [
+            (label, res.best_fitness[v, 0], res.mean_fitness[v, 0], fresh_g[v], sec_g / len(res.variants))
+            for v, label in enumerate(res.variants)
+        ]
         sides.append((f"Open_ES-mlp{HIDDEN}", best_e, mean_e, fresh_e, sec_e))
         series = {}
         for label, best, mean, fresh, sec in sides:
@@ -182,16 +190,41 @@ def compare(out: pathlib.Path, sizes: Sizes, lr: float = LR, sigma: float = SIGM
             k = int((f >= 0).sum())
             env_steps = float(np.abs(mean).sum()) * sizes.population * sizes.episodes
             q = np.quantile(fresh, [0.05, 0.25, 0.5, 0.75, 0.95])
-            rows.append([env_id, label, R, k, float(np.median(f[f >= 0])) if k else float("nan"),
-                         float(fresh.mean()), *map(float, q), float(np.mean(fresh.mean(axis=1) >= solved - 1e-3)),
-                         env_steps / sec, sec])
+            rows.append(
+                [
+                    env_id,
+                    label,
+                    R,
+                    k,
+                    float(np.median(f[f >= 0])) if k else float("nan"),
+                    float(fresh.mean()),
+                    *map(float, q),
+                    float(np.mean(fresh.mean(axis=1) >= solved - 1e-3)),
+                    env_steps / sec,
+                    sec,
+                ]
+            )
             series[f"{label} {k}/{R}"] = (np.arange(G), success_curve(f, G))
         panels.append((f"{env_id}: best reached {solved:g}", "generation", series))
-        log(f"classic {env_id}: " + ", ".join(f"{r[1]} {r[3]}/{R} fresh {r[5]:.1f}" for r in rows[-len(sides):]))
-    header = ["env", "side", "runs", "runs_reaching_solved", "median_first_solved_gen", "fresh_mean", "fresh_q05",
-              "fresh_q25", "fresh_median", "fresh_q75", "fresh_q95", "runs_fresh_mean_solved", "env_steps_per_s",
-              "wall_s"]
+        log(f"classic {env_id}: " + ", ".join(f"{r[1]} {r[3]}/{R} fresh {r[5]:.1f}" for r in rows[-len(sides) :]))
+    header = [
+        "env",
+        "side",
+        "runs",
+        "runs_reaching_solved",
+        "median_first_solved_gen",
+        "fresh_mean",
+        "fresh_q05",
+        "fresh_q25",
+        "fresh_median",
+        "fresh_q75",
+        "fresh_q95",
+        "runs_fresh_mean_solved",
+        "env_steps_per_s",
+        "wall_s",
+    ]
     Table(header, rows).write(out, "classic", "GEP-NN against Open_ES on gymnax classic control")
     figure(out / "classic.png", panels)
-    return dict(table={"header": header, "rows": rows}, lr=lr, sigma=sigma, hidden=HIDDEN,
-                sizes=dataclasses.asdict(sizes))
+    return dict(
+        table={"header": header, "rows": rows}, lr=lr, sigma=sigma, hidden=HIDDEN, sizes=dataclasses.asdict(sizes)
+    )

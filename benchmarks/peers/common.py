@@ -19,8 +19,21 @@ from typing import Any, Sequence
 
 import numpy as np
 
-PACKAGES = ("gepjax", "jax", "jaxlib", "numpy", "scipy", "matplotlib", "geppy", "deap", "evosax", "gymnax", "flax",
-            "optax", "chex")
+PACKAGES = (
+    "gepjax",
+    "jax",
+    "jaxlib",
+    "numpy",
+    "scipy",
+    "matplotlib",
+    "geppy",
+    "deap",
+    "evosax",
+    "gymnax",
+    "flax",
+    "optax",
+    "chex",
+)
 
 
 class Timer:

@@ -62,7 +62,7 @@ class Sizes:
     steps: int = 1000
     tune_seeds: int = 5
     tune_generations: int = 100
-    tune_grid: int = 3          # an n x n grid per ES from GRIDS (0: no tuning, the first point)
+    tune_grid: int = 3  # an n x n grid per ES from GRIDS (0: no tuning, the first point)
     strategies: tuple[str, ...] = ES_NAMES
     archs: tuple[str, ...] = ("mlp", "linear")
     test_rooms: str = TEST_ROOMS
@@ -139,8 +139,12 @@ def strategy(name: str, hidden: int, population: int, sigma: float = 1.0):
 
     tpl = template(hidden)
     if name == "Open_ES":
-        return ea.Open_ES(population, tpl, optimizer=optax.inject_hyperparams(optax.sgd)(learning_rate=1e-3),
-                          std_schedule=optax.constant_schedule(sigma))
+        return ea.Open_ES(
+            population,
+            tpl,
+            optimizer=optax.inject_hyperparams(optax.sgd)(learning_rate=1e-3),
+            std_schedule=optax.constant_schedule(sigma),
+        )
     if name == "SNES":
         return ea.SNES(population, tpl, optimizer=optax.inject_hyperparams(optax.sgd)(learning_rate=1.0))
     if name == "CMA_ES":
@@ -287,8 +291,15 @@ def run_gepnn(sizes: Sizes, folder: pathlib.Path):
 
     cfg = tomllib.loads(_table4().read_text(encoding="utf-8"))
     cfg["variants"] = [v for v in cfg["variants"] if v["label"] in GEPNN]
-    cfg.update(name="peers-gepnn", rooms=list(sizes.rooms), runs=sizes.runs, generations=sizes.generations,
-               population=sizes.population, seconds=sizes.steps * 0.05, chunk=min(50, sizes.generations))
+    cfg.update(
+        name="peers-gepnn",
+        rooms=list(sizes.rooms),
+        runs=sizes.runs,
+        generations=sizes.generations,
+        population=sizes.population,
+        seconds=sizes.steps * 0.05,
+        chunk=min(50, sizes.generations),
+    )
     with Timer() as t:
         res = gepjax.sweep(cfg, out=folder, progress=False, overwrite=True)
     return res, t.seconds
@@ -372,9 +383,14 @@ def compare(out: pathlib.Path, sizes: Sizes, log=print) -> dict:
         sides[label] = {}
         for r, room in enumerate(res.rooms):
             c = slice((v * len(res.rooms) + r) * R, (v * len(res.rooms) + r + 1) * R)
-            sides[label][room] = dict(best=res.best_fitness[v, r], seconds=sec / (len(res.variants) * len(res.rooms)),
-                                      shared_seconds=True, gen=gen_fit[c, :, 0], starts=start_fit[c, r, :],
-                                      mean_starts=None)
+            sides[label][room] = dict(
+                best=res.best_fitness[v, r],
+                seconds=sec / (len(res.variants) * len(res.rooms)),
+                shared_seconds=True,
+                gen=gen_fit[c, :, 0],
+                starts=start_fit[c, r, :],
+                mean_starts=None,
+            )
     for name in sizes.strategies:
         lr, sg = chosen[name]
         for arch, h in ((a, archs[a]) for a in sizes.archs):
@@ -383,9 +399,14 @@ def compare(out: pathlib.Path, sizes: Sizes, log=print) -> dict:
             for room in sizes.rooms:
                 best, sol, mean, s = run_es(name, h, room, sizes, list(range(R)), [lr] * R, [sg] * R, G)
                 both = es_evaluate(h, np.concatenate([sol, mean]), [room], "random", sizes.starts, sizes.steps)
-                sides[label][room] = dict(best=best, seconds=s, shared_seconds=False,
-                                          gen=es_evaluate(h, sol, [sizes.test_rooms], "map", 1, sizes.steps)[:, :, 0],
-                                          starts=both[:R, 0], mean_starts=both[R:, 0])
+                sides[label][room] = dict(
+                    best=best,
+                    seconds=s,
+                    shared_seconds=False,
+                    gen=es_evaluate(h, sol, [sizes.test_rooms], "map", 1, sizes.steps)[:, :, 0],
+                    starts=both[:R, 0],
+                    mean_starts=both[R:, 0],
+                )
                 log(f"es {label}/{room}: {s:.0f} s, best {np.median(best[:, -1]):.1f}")
     rows, panels = [], []
     for room in sizes.rooms:
@@ -400,25 +421,68 @@ def compare(out: pathlib.Path, sizes: Sizes, log=print) -> dict:
             lo, hi = wilson(k, R)
             steps = G * R * steps_per_gen
             ms = d["mean_starts"]
-            rows.append([room, label, R, k, k / R, lo, hi, fisher(k, R, k_ref, R),
-                         float(np.median(f[f >= 0])) if k else float("nan"), float(np.median(d["best"][:, -1])),
-                         float(np.mean(d["starts"])), float(np.mean(d["starts"] >= 1 - 1e-6)),
-                         float(np.mean(ms)) if ms is not None else float("nan"),
-                         float(np.mean(d["gen"])), float(np.mean(d["gen"] >= 1 - 1e-6)),
-                         steps / d["seconds"], d["seconds"]])
+            rows.append(
+                [
+                    room,
+                    label,
+                    R,
+                    k,
+                    k / R,
+                    lo,
+                    hi,
+                    fisher(k, R, k_ref, R),
+                    float(np.median(f[f >= 0])) if k else float("nan"),
+                    float(np.median(d["best"][:, -1])),
+                    float(np.mean(d["starts"])),
+                    float(np.mean(d["starts"] >= 1 - 1e-6)),
+                    float(np.mean(ms)) if ms is not None else float("nan"),
+                    float(np.mean(d["gen"])),
+                    float(np.mean(d["gen"] >= 1 - 1e-6)),
+                    steps / d["seconds"],
+                    d["seconds"],
+                ]
+            )
             curve = success_curve(f, G)
             series_g[f"{label} {k}/{R}"] = (np.arange(G), curve)
             series_s[f"{label}"] = ((np.arange(G) + 1) * float(steps_per_gen), curve)
-        panels += [(f"{room}: success by generation", "generation", series_g),
-                   (f"{room}: success by robot-steps", "robot-steps consumed", series_s)]
-    header = ["room", "side", "runs", "successes", "rate", "wilson_lo", "wilson_hi", f"fisher_p_vs_{GEPNN[0]}",
-              "median_first_success_gen", "median_final_best", "best_10_starts_norm", "best_10_starts_reached",
-              "es_mean_10_starts_norm", "heldout_50_norm", "heldout_50_reached", "robot_steps_per_s", "wall_s"]
+        panels += [
+            (f"{room}: success by generation", "generation", series_g),
+            (f"{room}: success by robot-steps", "robot-steps consumed", series_s),
+        ]
+    header = [
+        "room",
+        "side",
+        "runs",
+        "successes",
+        "rate",
+        "wilson_lo",
+        "wilson_hi",
+        f"fisher_p_vs_{GEPNN[0]}",
+        "median_first_success_gen",
+        "median_final_best",
+        "best_10_starts_norm",
+        "best_10_starts_reached",
+        "es_mean_10_starts_norm",
+        "heldout_50_norm",
+        "heldout_50_reached",
+        "robot_steps_per_s",
+        "wall_s",
+    ]
     Table(header, rows).write(out, "es", "GEP-NN against evolution strategies on the robot")
     Table(["strategy", "lr", "sigma", "mean_best", "min_best", "max_best", "chosen"], tune_rows).write(
-        out, "es-tuning", f"ES tuning grid ({sizes.rooms[0]}, {sizes.tune_seeds} seeds, {sizes.tune_generations} "
-        "generations, mlp policy)")
+        out,
+        "es-tuning",
+        f"ES tuning grid ({sizes.rooms[0]}, {sizes.tune_seeds} seeds, {sizes.tune_generations} "
+        "generations, mlp policy)",
+    )
     figure(out / "es.png", panels)
-    return dict(hidden=hidden, gepnn_params=gepnn_param_count(), chosen={k: list(v) for k, v in chosen.items()},
-                wheel_speed=WHEEL_SPEED, table={"header": header, "rows": rows}, tuning=tune_rows,
-                sizes=dataclasses.asdict(sizes), gepnn_seconds=sec)
+    return dict(
+        hidden=hidden,
+        gepnn_params=gepnn_param_count(),
+        chosen={k: list(v) for k, v in chosen.items()},
+        wheel_speed=WHEEL_SPEED,
+        table={"header": header, "rows": rows},
+        tuning=tune_rows,
+        sizes=dataclasses.asdict(sizes),
+        gepnn_seconds=sec,
+    )

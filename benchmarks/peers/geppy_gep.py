@@ -35,8 +35,15 @@ SUCCESS_LEVEL = MAX_FITNESS / (1.0 + MSE_SUCCESS)
 # Operator rates of both sides (configs/symreg.toml's, which are the paper's
 # Table III, plus inversion 0.1 as in Ferreira's regression runs and geppy's
 # docstring); mutation is 2 per chromosome (gepjax "2/L", geppy "2p").
-RATES = dict(inversion=0.1, is_transposition=0.1, ris_transposition=0.1, gene_transposition=0.1, one_point=0.7,
-             two_point=0.2, gene_recombination=0.1)
+RATES = dict(
+    inversion=0.1,
+    is_transposition=0.1,
+    ris_transposition=0.1,
+    gene_transposition=0.1,
+    one_point=0.7,
+    two_point=0.2,
+    gene_recombination=0.1,
+)
 HEAD, GENES = 6, 3
 
 DIFFERENCES = (
@@ -97,8 +104,9 @@ def _gepjax_setup(p: Problem):
     from gepjax.operators import make_rates
     from gepjax.problems.regression import RegressionData, regression_task
 
-    spec = GenomeSpec(head=HEAD, n_genes=GENES, functions=function_set("arithmetic"), terminals=("x",),
-                      combine="link", linker="+")
+    spec = GenomeSpec(
+        head=HEAD, n_genes=GENES, functions=function_set("arithmetic"), terminals=("x",), combine="link", linker="+"
+    )
     rates = make_rates(mutation=2.0 / spec.chromosome_len, weight_mutation=0.0, dw_transposition=0.0, **RATES)
     x, y = p.data()
     data = RegressionData(jnp.asarray(x[:, None], jnp.float32), jnp.asarray(y, jnp.float32))
@@ -131,10 +139,27 @@ def gepjax_sweep_quartic(p: Problem, runs: int, seed: int = 0) -> np.ndarray:
     settings): ``(runs, G)`` best fitness per generation."""
     import gepjax
 
-    cfg = dict(name="peers-quartic", task="symreg", function_set="arithmetic", terminals=["x"], head=HEAD,
-               genes=GENES, combine="link", linker="+", population=p.population, generations=p.generations,
-               runs=runs, seed=seed, chunk=p.generations, mutation="2/L", weight_mutation=0.0,
-               dw_transposition=0.0, is_lengths=list(range(1, HEAD)), ris_lengths=list(range(2, HEAD + 1)), **RATES)
+    cfg = dict(
+        name="peers-quartic",
+        task="symreg",
+        function_set="arithmetic",
+        terminals=["x"],
+        head=HEAD,
+        genes=GENES,
+        combine="link",
+        linker="+",
+        population=p.population,
+        generations=p.generations,
+        runs=runs,
+        seed=seed,
+        chunk=p.generations,
+        mutation="2/L",
+        weight_mutation=0.0,
+        dw_transposition=0.0,
+        is_lengths=list(range(1, HEAD)),
+        ris_lengths=list(range(2, HEAD + 1)),
+        **RATES,
+    )
     return np.asarray(gepjax.sweep(cfg, progress=False).best_fitness[0, 0], np.float64)
 
 
@@ -217,11 +242,11 @@ def geppy_run(p: Problem, tb, run: int, seed: int = 0) -> np.ndarray:
 
 @dataclasses.dataclass
 class Sizes:
-    runs: int = 100            # runs per side for the success rates
+    runs: int = 100  # runs per side for the success rates
     problems: tuple[str, ...] = ("quartic", "nguyen1", "nguyen3")
-    population: int | None = None   # override (quick)
+    population: int | None = None  # override (quick)
     generations: int | None = None
-    sweep_check: bool = True   # also run the quartic through gepjax.sweep and compare the histories
+    sweep_check: bool = True  # also run the quartic through gepjax.sweep and compare the histories
 
 
 def _sized(p: Problem, s: Sizes) -> Problem:
@@ -270,29 +295,70 @@ def compare(out, sizes: Sizes, log=print) -> dict:
         for side, k, f, b in (("gepjax", kj, fj, bj), ("geppy", kp, fp, bp)):
             lo, hi = wilson(k, n)
             med = float(np.median(f[f >= 0])) if (f >= 0).any() else float("nan")
-            rows.append([p.name, side, p.population, p.generations, n, k, k / n, lo, hi, pval, med,
-                         float(np.median(b[:, -1]))])
+            rows.append(
+                [p.name, side, p.population, p.generations, n, k, k / n, lo, hi, pval, med, float(np.median(b[:, -1]))]
+            )
         geppy_100 = float(np.sum(per_run_p)) * 100.0 / n
         speed_rows += [
-            [p.name, "per run after compile (s)", min(warm) / n, float(np.median(per_run_p)),
-             float(np.median(per_run_p)) / (min(warm) / n)],
-            [p.name, "100 runs end to end (s)", t_jn.seconds * 100.0 / n, geppy_100, geppy_100 / (t_jn.seconds * 100 / n)],
+            [
+                p.name,
+                "per run after compile (s)",
+                min(warm) / n,
+                float(np.median(per_run_p)),
+                float(np.median(per_run_p)) / (min(warm) / n),
+            ],
+            [
+                p.name,
+                "100 runs end to end (s)",
+                t_jn.seconds * 100.0 / n,
+                geppy_100,
+                geppy_100 / (t_jn.seconds * 100 / n),
+            ],
             [p.name, "one run end to end (s)", t_j1.seconds, t_p1.seconds, t_p1.seconds / t_j1.seconds],
         ]
         gens = np.arange(p.generations)
-        panels.append((f"{p.name} (P={p.population}, G={p.generations}, {n} runs)", "generation",
-                       {f"gepjax {kj}/{n}": (gens, success_curve(fj, p.generations)),
-                        f"geppy {kp}/{n}": (gens, success_curve(fp, p.generations))}))
-        summary["problems"][p.name] = dict(what=p.what, population=p.population, generations=p.generations, runs=n,
-                                           gepjax_success=kj, geppy_success=kp, fisher_p=pval,
-                                           quartic_sweep_identical=check)
-        log(f"geppy/{p.name}: gepjax {kj}/{n}, geppy {kp}/{n}, p={pval:.3g}; "
-            f"per run {min(warm) / n:.2e} s vs {np.median(per_run_p):.2e} s")
-    header = ["problem", "side", "population", "generations", "runs", "successes", "rate", "wilson_lo", "wilson_hi",
-              "fisher_p", "median_first_success_gen", "median_final_best"]
+        panels.append(
+            (
+                f"{p.name} (P={p.population}, G={p.generations}, {n} runs)",
+                "generation",
+                {
+                    f"gepjax {kj}/{n}": (gens, success_curve(fj, p.generations)),
+                    f"geppy {kp}/{n}": (gens, success_curve(fp, p.generations)),
+                },
+            )
+        )
+        summary["problems"][p.name] = dict(
+            what=p.what,
+            population=p.population,
+            generations=p.generations,
+            runs=n,
+            gepjax_success=kj,
+            geppy_success=kp,
+            fisher_p=pval,
+            quartic_sweep_identical=check,
+        )
+        log(
+            f"geppy/{p.name}: gepjax {kj}/{n}, geppy {kp}/{n}, p={pval:.3g}; "
+            f"per run {min(warm) / n:.2e} s vs {np.median(per_run_p):.2e} s"
+        )
+    header = [
+        "problem",
+        "side",
+        "population",
+        "generations",
+        "runs",
+        "successes",
+        "rate",
+        "wilson_lo",
+        "wilson_hi",
+        "fisher_p",
+        "median_first_success_gen",
+        "median_final_best",
+    ]
     Table(header, rows).write(out, "geppy", "GEP: gepjax against geppy (success)")
     Table(["problem", "speed", "gepjax", "geppy", "geppy / gepjax"], speed_rows).write(
-        out, "geppy-speed", "GEP: gepjax against geppy (seconds, same process, interleaved)")
+        out, "geppy-speed", "GEP: gepjax against geppy (seconds, same process, interleaved)"
+    )
     figure(out / "geppy.png", panels)
     summary["table"] = {"header": header, "rows": rows}
     summary["speed"] = speed_rows

@@ -16,11 +16,31 @@ def _geppy(res: dict) -> tuple[str, str]:
         j, p = rows[i], rows[i + 1]
         name = j[0]
         ps.append((name, j[9]))
-        out.append([name, f"{j[2]} x {j[3]}", f"{j[5]}/{j[4]}", f"{p[5]}/{p[4]}", fmt(j[9]),
-                    fmt(speed[(name, "per run after compile (s)")][4]), fmt(speed[(name, "100 runs end to end (s)")][4]),
-                    fmt(speed[(name, "one run end to end (s)")][4])])
-    t = Table(["problem", "population x generations", "gepjax", "geppy", "Fisher p",
-               "speed-up per run after compile", "speed-up 100 runs end to end", "speed-up one run end to end"], out)
+        out.append(
+            [
+                name,
+                f"{j[2]} x {j[3]}",
+                f"{j[5]}/{j[4]}",
+                f"{p[5]}/{p[4]}",
+                fmt(j[9]),
+                fmt(speed[(name, "per run after compile (s)")][4]),
+                fmt(speed[(name, "100 runs end to end (s)")][4]),
+                fmt(speed[(name, "one run end to end (s)")][4]),
+            ]
+        )
+    t = Table(
+        [
+            "problem",
+            "population x generations",
+            "gepjax",
+            "geppy",
+            "Fisher p",
+            "speed-up per run after compile",
+            "speed-up 100 runs end to end",
+            "speed-up one run end to end",
+        ],
+        out,
+    )
     low = [n for n, p in ps if p < 0.05]
     if low:
         s = f"The success rates differ at p < 0.05 on {', '.join(low)}; see README.md for how the two differ."
@@ -31,11 +51,38 @@ def _geppy(res: dict) -> tuple[str, str]:
 
 def _es(res: dict) -> tuple[str, str]:
     rows = res["table"]["rows"]
-    out = [[r[0], r[1], f"{r[3]}/{r[2]}", f"{fmt(r[5], 2)}-{fmt(r[6], 2)}", fmt(r[7]), fmt(r[8]), fmt(r[9]),
-            fmt(r[11]), fmt(r[14]), fmt(r[15]), fmt(r[16])] for r in rows]
-    t = Table(["room", "side", "successes", "95% Wilson", "Fisher p vs gepnn-ramp", "median first success gen",
-               "median final best", "best from 10 starts: share at max", "50 held-out rooms: share at max",
-               "robot-steps/s", "wall s"], out)
+    out = [
+        [
+            r[0],
+            r[1],
+            f"{r[3]}/{r[2]}",
+            f"{fmt(r[5], 2)}-{fmt(r[6], 2)}",
+            fmt(r[7]),
+            fmt(r[8]),
+            fmt(r[9]),
+            fmt(r[11]),
+            fmt(r[14]),
+            fmt(r[15]),
+            fmt(r[16]),
+        ]
+        for r in rows
+    ]
+    t = Table(
+        [
+            "room",
+            "side",
+            "successes",
+            "95% Wilson",
+            "Fisher p vs gepnn-ramp",
+            "median first success gen",
+            "median final best",
+            "best from 10 starts: share at max",
+            "50 held-out rooms: share at max",
+            "robot-steps/s",
+            "wall s",
+        ],
+        out,
+    )
     best = {}
     for r in rows:
         best.setdefault(r[0], []).append((r[3], r[1]))
@@ -50,10 +97,23 @@ def _es(res: dict) -> tuple[str, str]:
 
 def _classic(res: dict) -> tuple[str, str]:
     rows = res["table"]["rows"]
-    out = [[r[0], r[1], f"{r[3]}/{r[2]}", fmt(r[4]), fmt(r[5]), fmt(r[8]), fmt(r[6]), fmt(r[12]), fmt(r[13])]
-           for r in rows]
-    t = Table(["env", "side", "runs reaching solved", "median gen", "164 fresh: mean", "median", "5%", "env steps/s",
-               "wall s"], out)
+    out = [
+        [r[0], r[1], f"{r[3]}/{r[2]}", fmt(r[4]), fmt(r[5]), fmt(r[8]), fmt(r[6]), fmt(r[12]), fmt(r[13])] for r in rows
+    ]
+    t = Table(
+        [
+            "env",
+            "side",
+            "runs reaching solved",
+            "median gen",
+            "164 fresh: mean",
+            "median",
+            "5%",
+            "env steps/s",
+            "wall s",
+        ],
+        out,
+    )
     parts = []
     for env in dict.fromkeys(r[0] for r in rows):
         lst = [(r[5], r[1]) for r in rows if r[0] == env]
@@ -63,13 +123,19 @@ def _classic(res: dict) -> tuple[str, str]:
 
 
 def write(out: pathlib.Path, record: dict) -> None:
-    parts = ["# gepjax among its peers", "",
-             f"`{record['command']}`, {record['date']}, on {record['machine'].get('cpu_model')} "
-             f"({record['machine'].get('cpu_count')} CPUs); versions and sizes in `run.json`, settings and every "
-             "deviation from the planned sizes in `README.md`.", ""]
-    titles = {"geppy": ("GEP: gepjax against geppy", _geppy, "geppy.md, geppy-speed.md, geppy.png"),
-              "es": ("GEP-NN against evosax ES on the robot", _es, "es.md, es-tuning.md, es.png"),
-              "classic": ("GEP-NN against Open_ES on gymnax classic control", _classic, "classic.md, classic.png")}
+    parts = [
+        "# gepjax among its peers",
+        "",
+        f"`{record['command']}`, {record['date']}, on {record['machine'].get('cpu_model')} "
+        f"({record['machine'].get('cpu_count')} CPUs); versions and sizes in `run.json`, settings and every "
+        "deviation from the planned sizes in `README.md`.",
+        "",
+    ]
+    titles = {
+        "geppy": ("GEP: gepjax against geppy", _geppy, "geppy.md, geppy-speed.md, geppy.png"),
+        "es": ("GEP-NN against evosax ES on the robot", _es, "es.md, es-tuning.md, es.png"),
+        "classic": ("GEP-NN against Open_ES on gymnax classic control", _classic, "classic.md, classic.png"),
+    }
     for name, (title, fn, files) in titles.items():
         if name not in record["results"]:
             continue
