@@ -28,8 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import json
-import math
 import os
 import re
 from collections.abc import Mapping
@@ -44,6 +42,17 @@ from gepjax import genome, operators, selection
 from gepjax.activations import ACTIVATIONS
 from gepjax.errors import SpecError, UserError
 from gepjax.experiments import variants as _variants
+from gepjax.experiments.config_decl import (
+    _EXTRA_LIST,
+    _EXTRA_PAIR,
+    MAX_HEAD,
+    _f,
+    _head,
+    _or_default,
+    _ProblemName,
+    _with_problem_fields,
+)
+from gepjax.experiments.config_toml import _plain, _read_table, _toml_value
 from gepjax.experiments.fields import (  # noqa: F401  (validators re-exported for problems' fields)
     _MUTATION_RE,
     ConfigError,
@@ -63,93 +72,14 @@ from gepjax.experiments.fields import (  # noqa: F401  (validators re-exported f
     _thresholds,
 )
 from gepjax.genome import COMBINES, FUNCTION_SETS, LINKERS, WEIGHT_ORDERS, GenomeSpec
-from gepjax.task import make_problem, problem_fields, problem_names
+from gepjax.task import make_problem, problem_fields
 
 SELECTIONS = selection.TRANSFORMS
 _RATES = operators.TABLE_III_RATES
 _LENGTHS = operators.DEFAULT_LENGTHS
 
-# The largest head a config accepts.  The evaluation's cost per robot-step
-# grows about as the head squared (``gepjax bench --scaling``) and the
-# decoder's tables with it, so a mistyped head (200) would look like a hung
-# command instead of an error.
-MAX_HEAD = 64
-
-
-def _head(key, v):
-    v = _int(1)(key, v)
-    if v > MAX_HEAD:
-        raise ConfigError(key, f"must be <= {MAX_HEAD}, got {v} (an evaluation's cost grows about as the head squared)")
-    return v
-
-
-_head.kind = f"integer in [1, {MAX_HEAD}]"
-
-
 # --------------------------------------------------------------------------
 # The fields.  Declaration order is the order of to_toml and of labels.
-
-
-def _f(default, check, doc: str, sweep: bool = False, task: str | None = None):
-    """A Config field: its default, validator, one-line doc, whether it may
-    be a sweep axis, and the task that declares it (``None``: every task)."""
-    return dataclasses.field(default=default, metadata={"check": check, "doc": doc, "sweepable": sweep, "task": task})
-
-
-def _or_default(inner):
-    """A validator that also accepts ``[]``: "the task's default", filled in
-    when the config is built."""
-
-    def check(key, v):
-        if isinstance(v, (list, tuple)) and len(v) == 0:
-            return ()
-        return inner(key, v)
-
-    check.kind = getattr(inner, "kind", "")
-    return check
-
-
-class _ProblemName:
-    """The ``task`` validator: a problem registered now, not when this
-    module was imported."""
-
-    def __call__(self, key, v):
-        return _enum(problem_names())(key, v)
-
-    @property
-    def kind(self) -> str:
-        return _enum(problem_names()).kind
-
-
-def _with_problem_fields(cls):
-    """Insert every registered problem's config fields (declared at
-    registration, :func:`gepjax.task.problem_fields`) after ``rooms`` and make the
-    class a frozen dataclass: the robot's sensing and motion fields are
-    declared by the robot problem, not typed again here."""
-    ann = dict(cls.__dict__.get("__annotations__", {}))
-    extra = {}
-    for problem, fields in problem_fields().items():
-        for fd in fields:
-            if fd.name in ann or fd.name in extra:
-                raise RuntimeError(f"config field {fd.name!r} of task {problem!r} is declared twice")
-            extra[fd.name] = (problem, fd)
-    out = {}
-    for name, typ in ann.items():
-        out[name] = typ
-        if name == "rooms":
-            for fname, (task, fd) in extra.items():
-                out[fname] = Any
-                setattr(cls, fname, _f(fd.default, fd.check, fd.doc, fd.sweep, task))
-                if fd.list_valued or fd.pair:
-                    _EXTRA_LIST.add(fname)
-                if fd.pair:
-                    _EXTRA_PAIR.add(fname)
-    cls.__annotations__ = out
-    return dataclasses.dataclass(frozen=True)(cls)
-
-
-_EXTRA_LIST: set = set()
-_EXTRA_PAIR: set = set()
 
 
 Num = float | int
@@ -550,38 +480,6 @@ _SPEC_TO_KEY = {
 }
 
 
-def _plain(v):
-    if v is None:
-        return "none"
-    if isinstance(v, _variants.VariantSpec):
-        return {"label": v.label, **{k: _plain(x) for k, x in v.overrides}}
-    if isinstance(v, tuple):
-        return [_plain(x) for x in v]
-    return v
-
-
-def _toml_value(v) -> str:
-    """A TOML literal for the value types configs hold (no TOML-writer
-    dependency; strings use JSON escapes, which TOML basic strings accept)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"no TOML literal for {v!r}")
-
-
 # --------------------------------------------------------------------------
 # Public functions
 
@@ -594,34 +492,7 @@ def load_config(source: str | os.PathLike | Mapping[str, Any]) -> Config:
     if isinstance(source, Mapping):
         data = dict(source)
     else:
-        path = os.fspath(source)
-        from gepjax.experiments.safeio import MAX_TEXT_BYTES, special_kind
-
-        kind = special_kind(path)  # a FIFO would block the open, /dev/zero never end
-        if kind:
-            raise ConfigError(path, f"is {kind}, not a config file; give a TOML config file")
-        try:
-            with open(path, "rb") as fh:
-                raw = fh.read(MAX_TEXT_BYTES + 1)
-            if len(raw) > MAX_TEXT_BYTES:
-                raise ConfigError(path, f"is over {MAX_TEXT_BYTES // 2**20} MiB: not a TOML config file")
-        except IsADirectoryError:
-            raise ConfigError(path, "is a folder; give a TOML config file (e.g. configs/quick.toml)") from None
-        except FileNotFoundError:
-            raise ConfigError(path, "no such config file") from None
-        except OSError as e:
-            raise ConfigError(path, f"cannot be read ({e.strerror or e})") from None
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as e:
-            raise ConfigError(
-                path, f"is not a text file (not UTF-8 at byte {e.start}); a config is TOML text"
-            ) from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(path, f"not valid TOML: {e}") from None
-        data.setdefault("name", os.path.splitext(os.path.basename(path))[0])
+        data = _read_table(os.fspath(source))
     for key, value in data.items():
         if key == "variants":
             if not isinstance(value, list):
