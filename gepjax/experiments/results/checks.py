@@ -90,6 +90,20 @@ def _check_success(path: Path, cell: dict, v: str, r: str, first: list) -> None:
             )
 
 
+def _open_history(path: Path):
+    """``history.csv`` opened for reading, or a one-line error when it is missing or unreadable."""
+    try:
+        return open(path, newline="", encoding="utf-8")
+    except FileNotFoundError:
+        raise ResultsFolderError(
+            f"{path}",
+            "missing: the results folder is incomplete (the sweep was interrupted "
+            "before saving, or the file was deleted); rerun the sweep",
+        ) from None
+    except OSError as e:
+        raise ResultsFolderError(f"{path}", f"cannot be read ({e.strerror or e})") from None
+
+
 def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
     """The ``(V, R, runs, G)`` best and mean fitness of ``history.csv``, every
     row checked against ``summary.json``."""
@@ -99,16 +113,7 @@ def _read_history(path: Path, s: dict) -> tuple[np.ndarray, np.ndarray]:
     seen = np.zeros((len(variants), len(rooms), N, G), bool)
     values = np.full((2, *seen.shape), np.nan)
     where = f"{path}"
-    try:
-        fh = open(path, newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise ResultsFolderError(
-            where,
-            "missing: the results folder is incomplete (the sweep was interrupted "
-            "before saving, or the file was deleted); rerun the sweep",
-        ) from None
-    except OSError as e:
-        raise ResultsFolderError(where, f"cannot be read ({e.strerror or e})") from None
+    fh = _open_history(path)
     try:
         with fh:
             reader = csv.reader(fh)
