@@ -72,6 +72,31 @@ def _refs(gene: dict) -> list[dict]:
     return [r for r in refs if "terminal" in r]
 
 
+def _c_header(doc: dict, name: str, header_name: str, comment: str) -> str:
+    """The header of :func:`to_c`: the include guard and the two prototypes."""
+    T, G = len(doc["inputs"]), len(doc["genes"])
+    guard = "".join(c if c.isalnum() else "_" for c in header_name.upper())
+    return "\n".join(
+        [
+            "/*",
+            comment,
+            " */",
+            f"#ifndef {guard}",
+            f"#define {guard}",
+            "",
+            f"/* in: {T} inputs ({', '.join(doc['inputs'])}); out: {G} outputs ({', '.join(doc['outputs'])}). */",
+            f"void {name}(const float in[{T}], float out[{G}]);",
+            "",
+            f"/* Evaluates the {len(doc['test_vectors']['inputs'])} recorded test vectors; returns how many are not",
+            f"   reproduced within {RTOL:g} * max(1, |expected|) (0: the build agrees with gepjax). */",
+            f"int {name}_self_test(void);",
+            "",
+            f"#endif /* {guard} */",
+            "",
+        ]
+    )
+
+
 def to_c(doc: dict, name: str = "gepjax_controller", header_name: str | None = None) -> tuple[str, str]:
     """A dependency-free C99 source (only ``<math.h>``) and its header:
     ``void NAME(const float in[T], float out[G])`` and ``int
@@ -94,26 +119,7 @@ def to_c(doc: dict, name: str = "gepjax_controller", header_name: str | None = N
     T, G = len(doc["inputs"]), len(doc["genes"])
     col = {n: i for i, n in enumerate(doc["inputs"])}
     comment = "\n".join(" * " + line.replace("*/", "* /") for line in describe(doc))
-    guard = "".join(c if c.isalnum() else "_" for c in header_name.upper())
-    header = "\n".join(
-        [
-            "/*",
-            comment,
-            " */",
-            f"#ifndef {guard}",
-            f"#define {guard}",
-            "",
-            f"/* in: {T} inputs ({', '.join(doc['inputs'])}); out: {G} outputs ({', '.join(doc['outputs'])}). */",
-            f"void {name}(const float in[{T}], float out[{G}]);",
-            "",
-            f"/* Evaluates the {len(doc['test_vectors']['inputs'])} recorded test vectors; returns how many are not",
-            f"   reproduced within {RTOL:g} * max(1, |expected|) (0: the build agrees with gepjax). */",
-            f"int {name}_self_test(void);",
-            "",
-            f"#endif /* {guard} */",
-            "",
-        ]
-    )
+    header = _c_header(doc, name, header_name, comment)
     out = [
         "/*",
         comment,
