@@ -372,6 +372,38 @@ def _check_set_words(argv: list[str]) -> None:
             raise UserError("--set", f"takes one KEY=VALUE word: write --set {key}={value}, not {given}")
 
 
+def _add_bench(sub) -> None:
+    """The ``bench`` subcommand and its arguments."""
+    p = sub.add_parser("bench", help="speed of the paper's configs on this machine")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the numbers as JSON")
+    p.add_argument(
+        "--generations",
+        type=_at_least(1),
+        default=2,
+        help="generations per timed chunk (the best of 3 chunks per config and room)",
+    )
+    p.add_argument("--reference-robots", type=_at_least(1), default=2, help="robots timed in the NumPy reference")
+    p.add_argument("--no-ablation", action="store_true", help="skip the sensing/control/motion breakdown")
+    p.add_argument(
+        "--no-sweep-ratio", action="store_true", help="skip timing gepjax.sweep itself against the bench's throughput"
+    )
+    p.add_argument(
+        "--scaling",
+        action="store_true",
+        help="robot-steps/s against the robot batch and the head, compile time against the head",
+    )
+    p.add_argument("--plot", default=None, metavar="PNG", help="with --scaling: the figure")
+    p.add_argument(
+        "--gpu",
+        action="store_true",
+        help="the GPU preset: Table IV throughput, batch curve to 1M robots, full table4 (one JSON)",
+    )
+    p.add_argument("--cpu", action="store_true", help="with --gpu: run the preset on the CPU")
+    p.add_argument("--smoke", action="store_true", help="with --gpu or --scaling: a seconds-long version")
+    _device_args(p)
+    p.set_defaults(fn=_cmd_bench)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``gepjax`` argument parser, plugins' subcommands included.
 
@@ -425,34 +457,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _no_devices(p)
     p.set_defaults(fn=_cmd_report)
-    p = sub.add_parser("bench", help="speed of the paper's configs on this machine")
-    p.add_argument("--json", default=None, metavar="PATH", help="write the numbers as JSON")
-    p.add_argument(
-        "--generations",
-        type=_at_least(1),
-        default=2,
-        help="generations per timed chunk (the best of 3 chunks per config and room)",
-    )
-    p.add_argument("--reference-robots", type=_at_least(1), default=2, help="robots timed in the NumPy reference")
-    p.add_argument("--no-ablation", action="store_true", help="skip the sensing/control/motion breakdown")
-    p.add_argument(
-        "--no-sweep-ratio", action="store_true", help="skip timing gepjax.sweep itself against the bench's throughput"
-    )
-    p.add_argument(
-        "--scaling",
-        action="store_true",
-        help="robot-steps/s against the robot batch and the head, compile time against the head",
-    )
-    p.add_argument("--plot", default=None, metavar="PNG", help="with --scaling: the figure")
-    p.add_argument(
-        "--gpu",
-        action="store_true",
-        help="the GPU preset: Table IV throughput, batch curve to 1M robots, full table4 (one JSON)",
-    )
-    p.add_argument("--cpu", action="store_true", help="with --gpu: run the preset on the CPU")
-    p.add_argument("--smoke", action="store_true", help="with --gpu or --scaling: a seconds-long version")
-    _device_args(p)
-    p.set_defaults(fn=_cmd_bench)
+    _add_bench(sub)
     p = sub.add_parser("study", add_help=False, help="the robot's studies: fidelity, generalisation, bench")
     p.add_argument("-h", "--help", action="store_true", dest="study_help", help="list the studies")
     p.add_argument("study_args", nargs=argparse.REMAINDER, metavar="STUDY ...", help="a study and its arguments")
