@@ -37,7 +37,8 @@ from gymnax.environments import environment, spaces
 from . import fitness as fit
 from .geometry import SENSOR_NAMES
 from .robot import DEFAULTS, SimParams, sim_params
-from .rooms import Room, RoomArrays, load_room
+from .roomnames import load_room
+from .rooms import Room, RoomArrays
 from .schedule import EVERY_STEP, sensor_schedule
 from .simulate import _check_collision, _pose, _step_normals, predict_move, sense_step, settle_move
 

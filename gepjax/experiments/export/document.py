@@ -238,6 +238,21 @@ def _candidates(n_inputs: int, low: float, high: float, n: int = 256) -> np.ndar
     return x
 
 
+def _eval_fields_of(params) -> dict:
+    """The evaluation fields (activation name, scaling, ramp constants) that
+    :class:`~gepjax.activations.EvalParams` ``params`` hold."""
+    from gepjax.activations import ACTIVATION_ID
+
+    name = {i: n for n, i in ACTIVATION_ID.items()}
+    return {
+        "activation": name[int(np.asarray(params.activation))],
+        "scaled": bool(np.asarray(params.scaled)),
+        "ramp_lambda": float(np.asarray(params.ramp_lambda)),
+        "ramp_eps": float(np.asarray(params.ramp_eps)),
+        "scale_range": (float(np.asarray(params.scale_low)), float(np.asarray(params.scale_high))),
+    }
+
+
 def controller_document(
     spec,
     individual,
@@ -292,7 +307,9 @@ def controller_document(
     genes = np.asarray(individual.genes, np.int32)
     weights = np.asarray(individual.weights, np.float32)
     ind = Population(genes, weights)
-    ev = dict(eval_fields or {})
+    # The evaluation section must describe the params the nodes are decoded
+    # with (the raw-gene check decodes again from it): read it from them.
+    ev = _eval_fields_of(params) if eval_fields is None else dict(eval_fields)
     evaluation = {
         "activation": ev.get("activation", "linear"),
         "scaled": bool(ev.get("scaled", False)),
