@@ -85,31 +85,22 @@ def _setting_text(cfg) -> str:
     return f"sensing {hz}, collision {cfg.collision}" + (", " + ", ".join(noise) if noise else "")
 
 
-def fidelity_report(results_dir, out=None) -> list[pathlib.Path]:
-    """The fidelity study's table (see the module docstring).
-
-    Args:
-        results_dir: the results folder of ``configs/fidelity.toml``.
-        out: the folder for ``fidelity.md``/``fidelity.csv`` (default
-            ``docs/results/fidelity``).
-
-    Returns:
-        The paths written.
-    """
-    from gepjax.experiments import proportions
-
-    d = pathlib.Path(results_dir)
-    out = pathlib.Path(out) if out is not None else pathlib.Path("docs/results/fidelity")
-    rows, cfg, variants, res = fidelity_rows(d)
-    tested = [r for r in rows if r[5] is not None]
-    comps = proportions.compare([(f"{s} {a} {room}", k, n, pk, PAPER_RUNS) for s, a, room, k, n, pk in tested])
-    by_label = {c.label: c for c in comps}
-    robust = {}
+def _noise_fractions(d: pathlib.Path, cfg, variants) -> dict:
+    """(setting, activation, room) -> the runs' fractions of noise trials at
+    the maximum, from the folder's ``robustness.csv`` (empty without it)."""
+    robust: dict = {}
     if (d / "robustness.csv").exists():
         with open(d / "robustness.csv", newline="", encoding="utf-8") as fh:
             for rec in csv.DictReader(fh):
                 key = (_setting_of(rec["variant"], cfg.variants), variants[rec["variant"]].activation, rec["room"])
                 robust.setdefault(key, []).append(float(rec["fraction_at_maximum"]))
+    return robust
+
+
+def _fidelity_rows_out(rows, by_label, robust):
+    """The Markdown and CSV rows of the fidelity table."""
+    from gepjax.experiments import proportions
+
     table, csv_rows = [], []
     for s, a, room, k, n, pk in rows:
         lo, hi = proportions.wilson(k, n)
@@ -145,6 +136,30 @@ def fidelity_report(results_dir, out=None) -> list[pathlib.Path]:
                 "" if r is None else float(np.mean(r)),
             )
         )
+    return table, csv_rows
+
+
+def fidelity_report(results_dir, out=None) -> list[pathlib.Path]:
+    """The fidelity study's table (see the module docstring).
+
+    Args:
+        results_dir: the results folder of ``configs/fidelity.toml``.
+        out: the folder for ``fidelity.md``/``fidelity.csv`` (default
+            ``docs/results/fidelity``).
+
+    Returns:
+        The paths written.
+    """
+    from gepjax.experiments import proportions
+
+    d = pathlib.Path(results_dir)
+    out = pathlib.Path(out) if out is not None else pathlib.Path("docs/results/fidelity")
+    rows, cfg, variants, res = fidelity_rows(d)
+    tested = [r for r in rows if r[5] is not None]
+    comps = proportions.compare([(f"{s} {a} {room}", k, n, pk, PAPER_RUNS) for s, a, room, k, n, pk in tested])
+    by_label = {c.label: c for c in comps}
+    robust = _noise_fractions(d, cfg, variants)
+    table, csv_rows = _fidelity_rows_out(rows, by_label, robust)
     settings = []
     for spec in cfg.variants:
         first = next(v for label, v in variants.items() if _setting_of(label, cfg.variants) == spec.label)
@@ -226,6 +241,28 @@ def _mann_whitney(a, b) -> float:
     return float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
 
 
+def _coverage_figure(cov, regimes, sets, name, out: pathlib.Path) -> pathlib.Path:
+    """``generalisation_coverage.png``: box plots of the coverage of every
+    evaluation, one panel per test set, one box per training regime."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1.5 + 0.9 * len(regimes) * len(sets), 4.0), layout="constrained")
+    axes = fig.subplots(1, len(sets), squeeze=False, sharey=True)[0]
+    for ax, g in zip(axes, sets):
+        data = [cov.get((reg, g), []) for reg in regimes]
+        ax.boxplot([x if x else [np.nan] for x in data], showmeans=True)
+        ax.set_xticks(range(1, len(regimes) + 1), [name[r] for r in regimes], rotation=20, ha="right", fontsize=8)
+        ax.set_title(f"test: {g}", fontsize=9)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_ylabel("coverage (wall-adjacent cells visited / count)")
+    fig.suptitle("Coverage of the test rooms per training regime (every run, room and start)", fontsize=10)
+    png = out / "generalisation_coverage.png"
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    return png
+
+
 def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
     """The generalisation study's summary of a results folder whose report
     wrote ``generalisation.csv``: per training regime (variant and training
@@ -242,7 +279,6 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
     Returns:
         The paths written.
     """
-    from matplotlib.figure import Figure
 
     from gepjax.experiments.stats import format_p, holm
 
@@ -293,20 +329,7 @@ def generalisation_summary(results_dir, out=None) -> list[pathlib.Path]:
                     )
                 )
     adjusted = holm([t[-1] for t in tests]) if tests else []
-    fig = Figure(figsize=(1.5 + 0.9 * len(regimes) * len(sets), 4.0), layout="constrained")
-    axes = fig.subplots(1, len(sets), squeeze=False, sharey=True)[0]
-    for ax, g in zip(axes, sets):
-        data = [cov.get((reg, g), []) for reg in regimes]
-        ax.boxplot([x if x else [np.nan] for x in data], showmeans=True)
-        ax.set_xticks(range(1, len(regimes) + 1), [name[r] for r in regimes], rotation=20, ha="right", fontsize=8)
-        ax.set_title(f"test: {g}", fontsize=9)
-        ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3, axis="y")
-    axes[0].set_ylabel("coverage (wall-adjacent cells visited / count)")
-    fig.suptitle("Coverage of the test rooms per training regime (every run, room and start)", fontsize=10)
-    png = out / "generalisation_coverage.png"
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
+    png = _coverage_figure(cov, regimes, sets, name, out)
     rows = coverage_rows(records, groups)
     lines = [
         "# Generalisation: coverage of held-out rooms per training regime",
