@@ -309,10 +309,11 @@ def run_gepnn(sizes: Sizes, folder: pathlib.Path):
 
 
 def _rooms(names):
-    from gepjax.problems.wallfollow.controllers import load_rooms
+    from gepjax.problems.wallfollow.task import named_rooms
     from sims.wallfollow import stack_rooms
 
-    labels, objs = load_rooms(list(names))
+    named = named_rooms(list(names), "room")
+    labels, objs = [n.name for n in named], [n.room for n in named]
     grid = (max(r.shape[0] for r in objs), max(r.shape[1] for r in objs))
     return labels, objs, stack_rooms(objs, None, grid)
 

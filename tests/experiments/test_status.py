@@ -268,6 +268,7 @@ def test_export_evaluate_and_demo_say_what_they_wait_for(fast, monkeypatch, argv
 
     monkeypatch.setattr(importlib.import_module(module), name, _slow_refusal)
     monkeypatch.setattr(evaluate, "load_controllers", lambda *a, **k: [object()])
+    monkeypatch.setattr(evaluate, "_refuse_earlier_outputs", lambda *a, **k: None)  # the stub names no task
     with contextlib.redirect_stdout(io.StringIO()):
         lines = _stderr(cli.main, argv)
     assert lines[0].startswith(expect) and lines[-1] == "gepjax: stub: stops here", lines
